@@ -1,0 +1,582 @@
+//! Element → global assembly of the KKT system of SPEC §4.
+//!
+//! Unknowns, ordered curve by curve (axis or wall end first), then the shared
+//! triple-line node, then the multipliers:
+//!
+//! x = [ Γ1: z_0, (r_i, z_i)_{i=1..N1−1} | Γ2: … | Γ3: … | r_T, z_T | m (mean lengths) | p, q ]
+//!
+//! (r is fixed on the axis, r = 0, and on the wall, r = R). The residual is
+//! the gradient of the Lagrangian
+//!
+//! L = E + P − p (V_d − V̄_d) − q (V_ℓ − V̄_ℓ)
+//!
+//! (P the parametrisation terms of [`crate::energy::regularisation`], with
+//! one mean-length unknown m per equidistributed curve):
+//! F = [∇ₓL; −(V_d − V̄_d); −(V_ℓ − V̄_ℓ)], whose Jacobian is the symmetric
+//! KKT matrix [[∇²L, −∇V_d, −∇V_ℓ], [−∇V_dᵀ, 0, 0], [−∇V_ℓᵀ, 0, 0]].
+//! Element contributions (one P1 segment: energy term, volume, moment,
+//! equidistribution) are scattered through slot tables computed once with
+//! the pattern.
+
+use crate::energy::membrane::{Membrane, Regime};
+use crate::energy::regularisation::{Spacing, equidistribution_with_length, pinning};
+use crate::energy::{gravity, surface, volume, wall};
+use crate::geometry::{CURVE_NAMES, MENISCUS, Point, SegmentJet, Shape, length};
+use crate::linalg::{Pattern, Structure};
+
+const FIXED: usize = usize::MAX;
+
+/// Degrees of freedom of a three-curve state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// Element counts N1, N2, N3.
+    pub elements: [usize; 3],
+    /// Whether each curve carries the equidistribution penalty.
+    pub equidistributed: [bool; 3],
+    /// Container radius R (the fixed r of Γ3's wall node).
+    pub container_radius: f64,
+    curve_offset: [usize; 3],
+    triple: usize,
+    mean: [usize; 3],
+    p: usize,
+    n: usize,
+}
+
+impl Layout {
+    /// Layout for `elements` per curve; `equidistributed` selects the curves
+    /// whose node spacing is penalised (all three in the reference state,
+    /// Γ3 only in the current state, where the caps' nodes are material).
+    pub fn new(elements: [usize; 3], equidistributed: [bool; 3], container_radius: f64) -> Self {
+        let mut offset = 0;
+        let mut curve_offset = [0; 3];
+        for c in 0..3 {
+            assert!(elements[c] >= 2, "each curve needs at least two elements");
+            curve_offset[c] = offset;
+            offset += 2 * elements[c] - 1;
+        }
+        let triple = offset;
+        offset += 2;
+        let mut mean = [FIXED; 3];
+        for c in 0..3 {
+            if equidistributed[c] {
+                mean[c] = offset;
+                offset += 1;
+            }
+        }
+        let p = offset;
+        Self { elements, equidistributed, container_radius, curve_offset, triple, mean, p, n: p + 2 }
+    }
+
+    /// Number of unknowns.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Number of node coordinates (the geometric unknowns, before the multipliers).
+    pub fn geometric_dim(&self) -> usize {
+        self.triple + 2
+    }
+
+    /// Index of the drop-pressure multiplier p (q is the next one).
+    pub fn p_index(&self) -> usize {
+        self.p
+    }
+
+    /// Index of the oil-pressure multiplier q.
+    pub fn q_index(&self) -> usize {
+        self.p + 1
+    }
+
+    /// Index of the mean-length unknown m of an equidistributed curve.
+    pub fn mean_index(&self, curve: usize) -> Option<usize> {
+        self.equidistributed[curve].then_some(self.mean[curve])
+    }
+
+    /// Index of the wall contact height z_w.
+    pub fn wall_index(&self) -> usize {
+        self.curve_offset[MENISCUS]
+    }
+
+    /// (r, z) unknowns of node `i` of `curve`; `None` where r is fixed.
+    pub fn node_dofs(&self, curve: usize, i: usize) -> [Option<usize>; 2] {
+        let n = self.elements[curve];
+        if i == n {
+            [Some(self.triple), Some(self.triple + 1)]
+        } else if i == 0 {
+            [None, Some(self.curve_offset[curve])]
+        } else {
+            let k = self.curve_offset[curve] + 2 * i - 1;
+            [Some(k), Some(k + 1)]
+        }
+    }
+
+    /// Fixed radius of node 0 of `curve` (the axis or the wall).
+    fn end_radius(&self, curve: usize) -> f64 {
+        if curve == MENISCUS { self.container_radius } else { 0.0 }
+    }
+
+    /// The three polylines encoded in `x`.
+    pub fn shape(&self, x: &[f64]) -> Shape {
+        let curve = |c: usize| -> Vec<Point> {
+            (0..=self.elements[c])
+                .map(|i| {
+                    let [r, z] = self.node_dofs(c, i);
+                    Point::new(r.map_or(self.end_radius(c), |k| x[k]), x[z.unwrap()])
+                })
+                .collect()
+        };
+        Shape { curves: [curve(0), curve(1), curve(2)] }
+    }
+
+    /// Write the node coordinates of `shape` into `x` (multipliers untouched).
+    pub fn set_shape(&self, shape: &Shape, x: &mut [f64]) {
+        for c in 0..3 {
+            assert_eq!(shape.curves[c].len(), self.elements[c] + 1, "curve {c} has the wrong node count");
+            for (i, p) in shape.curves[c].iter().enumerate() {
+                let [r, z] = self.node_dofs(c, i);
+                if let Some(k) = r {
+                    x[k] = p.r;
+                }
+                x[z.unwrap()] = p.z;
+            }
+        }
+    }
+}
+
+/// Physical parameters the energy sees (non-dimensional, SPEC §2).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Physics {
+    /// Cap tensions (γ1, γ2); γ3 = 1.
+    pub gamma: [f64; 2],
+    /// Bond number Bo.
+    pub bond: f64,
+    /// Density ratio D = ρ_d/ρ_ℓ.
+    pub density_ratio: f64,
+    /// Meniscus slope at the wall θw.
+    pub wall_angle: f64,
+    /// Container radius R.
+    pub container_radius: f64,
+    /// Prescribed drop volume V̄_d.
+    pub drop_volume: f64,
+    /// Prescribed oil volume V̄_ℓ = π R² h.
+    pub oil_volume: f64,
+}
+
+/// Continuation parameters with an exact residual derivative.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Parameter {
+    /// Bond number.
+    Bond,
+    /// Wall angle θw.
+    WallAngle,
+    /// Prescribed drop volume V̄_d (Ṽ in the current state).
+    DropVolume,
+}
+
+impl Physics {
+    /// Value of a continuation parameter.
+    pub fn get(&self, p: Parameter) -> f64 {
+        match p {
+            Parameter::Bond => self.bond,
+            Parameter::WallAngle => self.wall_angle,
+            Parameter::DropVolume => self.drop_volume,
+        }
+    }
+
+    /// Set a continuation parameter.
+    pub fn set(&mut self, p: Parameter, value: f64) {
+        match p {
+            Parameter::Bond => self.bond = value,
+            Parameter::WallAngle => self.wall_angle = value,
+            Parameter::DropVolume => self.drop_volume = value,
+        }
+    }
+}
+
+/// What the caps carry.
+#[derive(Clone, Debug)]
+pub enum Caps {
+    /// Reference state: surface tension γα only, node spacing by equidistribution.
+    Liquid,
+    /// Current state: relaxed membrane with material points tied to the reference nodes.
+    Membrane {
+        /// Constitutive laws of Γ1 and Γ2.
+        laws: [Membrane; 2],
+        /// Reference polylines of Γ1 and Γ2.
+        reference: [Vec<Point>; 2],
+        /// Tensile pinning weight η.
+        eta: f64,
+    },
+}
+
+/// Scalars of one evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Evaluation {
+    /// Energy E0 or E* (without the parametrisation terms).
+    pub energy: f64,
+    /// Drop volume V_d.
+    pub drop_volume: f64,
+    /// Oil volume V_ℓ.
+    pub oil_volume: f64,
+}
+
+/// Why a state cannot be evaluated.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InvalidState {
+    /// A segment collapsed to a point.
+    #[error("segment {element} of {curve} has zero length")]
+    DegenerateSegment {
+        /// Curve name.
+        curve: &'static str,
+        /// Element index.
+        element: usize,
+    },
+    /// A cap node crossed the symmetry axis.
+    #[error("node {node} of {curve} crossed the symmetry axis (r = {r:.3e})")]
+    CrossedAxis {
+        /// Curve name.
+        curve: &'static str,
+        /// Node index.
+        node: usize,
+        /// Its radius.
+        r: f64,
+    },
+    /// NaN or infinity in the unknowns.
+    #[error("non-finite unknowns")]
+    NonFinite,
+}
+
+/// Slots of one segment: its four unknowns and where its Hessian and its
+/// volume-constraint couplings go in the value array.
+#[derive(Clone, Debug)]
+struct SegmentSlots {
+    dofs: [usize; 4],
+    hess: [usize; 16],
+    /// (dof, p), (p, dof), (dof, q), (q, dof) for the four unknowns.
+    border: [[usize; 4]; 4],
+    /// (dof, m), (m, dof) for the four unknowns and (m, m), when equidistributed.
+    mean: [[usize; 2]; 4],
+    mean_diag: usize,
+}
+
+/// The discrete Lagrangian of one state kind with its sparsity pattern.
+pub struct Model {
+    /// Unknown layout.
+    pub layout: Layout,
+    /// Physical parameters.
+    pub physics: Physics,
+    /// Liquid caps (reference) or membrane caps (current).
+    pub caps: Caps,
+    /// Equidistribution weights per curve.
+    pub spacing: [Spacing; 3],
+    pattern: Pattern,
+    segments: [Vec<SegmentSlots>; 3],
+    wall_slots: [usize; 3],
+}
+
+impl Model {
+    /// Model of `layout` with `physics` and `caps`; builds the pattern.
+    pub fn new(layout: Layout, physics: Physics, caps: Caps, spacing: [Spacing; 3]) -> Self {
+        let n = layout.dim();
+        let (p, q) = (layout.p_index(), layout.q_index());
+        let seg_dofs = |c: usize, e: usize| -> [usize; 4] {
+            let [ra, za] = layout.node_dofs(c, e);
+            let [rb, zb] = layout.node_dofs(c, e + 1);
+            [ra.unwrap_or(FIXED), za.unwrap(), rb.unwrap_or(FIXED), zb.unwrap()]
+        };
+        let mut entries = Vec::new();
+        for c in 0..3 {
+            for e in 0..layout.elements[c] {
+                let d = seg_dofs(c, e);
+                for &i in d.iter().filter(|&&i| i != FIXED) {
+                    for &j in d.iter().filter(|&&j| j != FIXED) {
+                        entries.push((i, j));
+                    }
+                    let mean = layout.mean_index(c);
+                    for m in [Some(p), Some(q), mean].into_iter().flatten() {
+                        entries.push((i, m));
+                        entries.push((m, i));
+                    }
+                }
+            }
+        }
+        let zw = layout.wall_index();
+        entries.extend([(zw, q), (q, zw)]);
+        let pattern = Pattern::new(n, entries);
+
+        let slot = |i: usize, j: usize| if i == FIXED || j == FIXED { FIXED } else { pattern.slot(i, j) };
+        let segments = std::array::from_fn(|c| {
+            (0..layout.elements[c])
+                .map(|e| {
+                    let dofs = seg_dofs(c, e);
+                    let m = layout.mean_index(c).unwrap_or(FIXED);
+                    SegmentSlots {
+                        dofs,
+                        hess: std::array::from_fn(|k| slot(dofs[k / 4], dofs[k % 4])),
+                        border: std::array::from_fn(|k| {
+                            [slot(dofs[k], p), slot(p, dofs[k]), slot(dofs[k], q), slot(q, dofs[k])]
+                        }),
+                        mean: std::array::from_fn(|k| [slot(dofs[k], m), slot(m, dofs[k])]),
+                        mean_diag: slot(m, m),
+                    }
+                })
+                .collect()
+        });
+        let wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
+
+        Self { layout, physics, caps, spacing, pattern, segments, wall_slots }
+    }
+
+    /// Set the mean-length unknowns m of `x` to the mean weighted segment
+    /// length of their curves (their value at stationarity).
+    pub fn init_means(&self, x: &mut [f64]) {
+        let shape = self.layout.shape(x);
+        for c in 0..3 {
+            if let Some(mi) = self.layout.mean_index(c) {
+                let n = self.layout.elements[c];
+                let pts = &shape.curves[c];
+                x[mi] =
+                    (0..n).map(|e| pts[e].distance(pts[e + 1]) / self.spacing[c].weight(e, n)).sum::<f64>() / n as f64;
+            }
+        }
+    }
+
+    /// The KKT sparsity pattern.
+    pub fn pattern(&self) -> &Pattern {
+        &self.pattern
+    }
+
+    /// Block structure of the KKT matrix: the three curves' unknowns are
+    /// independent chains of half-bandwidth 3 (node i couples to nodes
+    /// i ± 1), everything from the triple-line node on is the dense border.
+    pub fn structure(&self) -> Structure {
+        let l = &self.layout;
+        Structure {
+            chains: (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect(),
+            bandwidth: 3,
+        }
+    }
+
+    /// Max-norm of a residual: nodal forces (the energy's gradient per
+    /// node, i.e. force density integrated over the node's cell) and volume
+    /// defects. Not scaled by N: the round-off floor of the nodal forces,
+    /// about 10 ε γ max|x| N from differencing node coordinates over segments of
+    /// length ~1/N, stays near 1e-12 up to N ≈ 1000, below the default tolerance.
+    pub fn residual_norm(&self, f: &[f64]) -> f64 {
+        f.iter().map(|v| v.abs()).fold(0.0, f64::max)
+    }
+
+    /// Check that the nodes can be evaluated: finite, cap nodes off the far
+    /// side of the axis (zero-length segments are caught during assembly).
+    fn check_points(&self, shape: &Shape) -> Result<(), InvalidState> {
+        for (c, pts) in shape.curves.iter().enumerate() {
+            for (i, p) in pts.iter().enumerate() {
+                if !p.r.is_finite() || !p.z.is_finite() {
+                    return Err(InvalidState::NonFinite);
+                }
+                if c < 2 && p.r < 0.0 {
+                    return Err(InvalidState::CrossedAxis { curve: CURVE_NAMES[c], node: i, r: p.r });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluate the residual `f` and, when `jac` is given, the KKT matrix
+    /// values (in [`Model::pattern`] order) at `x`.
+    pub fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Evaluation, InvalidState> {
+        self.evaluate_with(&self.physics, x, f, jac)
+    }
+
+    /// [`Model::evaluate`] with other physical parameters (continuation).
+    pub fn evaluate_with(
+        &self,
+        ph: &Physics,
+        x: &[f64],
+        f: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+    ) -> Result<Evaluation, InvalidState> {
+        let shape = self.layout.shape(x);
+        self.check_points(&shape)?;
+        f.fill(0.0);
+        if let Some(j) = jac.as_deref_mut() {
+            j.fill(0.0);
+        }
+        let (pi, qi) = (self.layout.p_index(), self.layout.q_index());
+        let (p, q) = (x[pi], x[qi]);
+        let mut ev = Evaluation::default();
+
+        for c in 0..3 {
+            let pts = &shape.curves[c];
+            let n = self.layout.elements[c];
+            let (sd, sl) = volume::curve_signs(c);
+            let weight = ph.bond * gravity::curve_weight(c, ph.density_ratio);
+            for e in 0..n {
+                let (a, b) = (pts[e], pts[e + 1]);
+                let len = length(a, b);
+                if len.value.is_nan() || len.value <= 1e-14 {
+                    return Err(InvalidState::DegenerateSegment { curve: CURVE_NAMES[c], element: e });
+                }
+                let mut lag = SegmentJet::default();
+                match (&self.caps, c) {
+                    (Caps::Membrane { laws, reference, eta }, 0 | 1) => {
+                        let (a0, b0) = (reference[c][e], reference[c][e + 1]);
+                        let j = laws[c].element(a, b, a0, b0);
+                        ev.energy += j.value;
+                        lag.add_scaled(&j, 1.0);
+                        lag.add_scaled(&pinning(*eta, n, a, b), 1.0);
+                    }
+                    _ => {
+                        let gamma = if c < 2 { ph.gamma[c] } else { 1.0 };
+                        surface::add_segment(&mut lag, gamma, &len, a, b);
+                        ev.energy += lag.value;
+                    }
+                }
+                ev.energy += gravity::add_segment(&mut lag, weight, a, b);
+                let v = crate::geometry::volume(a, b);
+                ev.drop_volume += sd * v.value;
+                ev.oil_volume += sl * v.value;
+                lag.add_scaled(&v, -(p * sd + q * sl));
+                let s = &self.segments[c][e];
+                scatter(s, &lag, f, jac.as_deref_mut());
+                if let Some(mi) = self.layout.mean_index(c) {
+                    let w = self.spacing[c].weight(e, n);
+                    let (_, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
+                    f[mi] += g[4];
+                    for k in 0..4 {
+                        if s.dofs[k] != FIXED {
+                            f[s.dofs[k]] += g[k];
+                        }
+                    }
+                    if let Some(jv) = jac.as_deref_mut() {
+                        for k in 0..16 {
+                            if s.hess[k] != FIXED {
+                                jv[s.hess[k]] += h[k / 4][k % 4];
+                            }
+                        }
+                        for k in 0..4 {
+                            if s.dofs[k] != FIXED {
+                                jv[s.mean[k][0]] += h[k][4];
+                                jv[s.mean[k][1]] += h[4][k];
+                            }
+                        }
+                        jv[s.mean_diag] += h[4][4];
+                    }
+                }
+                for k in 0..4 {
+                    if s.dofs[k] == FIXED {
+                        continue;
+                    }
+                    if let Some(j) = jac.as_deref_mut() {
+                        let [dp, pd, dq, qd] = s.border[k];
+                        j[dp] -= sd * v.grad[k];
+                        j[pd] -= sd * v.grad[k];
+                        j[dq] -= sl * v.grad[k];
+                        j[qd] -= sl * v.grad[k];
+                    }
+                }
+            }
+        }
+        // Wall: wetting energy, the oil column's moment and volume.
+        let zw_i = self.layout.wall_index();
+        let zw = x[zw_i];
+        let [ew, dew] = wall::energy(ph.container_radius, ph.wall_angle, zw);
+        let [mw, dmw, d2mw] = gravity::wall_column_moment(ph.container_radius, zw);
+        let [vw, dvw] = volume::wall_column(ph.container_radius, zw);
+        ev.energy += ew + ph.bond * mw;
+        ev.oil_volume += vw;
+        f[zw_i] += dew + ph.bond * dmw - q * dvw;
+        if let Some(j) = jac {
+            j[self.wall_slots[0]] += ph.bond * d2mw;
+            j[self.wall_slots[1]] -= dvw;
+            j[self.wall_slots[2]] -= dvw;
+        }
+        f[pi] = -(ev.drop_volume - ph.drop_volume);
+        f[qi] = -(ev.oil_volume - ph.oil_volume);
+        Ok(ev)
+    }
+
+    /// ∂F/∂(parameter) at `x` with parameters `ph`, exact.
+    pub fn parameter_derivative(&self, ph: &Physics, param: Parameter, x: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        match param {
+            Parameter::DropVolume => out[self.layout.p_index()] = 1.0,
+            Parameter::WallAngle => {
+                out[self.layout.wall_index()] = wall::d_gradient_d_angle(ph.container_radius, ph.wall_angle)
+            }
+            Parameter::Bond => {
+                let shape = self.layout.shape(x);
+                for c in 0..3 {
+                    let w = gravity::curve_weight(c, ph.density_ratio);
+                    for (e, s) in self.segments[c].iter().enumerate() {
+                        let m = gravity::segment(w, shape.curves[c][e], shape.curves[c][e + 1]);
+                        for k in 0..4 {
+                            if s.dofs[k] != FIXED {
+                                out[s.dofs[k]] += m.grad[k];
+                            }
+                        }
+                    }
+                }
+                let zw = self.layout.wall_index();
+                out[zw] += gravity::wall_column_moment(ph.container_radius, x[zw])[1];
+            }
+        }
+    }
+
+    /// Add `scale` × the H¹(0,1) metric of each curve, ∫ (σ·δσ + σ'·δσ') ds
+    /// on the uniform parameter mesh, to the geometric block of `jac`.
+    pub fn add_metric(&self, jac: &mut [f64], scale: f64) {
+        for c in 0..3 {
+            let n = self.layout.elements[c] as f64;
+            let ds = 1.0 / n;
+            let (diag, off) = (scale * (ds / 3.0 + 1.0 / ds), scale * (ds / 6.0 - 1.0 / ds));
+            for s in &self.segments[c] {
+                // Local (ra, za, rb, zb): couple ra–rb and za–zb.
+                for (k, v) in [(0, diag), (5, diag), (10, diag), (15, diag), (2, off), (8, off), (7, off), (13, off)] {
+                    if s.hess[k] != FIXED {
+                        jac[s.hess[k]] += v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Per-element (λs, λθ at the midpoint) of a membrane cap.
+    pub fn midpoint_stretches(&self, shape: &Shape, cap: usize) -> Option<Vec<(f64, f64)>> {
+        let Caps::Membrane { reference, .. } = &self.caps else { return None };
+        let (cur, refc) = (&shape.curves[cap], &reference[cap]);
+        Some(
+            (0..cur.len() - 1)
+                .map(|e| {
+                    let ls = length(cur[e], cur[e + 1]).value / refc[e].distance(refc[e + 1]);
+                    let lt = (cur[e].r + cur[e + 1].r) / (refc[e].r + refc[e + 1].r);
+                    (ls, lt)
+                })
+                .collect(),
+        )
+    }
+
+    /// Regime of each element of a membrane cap at its midpoint.
+    pub fn regimes(&self, shape: &Shape, cap: usize) -> Option<Vec<Regime>> {
+        let Caps::Membrane { laws, .. } = &self.caps else { return None };
+        Some(
+            self.midpoint_stretches(shape, cap)?.into_iter().map(|(ls, lt)| laws[cap].relaxed(ls, lt).regime).collect(),
+        )
+    }
+}
+
+/// Scatter one segment's Lagrangian jet into the residual and the matrix.
+fn scatter(s: &SegmentSlots, lag: &SegmentJet, f: &mut [f64], jac: Option<&mut [f64]>) {
+    for k in 0..4 {
+        if s.dofs[k] != FIXED {
+            f[s.dofs[k]] += lag.grad[k];
+        }
+    }
+    if let Some(j) = jac {
+        for k in 0..16 {
+            if s.hess[k] != FIXED {
+                j[s.hess[k]] += lag.hess[k / 4][k % 4];
+            }
+        }
+    }
+}

@@ -1,0 +1,484 @@
+//! Configuration: raw TOML tables (serde) validated into a [`Problem`]
+//! before any numerics, with every feasibility rule of SPEC §2 enforced.
+//! Errors are one line naming the file, the key, its value and the rule.
+//!
+//! A configuration is one flat table with the non-dimensional names of SPEC
+//! §2, or a `[dimensional]` table in their place (see [`units`]); optional
+//! `[solver]` and `[output]` tables. Unknown keys are errors.
+
+pub mod units;
+
+use crate::solver::newton::NewtonSettings;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+pub use units::Dimensional;
+
+/// A value given once for both caps or once per cap (Γ1, Γ2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PerCap {
+    /// Same on Γ1 and Γ2.
+    One(f64),
+    /// (Γ1, Γ2).
+    Two([f64; 2]),
+}
+
+impl PerCap {
+    /// The pair (Γ1, Γ2).
+    pub fn pair(&self) -> [f64; 2] {
+        match self {
+            PerCap::One(v) => [*v, *v],
+            PerCap::Two(v) => *v,
+        }
+    }
+
+    /// Apply `f` to every value.
+    pub fn map(&self, f: impl Fn(f64) -> f64) -> PerCap {
+        match self {
+            PerCap::One(v) => PerCap::One(f(*v)),
+            PerCap::Two([a, b]) => PerCap::Two([f(*a), f(*b)]),
+        }
+    }
+}
+
+/// Element counts: one for all curves or (N1, N2, N3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Elements {
+    /// Same on all three curves.
+    One(usize),
+    /// (Γ1, Γ2, Γ3).
+    Three([usize; 3]),
+}
+
+/// The physical keys of the flat table (non-dimensional), all optional at parse time.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RawPhysics {
+    /// γ1/γ3.
+    pub gamma1: Option<f64>,
+    /// γ2/γ3.
+    pub gamma2: Option<f64>,
+    /// Bond number.
+    pub bond: Option<f64>,
+    /// ρ_d/ρ_ℓ.
+    pub density_ratio: Option<f64>,
+    /// Wall angle θw (rad).
+    pub wall_angle: Option<f64>,
+    /// R/ℓ.
+    pub container_radius: Option<f64>,
+    /// Oil depth h/ℓ.
+    pub oil_depth: Option<f64>,
+    /// E/γ3.
+    pub young: Option<PerCap>,
+    /// ν.
+    pub poisson: Option<f64>,
+}
+
+/// `[solver]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSettings {
+    /// Convergence tolerance of Newton on the scaled KKT residual.
+    pub tolerance: f64,
+    /// Newton iteration limit per solve.
+    pub max_iterations: usize,
+    /// Tensile pinning η of the membrane caps.
+    pub pinning: f64,
+    /// First step in Ṽ of the evaporation path.
+    pub initial_volume_step: f64,
+    /// Largest step in Ṽ.
+    pub max_volume_step: f64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        let n = NewtonSettings::default();
+        Self {
+            tolerance: n.tolerance,
+            max_iterations: n.max_iterations,
+            pinning: 1e-6,
+            initial_volume_step: 0.02,
+            max_volume_step: 0.05,
+        }
+    }
+}
+
+impl SolverSettings {
+    /// The Newton settings these select.
+    pub fn newton(&self) -> NewtonSettings {
+        NewtonSettings { tolerance: self.tolerance, max_iterations: self.max_iterations, ..NewtonSettings::default() }
+    }
+}
+
+/// `[output]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSettings {
+    /// Write SVG and PNG figures.
+    pub figures: bool,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self { figures: true }
+    }
+}
+
+/// The whole TOML file as parsed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    /// γ1/γ3.
+    pub gamma1: Option<f64>,
+    /// γ2/γ3.
+    pub gamma2: Option<f64>,
+    /// Bond number.
+    pub bond: Option<f64>,
+    /// ρ_d/ρ_ℓ.
+    pub density_ratio: Option<f64>,
+    /// Wall angle θw (rad).
+    pub wall_angle: Option<f64>,
+    /// R/ℓ.
+    pub container_radius: Option<f64>,
+    /// Oil depth h/ℓ.
+    pub oil_depth: Option<f64>,
+    /// E/γ3.
+    pub young: Option<PerCap>,
+    /// ν.
+    pub poisson: Option<f64>,
+    /// Dimensional alternative.
+    pub dimensional: Option<Dimensional>,
+    /// Volume ratios Ṽ of the states to report.
+    pub volume_ratios: Option<Vec<f64>>,
+    /// Element counts.
+    pub elements: Option<Elements>,
+    /// Non-penetration (default true).
+    pub contact: Option<bool>,
+    /// Allow Ṽ > 1 (inflation past the reference state).
+    pub allow_inflation: Option<bool>,
+    /// Solver settings.
+    pub solver: Option<SolverSettings>,
+    /// Output settings.
+    pub output: Option<OutputSettings>,
+}
+
+/// Validated non-dimensional parameters (SPEC §2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Parameters {
+    /// γ1 = drop–air tension / γ3.
+    pub gamma1: f64,
+    /// γ2 = drop–oil tension / γ3.
+    pub gamma2: f64,
+    /// Bond number ℓ² ρ_ℓ g/γ3.
+    pub bond: f64,
+    /// D = ρ_d/ρ_ℓ.
+    pub density_ratio: f64,
+    /// θw, rad (> 0: the oil rises towards the wall).
+    pub wall_angle: f64,
+    /// R/ℓ.
+    pub container_radius: f64,
+    /// Oil depth h/ℓ (oil volume π R² h).
+    pub oil_depth: f64,
+    /// E/γ3 on (Γ1, Γ2); absent when no deflated state is asked for.
+    pub young: Option<[f64; 2]>,
+    /// ν.
+    pub poisson: Option<f64>,
+}
+
+impl Parameters {
+    /// Oil volume V_ℓ = π R² h.
+    pub fn oil_volume(&self) -> f64 {
+        std::f64::consts::PI * self.container_radius.powi(2) * self.oil_depth
+    }
+}
+
+/// A validated problem: everything a solve needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// Non-dimensional parameters.
+    pub parameters: Parameters,
+    /// The dimensional input, when given.
+    pub dimensional: Option<Dimensional>,
+    /// Ṽ of the states to report (sorted away from 1, deduplicated).
+    pub volume_ratios: Vec<f64>,
+    /// N1, N2, N3.
+    pub elements: [usize; 3],
+    /// Non-penetration on.
+    pub contact: bool,
+    /// Solver settings.
+    pub solver: SolverSettings,
+    /// Output settings.
+    pub output: OutputSettings,
+    /// Where the configuration came from (for messages).
+    pub source: String,
+}
+
+/// A configuration error: one line naming the file, the key and the rule.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct ConfigError {
+    /// File name (or "built-in example").
+    pub file: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// The built-in worked example of SPEC §6.
+pub const WORKED_EXAMPLE: &str = include_str!("../../examples/worked_example.toml");
+
+impl Problem {
+    /// Read and validate a TOML file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError { file: file.clone(), message: format!("cannot read: {e}") })?;
+        Self::from_toml(&text, &file)
+    }
+
+    /// The built-in worked example.
+    pub fn worked_example() -> Self {
+        Self::from_toml(WORKED_EXAMPLE, "built-in example").expect("the built-in example is valid")
+    }
+
+    /// Parse and validate TOML text; `file` names it in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let err = |message: String| ConfigError { file: file.to_string(), message };
+        let raw: RawConfig = toml::from_str(text).map_err(|e| err(one_line(&e.to_string())))?;
+        Self::from_raw(raw, file)
+    }
+
+    /// Validate a parsed configuration.
+    pub fn from_raw(raw: RawConfig, file: &str) -> Result<Self, ConfigError> {
+        let err = |message: String| ConfigError { file: file.to_string(), message };
+        let flat = RawPhysics {
+            gamma1: raw.gamma1,
+            gamma2: raw.gamma2,
+            bond: raw.bond,
+            density_ratio: raw.density_ratio,
+            wall_angle: raw.wall_angle,
+            container_radius: raw.container_radius,
+            oil_depth: raw.oil_depth,
+            young: raw.young.clone(),
+            poisson: raw.poisson,
+        };
+        let given = flat != RawPhysics::default();
+        let (physics, dimensional) = match (&raw.dimensional, given) {
+            (Some(_), true) => {
+                return Err(err("both non-dimensional keys and a [dimensional] table are given; use one".into()));
+            }
+            (Some(d), false) => {
+                check_dimensional(d).map_err(err)?;
+                (d.to_raw(), Some(d.clone()))
+            }
+            (None, _) => (flat, None),
+        };
+        let prefix = if dimensional.is_some() { "[dimensional] " } else { "" };
+        let need = |v: Option<f64>, key: &str, meaning: &str| -> Result<f64, ConfigError> {
+            let v = v.ok_or_else(|| err(format!("missing key `{prefix}{key}` ({meaning})")))?;
+            if !v.is_finite() {
+                return Err(err(format!("{key} = {v}: must be a finite number")));
+            }
+            Ok(v)
+        };
+        let gamma1 = need(physics.gamma1, "gamma1", "drop–air tension / γ3")?;
+        let gamma2 = need(physics.gamma2, "gamma2", "drop–oil tension / γ3")?;
+        let bond = need(physics.bond, "bond", "Bond number ℓ²ρ_ℓg/γ3")?;
+        let density_ratio = need(physics.density_ratio, "density_ratio", "ρ_d/ρ_ℓ")?;
+        let wall_angle = need(physics.wall_angle, "wall_angle", "meniscus slope at the wall, rad")?;
+        let container_radius = need(physics.container_radius, "container_radius", "R/ℓ")?;
+        let oil_depth = need(physics.oil_depth, "oil_depth", "oil depth without the drop, /ℓ")?;
+        let volume_ratios = raw.volume_ratios.clone().unwrap_or_default();
+        let young = match &physics.young {
+            Some(y) => {
+                let y = y.pair();
+                for v in y {
+                    if !v.is_finite() {
+                        return Err(err(format!("young = {v}: must be a finite number")));
+                    }
+                }
+                Some(y)
+            }
+            None => None,
+        };
+        let poisson = match physics.poisson {
+            Some(v) if !v.is_finite() => return Err(err(format!("poisson = {v}: must be a finite number"))),
+            other => other,
+        };
+        let parameters =
+            Parameters { gamma1, gamma2, bond, density_ratio, wall_angle, container_radius, oil_depth, young, poisson };
+        check_parameters(&parameters, dimensional.as_ref()).map_err(err)?;
+
+        let allow_inflation = raw.allow_inflation.unwrap_or(false);
+        let mut ratios = Vec::new();
+        for &v in &volume_ratios {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(err(format!("volume_ratios contains {v}: every Ṽ must be a positive number")));
+            }
+            if v > 1.0 && !allow_inflation {
+                return Err(err(format!(
+                    "volume_ratios contains {v}: Ṽ > 1 inflates the membrane past its reference state; set allow_inflation = true to ask for it"
+                )));
+            }
+            ratios.push(v);
+        }
+        ratios.sort_by(|a, b| (a - 1.0).abs().total_cmp(&(b - 1.0).abs()).then(b.total_cmp(a)));
+        ratios.dedup();
+        if !ratios.is_empty() && (parameters.young.is_none() || parameters.poisson.is_none()) {
+            return Err(err(format!(
+                "missing key `{prefix}{}`: the membrane's law is needed for the deflated states in volume_ratios",
+                if parameters.young.is_none() { "young" } else { "poisson" }
+            )));
+        }
+        let elements = match raw.elements {
+            None => [200; 3],
+            Some(Elements::One(n)) => [n; 3],
+            Some(Elements::Three(n)) => n,
+        };
+        for (k, n) in elements.iter().enumerate() {
+            if *n < 8 {
+                return Err(err(format!("elements[{k}] = {n}: each curve needs at least 8 elements")));
+            }
+        }
+        let solver = raw.solver.clone().unwrap_or_default();
+        solver.newton().validate().map_err(err)?;
+        if !(solver.pinning > 0.0 && solver.pinning < 1e-2) {
+            return Err(err(format!("solver.pinning = {}: must lie in (0, 1e-2)", solver.pinning)));
+        }
+        for (key, v) in
+            [("initial_volume_step", solver.initial_volume_step), ("max_volume_step", solver.max_volume_step)]
+        {
+            if !(v > 0.0 && v <= 0.5) {
+                return Err(err(format!("solver.{key} = {v}: must lie in (0, 0.5]")));
+            }
+        }
+        Ok(Problem {
+            parameters,
+            dimensional,
+            volume_ratios: ratios,
+            elements,
+            contact: raw.contact.unwrap_or(true),
+            solver,
+            output: raw.output.clone().unwrap_or_default(),
+            source: file.to_string(),
+        })
+    }
+}
+
+/// First line of a (possibly multi-line) parser message, with its location.
+fn one_line(msg: &str) -> String {
+    let lines: Vec<&str> = msg.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    // toml errors: "TOML parse error at line L, column C", the source line, a caret, the message.
+    match (lines.first(), lines.last()) {
+        (Some(first), Some(last)) if lines.len() > 1 => format!("{}: {}", first.trim_end_matches(':'), last),
+        (Some(first), _) => first.to_string(),
+        _ => msg.to_string(),
+    }
+}
+
+fn check_dimensional(d: &Dimensional) -> Result<(), String> {
+    let fields = [
+        ("tension_drop_air", d.tension_drop_air),
+        ("tension_drop_oil", d.tension_drop_oil),
+        ("tension_oil_air", d.tension_oil_air),
+        ("density_drop", d.density_drop),
+        ("density_oil", d.density_oil),
+        ("volume", d.volume),
+        ("container_radius", d.container_radius),
+    ];
+    for (key, v) in fields {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(format!("[dimensional] {key} = {v}: must be a positive number"));
+        }
+    }
+    if !(d.oil_depth.is_finite() && d.oil_depth >= 0.0) {
+        return Err(format!("[dimensional] oil_depth = {}: must be a non-negative number", d.oil_depth));
+    }
+    if !d.wall_angle.is_finite() {
+        return Err(format!("[dimensional] wall_angle = {}: must be a finite number", d.wall_angle));
+    }
+    Ok(())
+}
+
+/// The feasibility rules of SPEC §2.
+fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), String> {
+    let (g1, g2) = (p.gamma1, p.gamma2);
+    if g1 <= 0.0 || g2 <= 0.0 {
+        return Err(format!("gamma1 = {g1}, gamma2 = {g2}: tensions must be positive"));
+    }
+    // Neumann triangle: each of γ1, γ2, γ3 = 1 below the sum of the other two.
+    let violated = if g1 >= g2 + 1.0 {
+        Some(("γ1", "γ2 + γ3", "the oil would spread over the drop's air face"))
+    } else if g2 >= g1 + 1.0 {
+        Some(("γ2", "γ1 + γ3", "air would intrude between drop and oil"))
+    } else if 1.0 >= g1 + g2 {
+        Some(("γ3", "γ1 + γ2", "the drop would spread as a film over the oil"))
+    } else {
+        None
+    };
+    if let Some((big, sum, why)) = violated {
+        let values = match dim {
+            Some(d) => format!(
+                "[dimensional] tension_drop_air = {}, tension_drop_oil = {}, tension_oil_air = {} mN/m",
+                d.tension_drop_air, d.tension_drop_oil, d.tension_oil_air
+            ),
+            None => format!("gamma1 = {g1}, gamma2 = {g2} (γ3 = 1)"),
+        };
+        return Err(format!("{values}: Neumann triangle violated ({big} ≥ {sum}); no floating lens exists: {why}"));
+    }
+    if p.bond < 0.0 {
+        return Err(format!("bond = {}: must be ≥ 0", p.bond));
+    }
+    if p.density_ratio <= 0.0 {
+        return Err(format!("density_ratio = {}: must be > 0", p.density_ratio));
+    }
+    if p.container_radius <= 0.0 {
+        return Err(format!("container_radius = {}: must be > 0", p.container_radius));
+    }
+    if p.oil_depth < 0.0 {
+        return Err(format!("oil_depth = {}: must be ≥ 0", p.oil_depth));
+    }
+    if p.wall_angle.abs() >= std::f64::consts::FRAC_PI_2 {
+        return Err(format!("wall_angle = {}: the meniscus slope must lie in (−π/2, π/2)", p.wall_angle));
+    }
+    if let Some(nu) = p.poisson
+        && !(0.0..1.0).contains(&nu)
+    {
+        return Err(format!("poisson = {nu}: must satisfy 0 ≤ ν < 1"));
+    }
+    if let Some(e) = p.young {
+        for (k, (ek, gk)) in e.iter().zip([g1, g2]).enumerate() {
+            if *ek <= 0.0 {
+                return Err(format!("young = {ek} on Γ{}: must be > 0", k + 1));
+            }
+            let nu = p.poisson.unwrap_or(0.0);
+            if ek / (1.0 + nu) <= gk {
+                return Err(format!(
+                    "young = {ek}, poisson = {nu} on Γ{}: membrane convexity violated, E/(1+ν) = {:.4} ≤ γ{} = {gk} (the relaxed energy would have no crumpled state)",
+                    k + 1,
+                    ek / (1.0 + nu),
+                    k + 1
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn worked_example_is_valid() {
+        let p = Problem::worked_example();
+        assert_eq!(p.volume_ratios, vec![0.84, 0.82, 0.75]);
+        assert!(p.contact);
+    }
+
+    #[test]
+    fn volume_ratios_sorted_away_from_one() {
+        let text = WORKED_EXAMPLE.replace("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.5, 0.9, 0.9, 0.7]");
+        let p = Problem::from_toml(&text, "t.toml").unwrap();
+        assert_eq!(p.volume_ratios, vec![0.9, 0.7, 0.5]);
+    }
+}

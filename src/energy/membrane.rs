@@ -1,0 +1,387 @@
+//! Relaxed (tension-field) membrane energy of the encapsulated caps Γ1, Γ2.
+//!
+//! Principal stretches of a cap element, from its reference curve σ0:
+//! λs = |σ'|/|σ0'| (meridional), λθ = r/r0 (hoop); εs = λs − 1, εθ = λθ − 1.
+//! Energy per reference area, Hookean plus surface tension (k = E/(1 − ν²)):
+//!
+//! W(λs, λθ) = k/2 (εs² + εθ² + 2ν εs εθ) + γ λs λθ
+//!
+//! Under the convexity rule E/(1 + ν) > γ, W is a strictly convex quadratic in
+//! (εs, εθ), and its relaxation (wrinkles and crumples let each stretch grow
+//! freely above its geometric value)
+//!
+//! W*(λs, λθ) = min over μs ≥ λs, μθ ≥ λθ of W(μs, μθ)
+//!
+//! is a box-constrained quadratic programme with exactly one of four active
+//! sets: taut (both constraints active), circumferential wrinkling (μθ free,
+//! μθ − 1 = b* = −ν εs − γ(1 + εs)/k), meridional wrinkling (μs free,
+//! a* = −ν εθ − γ(1 + εθ)/k) and crumpled (both free, μ − 1 = c = −γ/(k(1 + ν) + γ)).
+//! W* is C¹ and piecewise quadratic; its derivatives are those of W on the
+//! active face (envelope theorem), so a Newton method on it is semismooth.
+//! Cauchy tensions: τs = (∂W*/∂λs)/λθ, τθ = (∂W*/∂λθ)/λs.
+//!
+//! An element's energy is ∫ W* dA0 = ∫₀¹ W*(λs, λθ(ξ)) 2π r0(ξ) L0 dξ, with
+//! two-point Gauss quadrature in ξ (λs is constant on a P1 element; λθ is
+//! the ratio of two linear functions). Two points, not the midpoint rule:
+//! midpoint hoop stretches leave an alternating radial mode of a vertical
+//! side wall without stiffness.
+//!
+//! References: SPEC §3; Knoche et al., Langmuir 29, 12463 (2013) for the
+//! four regimes; Mosler, CMAME 197, 1131 (2008) for the quasi-convexification.
+
+use crate::geometry::{Point, SegmentJet, length};
+
+/// Tension state of a membrane element (SPEC §8 names).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Regime {
+    /// Both principal tensions positive.
+    Taut,
+    /// Hoop tension relaxed (τθ = 0): wrinkles along the meridians.
+    CircumferentialWrinkling,
+    /// Meridional tension relaxed (τs = 0).
+    MeridionalWrinkling,
+    /// Both tensions relaxed: a crumpled, tension-free patch.
+    Crumpled,
+}
+
+impl Regime {
+    /// All regimes, in the order of SPEC §8.
+    pub const ALL: [Regime; 4] =
+        [Regime::Taut, Regime::CircumferentialWrinkling, Regime::MeridionalWrinkling, Regime::Crumpled];
+
+    /// The snake-case name used in every output file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Regime::Taut => "taut",
+            Regime::CircumferentialWrinkling => "circumferential_wrinkling",
+            Regime::MeridionalWrinkling => "meridional_wrinkling",
+            Regime::Crumpled => "crumpled",
+        }
+    }
+}
+
+/// W* at one point with its derivatives in (λs, λθ).
+#[derive(Clone, Copy, Debug)]
+pub struct Relaxed {
+    /// Energy density per reference area.
+    pub w: f64,
+    /// (∂W*/∂λs, ∂W*/∂λθ).
+    pub dw: [f64; 2],
+    /// Second derivatives in (λs, λθ) on the active face.
+    pub d2w: [[f64; 2]; 2],
+    /// Active set.
+    pub regime: Regime,
+    /// The minimising stretches (μs, μθ) of the relaxation.
+    pub mu: [f64; 2],
+}
+
+/// Constitutive law of one cap: Hookean membrane plus surface tension.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Membrane {
+    /// Plane-stress modulus k = E/(1 − ν²).
+    pub k: f64,
+    /// Poisson ratio ν.
+    pub nu: f64,
+    /// Surface tension γα of the cap.
+    pub gamma: f64,
+}
+
+impl Membrane {
+    /// Law with 2D Young modulus `young`, Poisson ratio `poisson`, tension `gamma`.
+    pub fn new(young: f64, poisson: f64, gamma: f64) -> Self {
+        Self { k: young / (1.0 - poisson * poisson), nu: poisson, gamma }
+    }
+
+    /// Unrelaxed W at strains (a, b).
+    fn w(&self, a: f64, b: f64) -> f64 {
+        0.5 * self.k * (a * a + b * b + 2.0 * self.nu * a * b) + self.gamma * (1.0 + a) * (1.0 + b)
+    }
+
+    /// (∂W/∂a, ∂W/∂b) at strains (a, b).
+    fn dw(&self, a: f64, b: f64) -> [f64; 2] {
+        [self.k * (a + self.nu * b) + self.gamma * (1.0 + b), self.k * (b + self.nu * a) + self.gamma * (1.0 + a)]
+    }
+
+    /// Unrelaxed energy density W(λs, λθ).
+    pub fn unrelaxed(&self, ls: f64, lt: f64) -> f64 {
+        self.w(ls - 1.0, lt - 1.0)
+    }
+
+    /// Strain c of the stress-free (crumpled) state, −γ/(k(1 + ν) + γ).
+    pub fn crumple_strain(&self) -> f64 {
+        -self.gamma / (self.k * (1.0 + self.nu) + self.gamma)
+    }
+
+    /// b*(εs): the hoop strain that zeroes τθ at meridional strain `es`.
+    pub fn free_hoop_strain(&self, es: f64) -> f64 {
+        -self.nu * es - self.gamma * (1.0 + es) / self.k
+    }
+
+    /// a*(εθ): the meridional strain that zeroes τs at hoop strain `et`.
+    pub fn free_meridional_strain(&self, et: f64) -> f64 {
+        -self.nu * et - self.gamma * (1.0 + et) / self.k
+    }
+
+    /// Closed-form relaxation W*(λs, λθ), SPEC §3 table.
+    pub fn relaxed(&self, ls: f64, lt: f64) -> Relaxed {
+        let (es, et) = (ls - 1.0, lt - 1.0);
+        let (k, g) = (self.k, self.gamma);
+        let kab = k * self.nu + g;
+        let g0 = self.dw(es, et);
+        if g0[0] >= 0.0 && g0[1] >= 0.0 {
+            return Relaxed {
+                w: self.w(es, et),
+                dw: g0,
+                d2w: [[k, kab], [kab, k]],
+                regime: Regime::Taut,
+                mu: [ls, lt],
+            };
+        }
+        let schur = k - kab * kab / k;
+        let b = self.free_hoop_strain(es);
+        if b >= et {
+            let ga = self.dw(es, b)[0];
+            if ga >= 0.0 {
+                return Relaxed {
+                    w: self.w(es, b),
+                    dw: [ga, 0.0],
+                    d2w: [[schur, 0.0], [0.0, 0.0]],
+                    regime: Regime::CircumferentialWrinkling,
+                    mu: [ls, 1.0 + b],
+                };
+            }
+        }
+        let a = self.free_meridional_strain(et);
+        if a >= es {
+            let gb = self.dw(a, et)[1];
+            if gb >= 0.0 {
+                return Relaxed {
+                    w: self.w(a, et),
+                    dw: [0.0, gb],
+                    d2w: [[0.0, 0.0], [0.0, schur]],
+                    regime: Regime::MeridionalWrinkling,
+                    mu: [1.0 + a, lt],
+                };
+            }
+        }
+        let c = self.crumple_strain();
+        Relaxed {
+            w: self.w(c, c),
+            dw: [0.0, 0.0],
+            d2w: [[0.0; 2]; 2],
+            regime: Regime::Crumpled,
+            mu: [1.0 + c, 1.0 + c],
+        }
+    }
+
+    /// Cauchy tensions (τs, τθ) and regime at stretches (λs, λθ).
+    pub fn tensions(&self, ls: f64, lt: f64) -> (f64, f64, Regime) {
+        let w = self.relaxed(ls, lt);
+        (w.dw[0] / lt, w.dw[1] / ls, w.regime)
+    }
+
+    /// Signed distance-like indicator that changes sign where an element
+    /// passes from regime `from` to regime `to`; zero on their boundary in
+    /// (εs, εθ). Used to place regime boundaries between element midpoints.
+    pub fn boundary_indicator(&self, from: Regime, to: Regime, ls: f64, lt: f64) -> f64 {
+        use Regime::*;
+        let (es, et) = (ls - 1.0, lt - 1.0);
+        let c = self.crumple_strain();
+        let (lo, hi) = if (from as u8) < (to as u8) { (from, to) } else { (to, from) };
+        let f = match (lo, hi) {
+            (Taut, CircumferentialWrinkling) => et - self.free_hoop_strain(es),
+            (Taut, MeridionalWrinkling) => es - self.free_meridional_strain(et),
+            (CircumferentialWrinkling, Crumpled) => es - c,
+            (MeridionalWrinkling, Crumpled) => et - c,
+            (Taut, Crumpled) => es.max(et) - c,
+            _ => (et - self.free_hoop_strain(es)) - (es - self.free_meridional_strain(et)),
+        };
+        // f > 0 on the side of `lo`.
+        if from == lo { f } else { -f }
+    }
+
+    /// ∫ W* dA0 over one element, current end points `a`, `b`, reference
+    /// end points `a0`, `b0`; two-point Gauss rule in ξ.
+    pub fn element(&self, a: Point, b: Point, a0: Point, b0: Point) -> SegmentJet {
+        const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
+        let len = length(a, b);
+        let l0 = a0.distance(b0);
+        let ls = len.value / l0;
+        let dls: [f64; 4] = std::array::from_fn(|i| len.grad[i] / l0);
+        let mut out = SegmentJet::default();
+        for xi in XI {
+            let r = a.r * (1.0 - xi) + b.r * xi;
+            let r0 = a0.r * (1.0 - xi) + b0.r * xi;
+            let lt = r / r0;
+            let dlt = [(1.0 - xi) / r0, 0.0, xi / r0, 0.0];
+            let c = 0.5 * 2.0 * std::f64::consts::PI * r0 * l0;
+            let w = self.relaxed(ls, lt);
+            out.value += c * w.w;
+            for i in 0..4 {
+                out.grad[i] += c * (w.dw[0] * dls[i] + w.dw[1] * dlt[i]);
+                for j in 0..4 {
+                    out.hess[i][j] += c
+                        * (w.d2w[0][0] * dls[i] * dls[j]
+                            + w.d2w[0][1] * (dls[i] * dlt[j] + dlt[i] * dls[j])
+                            + w.d2w[1][1] * dlt[i] * dlt[j]
+                            + w.dw[0] * len.hess[i][j] / l0);
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn law() -> Membrane {
+        Membrane::new(18.0, 0.5, 2.5)
+    }
+
+    /// Brute-force relaxation: minimise W over a fine grid of μ ≥ λ, then
+    /// polish with the exact 1D minimisers on each face.
+    fn brute_force(m: &Membrane, ls: f64, lt: f64) -> f64 {
+        let mut best = f64::INFINITY;
+        let n = 400;
+        for i in 0..=n {
+            for j in 0..=n {
+                let ms = ls + 0.6 * i as f64 / n as f64;
+                let mt = lt + 0.6 * j as f64 / n as f64;
+                best = best.min(m.unrelaxed(ms, mt));
+            }
+        }
+        best
+    }
+
+    /// A grid of stretches covering the four regimes.
+    fn stretch_grid() -> Vec<(f64, f64)> {
+        let mut v = Vec::new();
+        for i in 0..=24 {
+            for j in 0..=24 {
+                v.push((0.7 + 0.025 * i as f64, 0.7 + 0.025 * j as f64));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn relaxed_energy_matches_brute_force_minimisation() {
+        let m = law();
+        let mut seen = std::collections::HashSet::new();
+        for (ls, lt) in stretch_grid() {
+            let exact = m.relaxed(ls, lt);
+            seen.insert(exact.regime);
+            let brute = brute_force(&m, ls, lt);
+            // The grid minimum is above the true one by at most O(grid step²).
+            assert!(exact.w <= brute + 1e-12, "({ls}, {lt}): W* {} above grid minimum {brute}", exact.w);
+            assert!(brute - exact.w < 2e-4, "({ls}, {lt}): W* {} vs grid {brute}", exact.w);
+            assert!((m.unrelaxed(exact.mu[0], exact.mu[1]) - exact.w).abs() < 1e-13);
+            assert!(exact.mu[0] >= ls - 1e-15 && exact.mu[1] >= lt - 1e-15);
+        }
+        assert_eq!(seen.len(), 4, "grid must cover all four regimes, saw {seen:?}");
+    }
+
+    #[test]
+    fn relaxed_energy_is_c1_across_regime_boundaries() {
+        let m = law();
+        let h = 1e-7;
+        // Walk lines that cross every regime boundary; W* and ∇W* must have
+        // no jumps larger than their Lipschitz bound times the step.
+        for t in 0..=2000 {
+            let s = 0.6 + 0.0004 * t as f64;
+            for (ls, lt) in [(s, 1.05 - 0.3 * (s - 0.6)), (1.0 + 0.2 * (s - 0.8), s), (s, s + 0.01)] {
+                let (w0, w1) = (m.relaxed(ls, lt), m.relaxed(ls + h, lt + h));
+                assert!((w1.w - w0.w).abs() < 100.0 * h);
+                for k in 0..2 {
+                    assert!((w1.dw[k] - w0.dw[k]).abs() < 100.0 * h, "gradient jump at ({ls}, {lt})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn relaxed_derivatives_match_finite_differences() {
+        let m = law();
+        let h = 1e-6;
+        for (ls, lt) in stretch_grid() {
+            let w = m.relaxed(ls, lt);
+            let (wp, wm) = (m.relaxed(ls + h, lt), m.relaxed(ls - h, lt));
+            let (vp, vm) = (m.relaxed(ls, lt + h), m.relaxed(ls, lt - h));
+            // Skip points within h of a regime boundary (second derivatives jump there).
+            if [wp.regime, wm.regime, vp.regime, vm.regime].iter().any(|r| *r != w.regime) {
+                continue;
+            }
+            assert!(((wp.w - wm.w) / (2.0 * h) - w.dw[0]).abs() < 1e-6);
+            assert!(((vp.w - vm.w) / (2.0 * h) - w.dw[1]).abs() < 1e-6);
+            assert!(((wp.dw[0] - wm.dw[0]) / (2.0 * h) - w.d2w[0][0]).abs() < 1e-5);
+            assert!(((vp.dw[1] - vm.dw[1]) / (2.0 * h) - w.d2w[1][1]).abs() < 1e-5);
+            assert!(((vp.dw[0] - vm.dw[0]) / (2.0 * h) - w.d2w[0][1]).abs() < 1e-5);
+            assert!(((wp.dw[1] - wm.dw[1]) / (2.0 * h) - w.d2w[1][0]).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn stress_free_reference_has_surface_tension_only() {
+        let m = law();
+        let (ts, tt, regime) = m.tensions(1.0, 1.0);
+        assert_eq!(regime, Regime::Taut);
+        assert!((ts - m.gamma).abs() < 1e-15 && (tt - m.gamma).abs() < 1e-15);
+    }
+
+    #[test]
+    fn wrinkled_tension_agrees_with_small_strain_formula_to_first_order() {
+        // Paper's linearisation under circumferential wrinkling:
+        // τs ≈ E εs + γ(1 − ν). Scale strains and γ/E together by t: the
+        // discrepancy must fall as t² (observed ratio ≈ 4 when t halves).
+        let (young, nu) = (18.0, 0.5);
+        let discrepancy = |t: f64| {
+            let m = Membrane::new(young, nu, 0.1 * young * t);
+            let (es, et) = (0.5 * t, -1.5 * t);
+            let (ts, tt, regime) = m.tensions(1.0 + es, 1.0 + et);
+            assert_eq!(regime, Regime::CircumferentialWrinkling);
+            assert_eq!(tt, 0.0);
+            (ts - (young * es + m.gamma * (1.0 - nu))).abs() / young
+        };
+        let ratio = discrepancy(0.02) / discrepancy(0.01);
+        assert!((ratio - 4.0).abs() < 0.2, "discrepancy ratio {ratio}, expected second order");
+        // And the same for meridional wrinkling, by symmetry of W.
+        let m = Membrane::new(young, nu, 0.1 * young * 0.01);
+        let (ts, tt, regime) = m.tensions(1.0 - 0.015, 1.0 + 0.005);
+        assert_eq!(regime, Regime::MeridionalWrinkling);
+        assert_eq!(ts, 0.0);
+        assert!((tt - (young * 0.005 + m.gamma * (1.0 - nu))).abs() / young < 1e-3);
+    }
+
+    #[test]
+    fn element_energy_derivatives_match_finite_differences_in_each_regime() {
+        let m = law();
+        let (a0, b0) = (Point::new(0.4, 1.0), Point::new(0.5, 0.7));
+        let l0 = a0.distance(b0);
+        let mut seen = std::collections::HashSet::new();
+        // Current segments (hoop scale, length scale) that are taut, wrinkle
+        // circumferentially, wrinkle meridionally, crumple.
+        let cases = [
+            (1.05, 1.05, Regime::Taut),
+            (0.78, 1.06, Regime::CircumferentialWrinkling),
+            (1.04, 0.8, Regime::MeridionalWrinkling),
+            (0.8, 0.8, Regime::Crumpled),
+        ];
+        for (sr, ss, expected) in cases {
+            let a = Point::new(sr * a0.r, a0.z);
+            let dr = sr * (b0.r - a0.r);
+            let b = Point::new(sr * b0.r, a.z - ((ss * l0).powi(2) - dr * dr).sqrt());
+            // Both Gauss points in the same regime, so the element is smooth here.
+            let ls = a.distance(b) / l0;
+            for xi in [0.21, 0.79] {
+                let lt = (a.r * (1.0 - xi) + b.r * xi) / (a0.r * (1.0 - xi) + b0.r * xi);
+                assert_eq!(m.relaxed(ls, lt).regime, expected);
+            }
+            seen.insert(expected);
+            crate::geometry::tests::check_jet(|p, q| m.element(p, q, a0, b0), a, b, 2e-6);
+        }
+        assert!(seen.len() == 4, "elements must exercise several regimes, saw {seen:?}");
+    }
+}

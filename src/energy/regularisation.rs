@@ -1,0 +1,133 @@
+//! Parametrisation of the meridian curves.
+//!
+//! The surface energy only sees the shape of a curve: moving nodes along it
+//! costs nothing in the continuum and, on P1 polylines, the discrete area is
+//! even concave along the curve, so node spacing must be fixed by something
+//! else without biasing the shape. Two devices:
+//!
+//! - **Equidistribution penalty** (reference caps, and Γ3 always): for a
+//!   curve of N segments with lengths L_j and positive weights w_j, and an
+//!   auxiliary unknown m per curve (the mean weighted length),
+//!
+//!   P = N Σ_j (L_j/w_j − m)²
+//!
+//!   Stationarity in m makes m the mean of L_j/w_j, so P is N times the
+//!   variance of the weighted lengths. Unlike the arc-length penalty
+//!   ε∫|σ'|² ds of the source paper, whose gradient is a tension ε σ''
+//!   pulling every node along the normal (a shape bias ∝ ε κ that must
+//!   exceed the discrete area's concavity along the curve, ε ≳ 3/N²), P and
+//!   its gradient vanish on every polyline with the prescribed length
+//!   ratios; its stiffness against any tangential redistribution u(s) is
+//!   ≈ ∫ u'² ds (high-frequency modes: ≈ 4N per node, the order of the
+//!   surface energy's normal stiffness). At the minimiser the ratios are off
+//!   only by the energy's discrete tangential force over that stiffness, so
+//!   the shape bias is of higher order than the O(h²) discretisation error.
+//!   (Penalising only consecutive differences (L_j − L_{j+1})² would leave
+//!   smooth redistributions nearly free, ~h²∫u''², and Newton stalls.)
+//!   Uniform weights give arc-length spacing; the tests show graded weights
+//!   give the same shape to O(h²).
+//! - **Tensile pinning on the membrane caps** (current state):
+//!   η ∫|σ'|² ds = η N Σ L_e², a tension of order 2η·|Γ| that pins nodes
+//!   where W* has no stiffness (crumpled patches, and along a meridionally
+//!   wrinkled wall), with η ≈ 1e-6 — tiny against γ, E.
+//!
+//! Reference: SPEC §4 (reference-state parametrisation, crumpled patches).
+
+use crate::geometry::{Point, SegmentJet, length};
+
+/// L² = |b − a|² of one segment with its (constant-Hessian) derivatives.
+pub fn squared_length(a: Point, b: Point) -> SegmentJet {
+    let (dr, dz) = (b.r - a.r, b.z - a.z);
+    let mut hess = [[0.0; 4]; 4];
+    for i in 0..2 {
+        hess[i][i] = 2.0;
+        hess[i + 2][i + 2] = 2.0;
+        hess[i][i + 2] = -2.0;
+        hess[i + 2][i] = -2.0;
+    }
+    SegmentJet { value: dr * dr + dz * dz, grad: [-2.0 * dr, -2.0 * dz, 2.0 * dr, 2.0 * dz], hess }
+}
+
+/// Equidistribution penalty c (L/w − m)² of one segment: value, gradient
+/// and Hessian in (r_a, z_a, r_b, z_b, m). `c` is the curve's factor N.
+pub fn equidistribution(c: f64, w: f64, m: f64, a: Point, b: Point) -> (f64, [f64; 5], [[f64; 5]; 5]) {
+    equidistribution_with_length(c, w, m, &length(a, b))
+}
+
+/// [`equidistribution`] from the segment's already computed length jet.
+pub fn equidistribution_with_length(c: f64, w: f64, m: f64, l: &SegmentJet) -> (f64, [f64; 5], [[f64; 5]; 5]) {
+    let e = l.value / w - m;
+    let mut de = [0.0; 5];
+    for i in 0..4 {
+        de[i] = l.grad[i] / w;
+    }
+    de[4] = -1.0;
+    let grad = std::array::from_fn(|i| 2.0 * c * e * de[i]);
+    let hess = std::array::from_fn(|i| {
+        std::array::from_fn(|j| {
+            let curv = if i < 4 && j < 4 { l.hess[i][j] / w } else { 0.0 };
+            2.0 * c * (de[i] * de[j] + e * curv)
+        })
+    });
+    (c * e * e, grad, hess)
+}
+
+/// Tensile pinning η N L² of one cap segment (N elements on the cap).
+pub fn pinning(eta: f64, elements: usize, a: Point, b: Point) -> SegmentJet {
+    squared_length(a, b).scaled(eta * elements as f64)
+}
+
+/// Uniform or graded equidistribution weights of a curve.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Spacing {
+    /// Equal segment lengths (arc-length parametrisation).
+    Uniform,
+    /// Segment j of N has length ∝ 1 + a·cos(π (j − ½)/N), |a| < 1: finer at
+    /// one end, coarser at the other. Used to show shape independence.
+    Graded(f64),
+}
+
+impl Spacing {
+    /// Weight of segment `j` (0-based) of `n`.
+    pub fn weight(&self, j: usize, n: usize) -> f64 {
+        match self {
+            Spacing::Uniform => 1.0,
+            Spacing::Graded(a) => 1.0 + a * (std::f64::consts::PI * (j as f64 + 0.5) / n as f64).cos(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::tests::check_jet;
+
+    #[test]
+    fn equidistribution_derivatives_match_finite_differences() {
+        let x0 = [0.1, 0.9, 0.35, 0.8, 0.2];
+        let f = |x: &[f64; 5]| equidistribution(40.0, 1.1, x[4], Point::new(x[0], x[1]), Point::new(x[2], x[3]));
+        let (_, g, hs) = f(&x0);
+        let h = 1e-6;
+        for i in 0..5 {
+            let (mut xp, mut xm) = (x0, x0);
+            xp[i] += h;
+            xm[i] -= h;
+            let (fp, gp, _) = f(&xp);
+            let (fm, gm, _) = f(&xm);
+            assert!(((fp - fm) / (2.0 * h) - g[i]).abs() < 1e-6 * (1.0 + g[i].abs()));
+            for j in 0..5 {
+                let fd = (gp[j] - gm[j]) / (2.0 * h);
+                assert!((fd - hs[i][j]).abs() < 1e-5 * (1.0 + fd.abs()), "hess[{i}][{j}] {fd} vs {}", hs[i][j]);
+            }
+        }
+        // Zero value and gradient when the weighted length equals m.
+        let (v, g, _) = equidistribution(40.0, 2.0, 0.25, Point::new(0.0, 0.0), Point::new(0.3, 0.4));
+        assert!(v.abs() < 1e-30 && g.iter().all(|x| x.abs() < 1e-12));
+    }
+
+    #[test]
+    fn squared_length_derivatives_match_finite_differences() {
+        check_jet(squared_length, Point::new(0.2, 0.5), Point::new(0.7, -0.1), 1e-7);
+        check_jet(|a, b| pinning(1e-3, 50, a, b), Point::new(0.2, 0.5), Point::new(0.7, -0.1), 1e-7);
+    }
+}

@@ -1,0 +1,16 @@
+//! floatdrop: equilibrium shapes of droplets floating at an oil–air
+//! interface, bare or encapsulated by a thin elastic membrane that wrinkles
+//! and crumples as the droplet evaporates.
+
+// Numerical kernels index several small arrays (gradients, Hessians, band
+// columns) in lockstep; index loops read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
+pub mod analytic;
+pub mod assembly;
+pub mod config;
+pub mod energy;
+pub mod geometry;
+pub mod linalg;
+pub mod reference;
+pub mod solver;

@@ -1,0 +1,810 @@
+//! Sparse linear algebra of the KKT system: a compressed-column pattern
+//! built once per topology, with a slot lookup so that assembly writes
+//! straight into the value array, and a sparse LU (faer, partial pivoting,
+//! COLAMD column order) whose symbolic analysis is done once per pattern and
+//! reused by every Newton step.
+//!
+//! The KKT matrix is symmetric indefinite (saddle point: zero diagonal on the
+//! multiplier rows), hence LU with pivoting rather than Cholesky. Its graph is
+//! three chains (the curves) joined at the triple-line node, bordered by the
+//! two dense volume-constraint rows: the factor has O(N) fill.
+
+use faer::Par;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, MatMut};
+
+/// Compressed sparse column pattern of a square matrix, rows sorted per column.
+#[derive(Clone, Debug)]
+pub struct Pattern {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+}
+
+impl Pattern {
+    /// Pattern holding the given (row, column) entries (duplicates merged)
+    /// and the full diagonal.
+    pub fn new(n: usize, entries: impl IntoIterator<Item = (usize, usize)>) -> Self {
+        let mut cols: Vec<Vec<usize>> = (0..n).map(|j| vec![j]).collect();
+        for (i, j) in entries {
+            assert!(i < n && j < n, "pattern entry ({i}, {j}) outside {n}×{n}");
+            cols[j].push(i);
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        for mut c in cols {
+            c.sort_unstable();
+            c.dedup();
+            row_idx.extend_from_slice(&c);
+            col_ptr.push(row_idx.len());
+        }
+        Self { n, col_ptr, row_idx }
+    }
+
+    /// Matrix dimension.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Position of entry (row, col) in the value array; panics if absent
+    /// (a missing entry is an assembly bug, not a runtime condition).
+    pub fn slot(&self, row: usize, col: usize) -> usize {
+        let range = self.col_ptr[col]..self.col_ptr[col + 1];
+        match self.row_idx[range.clone()].binary_search(&row) {
+            Ok(k) => range.start + k,
+            Err(_) => panic!("entry ({row}, {col}) is not in the pattern"),
+        }
+    }
+
+    /// The same pattern with one extra dense last row and column (for
+    /// bordered systems such as pseudo-arclength continuation), and the map
+    /// from old slots to new ones.
+    pub fn bordered(&self) -> (Pattern, Vec<usize>) {
+        let n = self.n;
+        let mut col_ptr = Vec::with_capacity(n + 2);
+        let mut row_idx = Vec::with_capacity(self.nnz() + 2 * n + 1);
+        let mut map = Vec::with_capacity(self.nnz());
+        col_ptr.push(0);
+        for j in 0..n {
+            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
+                map.push(row_idx.len());
+                row_idx.push(self.row_idx[k]);
+            }
+            row_idx.push(n);
+            col_ptr.push(row_idx.len());
+        }
+        row_idx.extend(0..=n);
+        col_ptr.push(row_idx.len());
+        (Pattern { n: n + 1, col_ptr, row_idx }, map)
+    }
+
+    /// y += A x for values `vals` in this pattern.
+    pub fn mul_add(&self, vals: &[f64], x: &[f64], y: &mut [f64]) {
+        for j in 0..self.n {
+            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
+                y[self.row_idx[k]] += vals[k] * x[j];
+            }
+        }
+    }
+
+    /// Iterator over (row, col, slot).
+    pub fn entries(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        (0..self.n).flat_map(move |j| (self.col_ptr[j]..self.col_ptr[j + 1]).map(move |k| (self.row_idx[k], j, k)))
+    }
+}
+
+/// Error of a sparse factorisation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinearError {
+    /// No pivot could be found: the KKT matrix is singular.
+    #[error("singular KKT matrix (no pivot at elimination step {0})")]
+    Singular(usize),
+    /// Allocation or other backend failure.
+    #[error("sparse factorisation failed: {0}")]
+    Backend(String),
+}
+
+/// Sparse LU with a reusable symbolic analysis.
+pub struct SparseLu {
+    symbolic_mat: SymbolicSparseColMat<usize>,
+    symbolic: SymbolicLu<usize>,
+    numeric: NumericLu<usize, f64>,
+    factor_buf: MemBuffer,
+    solve_buf: MemBuffer,
+    factored: bool,
+}
+
+impl SparseLu {
+    /// Symbolic analysis of `pattern` (column ordering, elimination structure).
+    pub fn new(pattern: &Pattern) -> Result<Self, LinearError> {
+        let symbolic_mat = SymbolicSparseColMat::new_checked(
+            pattern.n,
+            pattern.n,
+            pattern.col_ptr.clone(),
+            None,
+            pattern.row_idx.clone(),
+        );
+        let symbolic = factorize_symbolic_lu(symbolic_mat.as_ref(), Default::default())
+            .map_err(|e| LinearError::Backend(format!("{e:?}")))?;
+        let factor_buf = MemBuffer::new(symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()));
+        let solve_buf = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
+        Ok(Self { symbolic_mat, symbolic, numeric: NumericLu::new(), factor_buf, solve_buf, factored: false })
+    }
+
+    /// Numeric factorisation of the matrix with values `vals` in the pattern.
+    pub fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
+        self.factored = false;
+        if vals.iter().any(|v| !v.is_finite()) {
+            return Err(LinearError::Backend("non-finite matrix entry".into()));
+        }
+        let mat = SparseColMatRef::new(self.symbolic_mat.as_ref(), vals);
+        self.symbolic
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                mat,
+                Par::Seq,
+                MemStack::new(&mut self.factor_buf),
+                Default::default(),
+            )
+            .map_err(|e| match e {
+                faer::sparse::linalg::LuError::SymbolicSingular { index } => LinearError::Singular(index),
+                other => LinearError::Backend(format!("{other:?}")),
+            })?;
+        self.factored = true;
+        Ok(())
+    }
+
+    /// Solve A x = rhs in place with the last factorisation. A non-finite
+    /// result (a zero pivot) is reported as singular.
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        assert!(self.factored, "solve before a successful factorisation");
+        let n = rhs.len();
+        let lu = LuRef::new_unchecked(&self.symbolic, &self.numeric);
+        let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+        lu.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.solve_buf));
+        if rhs.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(LinearError::Singular(n)) }
+    }
+}
+
+/// Block structure of a KKT matrix: independent contiguous chains of
+/// unknowns (the curves), each banded with half-bandwidth `bandwidth`, and a
+/// dense tail (triple-line node, auxiliary unknowns, multipliers, the
+/// continuation parameter) coupled to all of them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Structure {
+    /// Index ranges of the chains, in order, starting at 0 and contiguous.
+    pub chains: Vec<std::ops::Range<usize>>,
+    /// Half-bandwidth of every chain block.
+    pub bandwidth: usize,
+}
+
+/// LU with partial pivoting of a band matrix (LAPACK `dgbtf2`/`dgbtrs`),
+/// column-major band storage with room for the pivoting fill.
+#[derive(Clone, Debug)]
+struct BandLu {
+    n: usize,
+    kl: usize,
+    ku: usize,
+    ab: Vec<f64>,
+    piv: Vec<usize>,
+}
+
+impl BandLu {
+    fn new(n: usize, kl: usize, ku: usize) -> Self {
+        Self { n, kl, ku, ab: vec![0.0; (2 * kl + ku + 1) * n], piv: vec![0; n] }
+    }
+
+    fn ldab(&self) -> usize {
+        2 * self.kl + self.ku + 1
+    }
+
+    /// Position of A(i, j) in the band storage (|i − j| within the band).
+    fn at(&self, i: usize, j: usize) -> usize {
+        self.kl + self.ku + i - j + j * self.ldab()
+    }
+
+    /// Factor in place; returns the smallest |pivot| relative to the largest.
+    fn factor(&mut self) -> Result<f64, LinearError> {
+        let (n, kl, ku, ld) = (self.n, self.kl, self.ku, self.ldab());
+        let kv = kl + ku;
+        let mut ju = 0;
+        let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
+        for j in 0..n {
+            let km = kl.min(n - 1 - j);
+            let col = j * ld;
+            let mut jp = 0;
+            let mut best = self.ab[kv + col].abs();
+            for k in 1..=km {
+                let v = self.ab[kv + k + col].abs();
+                if v > best {
+                    best = v;
+                    jp = k;
+                }
+            }
+            self.piv[j] = j + jp;
+            if best == 0.0 {
+                return Err(LinearError::Singular(j));
+            }
+            pmin = pmin.min(best);
+            pmax = pmax.max(best);
+            ju = ju.max((j + ku + jp).min(n - 1));
+            if jp != 0 {
+                for c in j..=ju {
+                    let base = kv + c * ld;
+                    self.ab.swap(base + j - c, base + j + jp - c);
+                }
+            }
+            if km > 0 {
+                let inv = 1.0 / self.ab[kv + col];
+                for k in 1..=km {
+                    self.ab[kv + k + col] *= inv;
+                }
+                for c in j + 1..=ju {
+                    let base = kv + c * ld;
+                    let a = self.ab[base + j - c];
+                    if a != 0.0 {
+                        for k in 1..=km {
+                            self.ab[base + j + k - c] -= self.ab[kv + k + col] * a;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(pmin / pmax)
+    }
+
+    /// Solve in place with the factors.
+    fn solve(&self, b: &mut [f64]) {
+        self.solve_multi(b, 1);
+    }
+
+    /// Solve in place for `k` right-hand sides stored row-major
+    /// (entry (l, t) of the n × k block at l·k + t).
+    fn solve_multi(&self, b: &mut [f64], k: usize) {
+        let (n, kl, ld) = (self.n, self.kl, self.ldab());
+        let kv = kl + self.ku;
+        debug_assert_eq!(b.len(), n * k);
+        for j in 0..n {
+            let l = self.piv[j];
+            if l != j {
+                for t in 0..k {
+                    b.swap(l * k + t, j * k + t);
+                }
+            }
+            let col = &self.ab[j * ld + kv + 1..j * ld + kv + 1 + kl.min(n - 1 - j)];
+            let (head, tail) = b.split_at_mut((j + 1) * k);
+            let bj = &head[j * k..];
+            for (m, rows) in col.iter().zip(tail.chunks_exact_mut(k)) {
+                for (r, v) in rows.iter_mut().zip(bj) {
+                    *r -= m * v;
+                }
+            }
+        }
+        for j in (0..n).rev() {
+            let colbase = j * ld + kv;
+            let inv = 1.0 / self.ab[colbase];
+            let (head, tail) = b.split_at_mut(j * k);
+            let bj = &mut tail[..k];
+            bj.iter_mut().for_each(|v| *v *= inv);
+            let i0 = j.saturating_sub(kv);
+            for (i, rows) in (i0..j).zip(head[i0 * k..].chunks_exact_mut(k)) {
+                let u = self.ab[colbase + i - j];
+                if u != 0.0 {
+                    for (r, v) in rows.iter_mut().zip(bj.iter()) {
+                        *r -= u * v;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// (slot in the value array, position in the destination block).
+type Scatter = Vec<(usize, usize)>;
+
+/// Block elimination: band LU per chain, then the dense Schur complement
+/// of the border, S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB.
+#[derive(Clone, Debug)]
+struct ChainSolver {
+    chains: Vec<std::ops::Range<usize>>,
+    border: std::ops::Range<usize>,
+    /// Per chain: entries of its band, of A_cB and of A_Bc.
+    to_band: Vec<Scatter>,
+    to_cb: Vec<Scatter>,
+    to_bc: Vec<Scatter>,
+    to_schur: Scatter,
+    lu: Vec<BandLu>,
+    /// A_cB on the border columns `cols[c]` that touch chain c, overwritten by
+    /// X_c = A_cc⁻¹ A_cB; n_c × k_c, row-major.
+    cb: Vec<Vec<f64>>,
+    /// A_Bc (n_B × n_c, column-major).
+    bc: Vec<Vec<f64>>,
+    /// Border columns with an entry in chain c.
+    cols: Vec<Vec<usize>>,
+    schur: Vec<f64>,
+    schur_piv: Vec<usize>,
+}
+
+impl ChainSolver {
+    /// `None` when `pattern` does not have `structure`.
+    fn new(pattern: &Pattern, structure: &Structure) -> Option<Self> {
+        let n = pattern.dim();
+        let start = structure.chains.last()?.end;
+        let border = start..n;
+        let nb = n - start;
+        let mut chain_of = vec![usize::MAX; start];
+        for (c, r) in structure.chains.iter().enumerate() {
+            chain_of[r.clone()].iter_mut().for_each(|v| *v = c);
+        }
+        let kb = structure.bandwidth;
+        let lu: Vec<BandLu> = structure.chains.iter().map(|r| BandLu::new(r.len(), kb, kb)).collect();
+        // Which border columns touch each chain, and their local index.
+        let mut touches = vec![vec![false; nb]; structure.chains.len()];
+        for (i, j, _) in pattern.entries() {
+            if i < start && j >= start {
+                touches[chain_of[i]][j - start] = true;
+            }
+        }
+        let cols: Vec<Vec<usize>> = touches.iter().map(|t| (0..nb).filter(|&j| t[j]).collect()).collect();
+        let local: Vec<Vec<usize>> = cols
+            .iter()
+            .map(|c| {
+                let mut m = vec![usize::MAX; nb];
+                c.iter().enumerate().for_each(|(t, &j)| m[j] = t);
+                m
+            })
+            .collect();
+        let nchains = structure.chains.len();
+        let (mut to_band, mut to_cb, mut to_bc) =
+            (vec![Vec::new(); nchains], vec![Vec::new(); nchains], vec![Vec::new(); nchains]);
+        let mut to_schur = Vec::new();
+        for (i, j, slot) in pattern.entries() {
+            match (i < start, j < start) {
+                (true, true) => {
+                    let (ci, cj) = (chain_of[i], chain_of[j]);
+                    if ci != cj {
+                        return None;
+                    }
+                    let r0 = structure.chains[ci].start;
+                    let (li, lj) = (i - r0, j - r0);
+                    if li.abs_diff(lj) > kb {
+                        return None;
+                    }
+                    to_band[ci].push((slot, lu[ci].at(li, lj)));
+                }
+                (true, false) => {
+                    let c = chain_of[i];
+                    let k = cols[c].len();
+                    to_cb[c].push((slot, (i - structure.chains[c].start) * k + local[c][j - start]));
+                }
+                (false, true) => {
+                    let c = chain_of[j];
+                    to_bc[c].push((slot, i - start + (j - structure.chains[c].start) * nb));
+                }
+                (false, false) => to_schur.push((slot, i - start + (j - start) * nb)),
+            }
+        }
+        let cb = structure.chains.iter().zip(&cols).map(|(r, c)| vec![0.0; r.len() * c.len()]).collect();
+        let bc = structure.chains.iter().map(|r| vec![0.0; r.len() * nb]).collect();
+        Some(Self {
+            chains: structure.chains.clone(),
+            border,
+            to_band,
+            to_cb,
+            to_bc,
+            to_schur,
+            lu,
+            cb,
+            bc,
+            cols,
+            schur: vec![0.0; nb * nb],
+            schur_piv: vec![0; nb],
+        })
+    }
+
+    fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
+        let nb = self.border.len();
+        for lu in &mut self.lu {
+            lu.ab.fill(0.0);
+        }
+        self.cb.iter_mut().chain(self.bc.iter_mut()).for_each(|v| v.fill(0.0));
+        self.schur.fill(0.0);
+        for c in 0..self.chains.len() {
+            let ab = &mut self.lu[c].ab;
+            self.to_band[c].iter().for_each(|&(k, p)| ab[p] = vals[k]);
+            self.to_cb[c].iter().for_each(|&(k, p)| self.cb[c][p] = vals[k]);
+            self.to_bc[c].iter().for_each(|&(k, p)| self.bc[c][p] = vals[k]);
+        }
+        self.to_schur.iter().for_each(|&(k, p)| self.schur[p] = vals[k]);
+        for c in 0..self.chains.len() {
+            let k = self.cols[c].len();
+            self.lu[c].factor()?;
+            if k == 0 {
+                continue;
+            }
+            self.lu[c].solve_multi(&mut self.cb[c], k);
+            // S −= A_Bc X_c.
+            for (l, x) in self.cb[c].chunks_exact(k).enumerate() {
+                let a = &self.bc[c][l * nb..(l + 1) * nb];
+                for (t, &xl) in x.iter().enumerate() {
+                    if xl != 0.0 {
+                        let col = &mut self.schur[self.cols[c][t] * nb..(self.cols[c][t] + 1) * nb];
+                        for (s, ai) in col.iter_mut().zip(a) {
+                            *s -= ai * xl;
+                        }
+                    }
+                }
+            }
+        }
+        dense_lu(&mut self.schur, &mut self.schur_piv, nb)
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let nb = self.border.len();
+        let mut g: Vec<f64> = b[self.border.clone()].to_vec();
+        for (c, r) in self.chains.iter().enumerate() {
+            let y = &mut b[r.clone()];
+            self.lu[c].solve(y);
+            for (l, yl) in y.iter().enumerate() {
+                if *yl != 0.0 {
+                    for (gi, ai) in g.iter_mut().zip(&self.bc[c][l * nb..(l + 1) * nb]) {
+                        *gi -= ai * yl;
+                    }
+                }
+            }
+        }
+        dense_solve(&self.schur, &self.schur_piv, nb, &mut g);
+        for (c, r) in self.chains.iter().enumerate() {
+            let k = self.cols[c].len();
+            if k == 0 {
+                continue;
+            }
+            let xb: Vec<f64> = self.cols[c].iter().map(|&j| g[j]).collect();
+            for (yl, x) in b[r.clone()].iter_mut().zip(self.cb[c].chunks_exact(k)) {
+                *yl -= x.iter().zip(&xb).map(|(a, b)| a * b).sum::<f64>();
+            }
+        }
+        b[self.border.clone()].copy_from_slice(&g);
+    }
+}
+
+/// Dense LU with partial pivoting, column-major n × n, in place.
+fn dense_lu(a: &mut [f64], piv: &mut [usize], n: usize) -> Result<(), LinearError> {
+    for k in 0..n {
+        let p = (k..n).max_by(|&i, &j| a[i + k * n].abs().total_cmp(&a[j + k * n].abs())).unwrap_or(k);
+        piv[k] = p;
+        if a[p + k * n] == 0.0 {
+            return Err(LinearError::Singular(k));
+        }
+        if p != k {
+            for j in 0..n {
+                a.swap(k + j * n, p + j * n);
+            }
+        }
+        let inv = 1.0 / a[k + k * n];
+        for i in k + 1..n {
+            a[i + k * n] *= inv;
+        }
+        for j in k + 1..n {
+            let akj = a[k + j * n];
+            if akj != 0.0 {
+                for i in k + 1..n {
+                    a[i + j * n] -= a[i + k * n] * akj;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Solve with [`dense_lu`] factors: its interchanges swap whole rows (L
+/// included), so they are all applied to b before the substitutions.
+fn dense_solve(a: &[f64], piv: &[usize], n: usize, b: &mut [f64]) {
+    for k in 0..n {
+        b.swap(k, piv[k]);
+    }
+    for k in 0..n {
+        for i in k + 1..n {
+            b[i] -= a[i + k * n] * b[k];
+        }
+    }
+    for k in (0..n).rev() {
+        b[k] /= a[k + k * n];
+        for i in 0..k {
+            b[i] -= a[i + k * n] * b[k];
+        }
+    }
+}
+
+/// Solver of the KKT systems: the block (chains + border) elimination when
+/// the pattern has that structure, checked a posteriori by its backward
+/// error, with faer's sparse LU as the fallback (built on first need) when
+/// the structure is absent or a chain block is near-singular (a cap at its
+/// conjugate point, e.g. exactly hemispherical under fixed pressure, where the
+/// elimination loses accuracy although the whole KKT matrix is regular).
+pub struct KktSolver {
+    pattern: Pattern,
+    row_of: Vec<usize>,
+    chain: Option<ChainSolver>,
+    general: Option<SparseLu>,
+    vals: Vec<f64>,
+    norm: f64,
+    use_general: bool,
+}
+
+/// Backward error above which the block elimination is not trusted.
+const BACKWARD_TOLERANCE: f64 = 1e-11;
+
+impl KktSolver {
+    /// Solver for `pattern`, exploiting `structure` when given and present.
+    pub fn new(pattern: &Pattern, structure: Option<&Structure>) -> Self {
+        let chain = structure.and_then(|s| ChainSolver::new(pattern, s));
+        Self {
+            pattern: pattern.clone(),
+            row_of: pattern.row_idx.clone(),
+            chain,
+            general: None,
+            vals: vec![0.0; pattern.nnz()],
+            norm: 0.0,
+            use_general: false,
+        }
+    }
+
+    /// Whether the block elimination applies to this pattern.
+    pub fn is_structured(&self) -> bool {
+        self.chain.is_some()
+    }
+
+    /// Factor the matrix with values `vals`.
+    pub fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
+        if vals.iter().any(|v| !v.is_finite()) {
+            return Err(LinearError::Backend("non-finite matrix entry".into()));
+        }
+        self.vals.copy_from_slice(vals);
+        let mut rows = vec![0.0; self.pattern.dim()];
+        for (&i, v) in self.row_of.iter().zip(vals) {
+            rows[i] += v.abs();
+        }
+        self.norm = rows.iter().fold(0.0, |a: f64, &b| a.max(b));
+        self.use_general = match &mut self.chain {
+            Some(c) => c.factor(vals).is_err(),
+            None => true,
+        };
+        if self.use_general {
+            self.factor_general()?;
+        }
+        Ok(())
+    }
+
+    fn factor_general(&mut self) -> Result<(), LinearError> {
+        if self.general.is_none() {
+            self.general = Some(SparseLu::new(&self.pattern)?);
+        }
+        self.use_general = true;
+        self.general.as_mut().unwrap().factor(&self.vals)
+    }
+
+    /// Solve A x = rhs in place.
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        if !self.use_general {
+            let chain = self.chain.as_ref().unwrap();
+            let b = rhs.to_vec();
+            chain.solve(rhs);
+            // Backward-error check, with one step of iterative refinement
+            // when the first solve misses it.
+            let mut r = self.residual(&b, rhs);
+            if self.backward_error(&b, rhs, &r) <= BACKWARD_TOLERANCE {
+                return Ok(());
+            }
+            chain.solve(&mut r);
+            rhs.iter_mut().zip(&r).for_each(|(x, d)| *x += d);
+            let r = self.residual(&b, rhs);
+            if self.backward_error(&b, rhs, &r) <= BACKWARD_TOLERANCE {
+                return Ok(());
+            }
+            rhs.copy_from_slice(&b);
+            self.factor_general()?;
+        }
+        self.general.as_mut().unwrap().solve(rhs)
+    }
+
+    fn residual(&self, b: &[f64], x: &[f64]) -> Vec<f64> {
+        let mut ax = vec![0.0; b.len()];
+        self.pattern.mul_add(&self.vals, x, &mut ax);
+        b.iter().zip(&ax).map(|(b, ax)| b - ax).collect()
+    }
+
+    /// ‖r‖∞ / (‖A‖∞ ‖x‖∞ + ‖b‖∞).
+    fn backward_error(&self, b: &[f64], x: &[f64], r: &[f64]) -> f64 {
+        let inf = |v: &[f64]| v.iter().map(|a| a.abs()).fold(0.0, f64::max);
+        let rn = inf(r);
+        if !rn.is_finite() {
+            return f64::INFINITY;
+        }
+        rn / (self.norm * inf(x) + inf(b)).max(f64::MIN_POSITIVE)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_saddle_point_system_with_zero_diagonal() {
+        // [[2, 1, 1], [1, 3, 1], [1, 1, 0]] x = b: indefinite, zero pivot without pivoting.
+        let pattern = Pattern::new(3, [(0, 1), (1, 0), (0, 2), (2, 0), (1, 2), (2, 1)]);
+        let mut vals = vec![0.0; pattern.nnz()];
+        let a = [[2.0, 1.0, 1.0], [1.0, 3.0, 1.0], [1.0, 1.0, 0.0]];
+        for (i, j, k) in pattern.entries() {
+            vals[k] = a[i][j];
+        }
+        let mut lu = SparseLu::new(&pattern).unwrap();
+        lu.factor(&vals).unwrap();
+        let x = [1.0, -2.0, 0.5];
+        let mut b = vec![0.0; 3];
+        pattern.mul_add(&vals, &x, &mut b);
+        lu.solve(&mut b).unwrap();
+        for i in 0..3 {
+            assert!((b[i] - x[i]).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn bordered_pattern_keeps_old_entries() {
+        let pattern = Pattern::new(3, [(0, 1), (1, 0)]);
+        let (big, map) = pattern.bordered();
+        assert_eq!(big.dim(), 4);
+        for (i, j, k) in pattern.entries() {
+            assert_eq!(big.slot(i, j), map[k]);
+        }
+        for j in 0..4 {
+            big.slot(3, j);
+            big.slot(j, 3);
+        }
+    }
+
+    /// A random-ish matrix with the chains + border structure, zero
+    /// diagonal in the border (a saddle point).
+    pub(super) fn structured(chains: &[usize], nb: usize, seed: u64) -> (Pattern, Vec<f64>, Structure) {
+        let mut rng = seed;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((rng >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+        };
+        let mut ranges = Vec::new();
+        let mut start = 0;
+        for &c in chains {
+            ranges.push(start..start + c);
+            start += c;
+        }
+        let n = start + nb;
+        let mut entries = Vec::new();
+        for r in &ranges {
+            for i in r.clone() {
+                for j in r.clone() {
+                    if i.abs_diff(j) <= 3 {
+                        entries.push((i, j));
+                    }
+                }
+                for b in start..n {
+                    entries.push((i, b));
+                    entries.push((b, i));
+                }
+            }
+        }
+        for i in start..n {
+            for j in start..n {
+                if i != j {
+                    entries.push((i, j));
+                }
+            }
+        }
+        let pattern = Pattern::new(n, entries);
+        let mut vals = vec![0.0; pattern.nnz()];
+        for (i, j, k) in pattern.entries() {
+            vals[k] = if i == j && i < start {
+                4.0 * (i % 3) as f64 - 3.0
+            } else if i == j {
+                0.0
+            } else {
+                next()
+            };
+        }
+        (pattern, vals, Structure { chains: ranges, bandwidth: 3 })
+    }
+
+    #[test]
+    fn block_elimination_matches_sparse_lu() {
+        let (pattern, vals, structure) = structured(&[40, 31, 55], 5, 7);
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        assert!(kkt.is_structured());
+        kkt.factor(&vals).unwrap();
+        assert!(!kkt.use_general, "block factorisation failed");
+        // The band LU alone against a dense reference.
+        let mut band = BandLu::new(6, 2, 1);
+        let dense = |i: usize, j: usize| {
+            if i.abs_diff(j) <= 2 && j <= i + 1 { ((i * 7 + j * 3) % 5) as f64 - 1.5 } else { 0.0 }
+        };
+        for i in 0..6 {
+            for j in 0..6 {
+                if dense(i, j) != 0.0 {
+                    let k = band.at(i, j);
+                    band.ab[k] = dense(i, j);
+                }
+            }
+        }
+        band.factor().unwrap();
+        let xs = [1.0, -2.0, 0.5, 3.0, -1.0, 2.0];
+        let mut bs: Vec<f64> = (0..6).map(|i| (0..6).map(|j| dense(i, j) * xs[j]).sum()).collect();
+        band.solve(&mut bs);
+        for i in 0..6 {
+            assert!((bs[i] - xs[i]).abs() < 1e-12, "band LU x[{i}] = {} vs {}", bs[i], xs[i]);
+        }
+        let x: Vec<f64> = (0..pattern.dim()).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut b = vec![0.0; x.len()];
+        pattern.mul_add(&vals, &x, &mut b);
+        let mut direct = b.clone();
+        kkt.chain.as_ref().unwrap().solve(&mut direct);
+        assert!(kkt.is_structured());
+        let err = direct.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        kkt.solve(&mut b).unwrap();
+        assert!(err < 1e-10, "block elimination error {err}");
+        assert!(!kkt.use_general, "the block elimination should have been accepted");
+        for i in 0..x.len() {
+            assert!((b[i] - x[i]).abs() < 1e-10, "x[{i}] = {} vs {}", b[i], x[i]);
+        }
+    }
+
+    #[test]
+    fn dense_lu_solves_with_interchanges() {
+        let n = 4;
+        let m = [[0.0, 1.0, 2.0, 1.0], [3.0, 0.0, -1.0, 0.5], [0.5, -2.0, 0.0, 4.0], [1.0, 1.0, 1.0, 0.0]];
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i + j * n] = m[i][j];
+            }
+        }
+        let mut piv = vec![0; n];
+        dense_lu(&mut a, &mut piv, n).unwrap();
+        let x = [1.0, 2.0, 3.0, -1.0];
+        let mut b: Vec<f64> = (0..n).map(|i| (0..n).map(|j| m[i][j] * x[j]).sum()).collect();
+        dense_solve(&a, &piv, n, &mut b);
+        for i in 0..n {
+            assert!((b[i] - x[i]).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn singular_chain_block_falls_back_to_sparse_lu() {
+        // Chain 0's block is singular (a zero row inside the band) while the
+        // whole matrix is regular through its border coupling.
+        let (pattern, mut vals, structure) = structured(&[6, 8], 3, 11);
+        for (i, j, k) in pattern.entries() {
+            if i == 2 && j < 6 {
+                vals[k] = 0.0;
+            }
+            if j == 2 && i < 6 {
+                vals[k] = 0.0;
+            }
+        }
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        kkt.factor(&vals).unwrap();
+        let x: Vec<f64> = (0..pattern.dim()).map(|i| 1.0 + i as f64).collect();
+        let mut b = vec![0.0; x.len()];
+        pattern.mul_add(&vals, &x, &mut b);
+        kkt.solve(&mut b).unwrap();
+        assert!(kkt.use_general);
+        for i in 0..x.len() {
+            assert!((b[i] - x[i]).abs() < 1e-9, "x[{i}] = {} vs {}", b[i], x[i]);
+        }
+    }
+}

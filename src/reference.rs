@@ -1,0 +1,191 @@
+//! The reference (membrane-free) state: a liquid lens floating on the oil
+//! with its outer meniscus, stationary point of
+//!
+//! L0 = γ1|Γ1| + γ2|Γ2| + |Γ3| − 2πR sin θw z_w + Bo·D·M_d + Bo·M_ℓ − p(V_d − 1) − q(V_ℓ − πR²h)
+//!
+//! with every curve equidistributed (see [`crate::energy::regularisation`]).
+//!
+//! Route (SPEC §4): the exact lens at Bo = 0, θw = 0 ([`crate::analytic::Lens`])
+//! sampled at equal arc length, one Newton solve to the discrete lens, then
+//! pseudo-arclength continuation in θw at Bo = 0 and in Bo at the target θw.
+//! A turning point of the Bo branch means the drop sinks: no floating state
+//! exists past the critical Bond number, which is reported instead of a
+//! shape. Final states are checked against the floor and the wall.
+//!
+//! Reference: SPEC §3–§5; source paper §3.4.1.
+
+use crate::analytic::Lens;
+use crate::assembly::{Caps, Layout, Model, Parameter, Physics};
+use crate::config::Parameters;
+use crate::energy::regularisation::Spacing;
+use crate::geometry::{MENISCUS, SUBMERGED, Shape};
+use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats};
+use crate::solver::newton::NewtonError;
+
+/// Why no reference state is returned.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ReferenceError {
+    /// The Bo branch folds: a heavy drop sinks past Bo*.
+    #[error(
+        "no floating equilibrium beyond Bo* = {critical:.4}: the branch of floating states folds back there (the drop sinks)"
+    )]
+    NoFloatingEquilibrium {
+        /// Critical Bond number of the fold.
+        critical: f64,
+    },
+    /// The drop reaches the container floor.
+    #[error("the drop touches the floor (lowest point z = {z:.4}){at}")]
+    TouchesFloor {
+        /// Lowest height of Γ2.
+        z: f64,
+        /// Where along the route.
+        at: String,
+    },
+    /// The drop reaches the container wall.
+    #[error("the drop touches the wall (widest radius {r:.4} ≥ R = {radius}){at}")]
+    TouchesWall {
+        /// Widest radius of the drop.
+        r: f64,
+        /// Container radius.
+        radius: f64,
+        /// Where along the route.
+        at: String,
+    },
+    /// The oil surface reaches the floor: not enough oil.
+    #[error("the oil surface reaches the floor (lowest point z = {z:.4}): the oil layer is too thin")]
+    OilDewets {
+        /// Lowest height of Γ3.
+        z: f64,
+    },
+    /// Newton or continuation failed.
+    #[error("reference solve failed during {stage}: {source}")]
+    Solver {
+        /// Which stage of the route.
+        stage: &'static str,
+        /// The failure.
+        source: SolverFailure,
+    },
+}
+
+/// A Newton or continuation failure.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SolverFailure {
+    /// One Newton solve.
+    #[error(transparent)]
+    Newton(#[from] NewtonError),
+    /// A continuation.
+    #[error(transparent)]
+    Continuation(#[from] ContinuationError),
+}
+
+/// A converged reference state.
+pub struct ReferenceState {
+    /// The model at the target parameters.
+    pub model: Model,
+    /// Converged unknowns.
+    pub x: Vec<f64>,
+    /// Continuation effort.
+    pub stats: Stats,
+}
+
+impl ReferenceState {
+    /// The three curves.
+    pub fn shape(&self) -> Shape {
+        self.model.layout.shape(&self.x)
+    }
+}
+
+/// Physics of the reference state of `params` (V_d = `drop_volume`).
+pub fn physics(params: &Parameters, drop_volume: f64) -> Physics {
+    Physics {
+        gamma: [params.gamma1, params.gamma2],
+        bond: params.bond,
+        density_ratio: params.density_ratio,
+        wall_angle: params.wall_angle,
+        container_radius: params.container_radius,
+        drop_volume,
+        oil_volume: params.oil_volume(),
+    }
+}
+
+/// Options of a reference solve beyond the physical parameters.
+#[derive(Clone, Debug)]
+pub struct ReferenceOptions {
+    /// Element counts.
+    pub elements: [usize; 3],
+    /// Equidistribution weights of Γ1, Γ2, Γ3.
+    pub spacing: [Spacing; 3],
+    /// Prescribed drop volume (1 by the scaling; other values for tests of p = ∂E/∂V_d).
+    pub drop_volume: f64,
+    /// Continuation settings.
+    pub continuation: ContinuationSettings,
+}
+
+impl ReferenceOptions {
+    /// Uniform spacing, unit volume, default continuation.
+    pub fn new(elements: [usize; 3]) -> Self {
+        Self {
+            elements,
+            spacing: [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform],
+            drop_volume: 1.0,
+            continuation: ContinuationSettings::default(),
+        }
+    }
+}
+
+/// Solve the reference state of `params`.
+pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
+    let target = physics(params, opts.drop_volume);
+    let lens = Lens::new(params.gamma1, params.gamma2, opts.drop_volume, params.container_radius, params.oil_volume());
+    let at_start = " already in the Bo = 0 lens";
+    if lens.max_radius() >= params.container_radius {
+        return Err(ReferenceError::TouchesWall {
+            r: lens.max_radius(),
+            radius: params.container_radius,
+            at: at_start.into(),
+        });
+    }
+    if lens.apex_bottom() <= 0.0 {
+        return Err(ReferenceError::TouchesFloor { z: lens.apex_bottom(), at: at_start.into() });
+    }
+    let layout = Layout::new(opts.elements, [true; 3], params.container_radius);
+    let mut start = target.clone();
+    start.bond = 0.0;
+    start.wall_angle = 0.0;
+    let mut model = Model::new(layout, start, Caps::Liquid, opts.spacing.clone());
+    let mut x = vec![0.0; model.layout.dim()];
+    model.layout.set_shape(&lens.shape(opts.elements), &mut x);
+    x[model.layout.p_index()] = lens.pressure;
+    model.init_means(&mut x);
+
+    let mut cont = Continuation::new(&model, opts.continuation.clone());
+    cont.solve(&model, &mut x).map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
+    let x = cont
+        .arclength_to(&mut model, Parameter::WallAngle, target.wall_angle, x)
+        .map_err(|e| ReferenceError::Solver { stage: "continuation in the wall angle at Bo = 0", source: e.into() })?;
+    let x = cont.arclength_to(&mut model, Parameter::Bond, target.bond, x).map_err(|e| match e {
+        ContinuationError::Fold { critical, .. } => ReferenceError::NoFloatingEquilibrium { critical },
+        e => ReferenceError::Solver { stage: "continuation in the Bond number", source: e.into() },
+    })?;
+    let stats = cont.stats.clone();
+    let state = ReferenceState { model, x, stats };
+    check_container(&state.shape(), params.container_radius, "")?;
+    Ok(state)
+}
+
+/// Floor, wall and oil-layer checks of a converged state.
+pub fn check_container(shape: &Shape, radius: f64, at: &str) -> Result<(), ReferenceError> {
+    let z = shape.min_height(SUBMERGED);
+    if z <= 0.0 {
+        return Err(ReferenceError::TouchesFloor { z, at: at.into() });
+    }
+    let r = shape.drop_max_radius();
+    if r >= radius {
+        return Err(ReferenceError::TouchesWall { r, radius, at: at.into() });
+    }
+    let z = shape.min_height(MENISCUS);
+    if z <= 0.0 {
+        return Err(ReferenceError::OilDewets { z });
+    }
+    Ok(())
+}

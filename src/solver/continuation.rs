@@ -1,0 +1,534 @@
+//! Continuation in one parameter (Bo, θw or Ṽ) with fold detection.
+//!
+//! **Pseudo-arclength** ([`arclength_to`]): the branch (x(s), t(s)) is
+//! followed in the arclength s of the weighted norm
+//! ‖(δx, δt)‖² = (1/n) Σ_geometric δx_i² + δt². From a point with unit tangent
+//! (ẋ, ṫ), the predictor (x + Δs ẋ, t + Δs ṫ) is corrected by Newton on the
+//! bordered system
+//!
+//! F(x, t) = 0,   ⟨ẋ, x − x₀⟩ + ṫ (t − t₀) − Δs = 0,
+//!
+//! which stays regular at a turning point. The tangent solves
+//! [[J, F_t], [ẋ_prevᵀ, ṫ_prev]] (ẋ, ṫ) = (0, 1), normalised, so its
+//! orientation is carried along. A sign change of ṫ (dt/ds) is a fold: the
+//! branch turns back and no state of it exists beyond t*. t* is bracketed by
+//! bisection in Δs and read off the parabola matching the slopes ṫ at both
+//! ends of the final bracket. When the predictor reaches the target, a plain
+//! Newton solve at the target value finishes the path (the fast path when
+//! the branch is nearly straight).
+//!
+//! **Natural parameter** ([`natural_path`]): steps in t with the tangent
+//! predictor x + Δt ẋ, ẋ = −J⁻¹ F_t, adaptive step length (grown after easy
+//! steps, shrunk after hard ones, halved and retried on failure), landing
+//! exactly on every requested value.
+//!
+//! Reference: Keller, in *Applications of Bifurcation Theory* (1977);
+//! Allgower & Georg, *Introduction to Numerical Continuation Methods* (2003), ch. 2.
+
+use super::newton::{Newton, NewtonError, NewtonSettings, Report, System};
+use crate::assembly::{InvalidState, Model, Parameter, Physics};
+use crate::linalg::{Pattern, Structure};
+use std::cell::RefCell;
+
+/// Settings of a continuation run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContinuationSettings {
+    /// Newton settings of every corrector.
+    pub newton: NewtonSettings,
+    /// Limit on continuation steps.
+    pub max_steps: usize,
+    /// Smallest step (in the parameter) before giving up.
+    pub min_step: f64,
+    /// Initial step of the natural-parameter path.
+    pub initial_step: f64,
+    /// Largest step of the natural-parameter path.
+    pub max_step: f64,
+    /// Tolerance on the critical parameter of a fold.
+    pub fold_tolerance: f64,
+}
+
+impl Default for ContinuationSettings {
+    fn default() -> Self {
+        Self {
+            newton: NewtonSettings::default(),
+            max_steps: 400,
+            min_step: 1e-7,
+            initial_step: 0.05,
+            max_step: 0.1,
+            fold_tolerance: 1e-6,
+        }
+    }
+}
+
+/// Effort spent on a continuation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Stats {
+    /// Accepted continuation steps.
+    pub steps: usize,
+    /// Newton iterations over all correctors (failed ones included).
+    pub newton_iterations: usize,
+    /// Rejected steps.
+    pub rejected: usize,
+}
+
+impl Stats {
+    fn count(&mut self, r: &Result<Report, NewtonError>) {
+        self.newton_iterations += match r {
+            Ok(rep) => rep.iterations,
+            Err(NewtonError::MaximumIterations { iterations, .. }) => *iterations,
+            Err(NewtonError::Stalled { iteration, .. }) => *iteration,
+            Err(_) => 1,
+        };
+    }
+
+    /// Add another run's effort.
+    pub fn absorb(&mut self, other: &Stats) {
+        self.steps += other.steps;
+        self.newton_iterations += other.newton_iterations;
+        self.rejected += other.rejected;
+    }
+}
+
+/// Why a continuation ended short of its target.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ContinuationError {
+    /// The branch folds back: no state beyond `critical`.
+    #[error("the branch of equilibria folds back at {parameter:?} = {critical:.6}")]
+    Fold {
+        /// Continuation parameter.
+        parameter: Parameter,
+        /// Its critical (turning-point) value.
+        critical: f64,
+    },
+    /// The steps became too small.
+    #[error("continuation in {parameter:?} stopped at {reached:.6} (target {target}): {source}")]
+    Failed {
+        /// Continuation parameter.
+        parameter: Parameter,
+        /// Last value reached with a converged state.
+        reached: f64,
+        /// Value aimed at.
+        target: f64,
+        /// The last corrector's failure.
+        source: NewtonError,
+    },
+    /// The linearised system could not be solved for a tangent.
+    #[error("no tangent at {parameter:?} = {at:.6}: {source}")]
+    Tangent {
+        /// Continuation parameter.
+        parameter: Parameter,
+        /// Where.
+        at: f64,
+        /// Why.
+        source: NewtonError,
+    },
+}
+
+impl System for Model {
+    fn pattern(&self) -> &Pattern {
+        Model::pattern(self)
+    }
+    fn structure(&self) -> Option<Structure> {
+        Some(Model::structure(self))
+    }
+    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), InvalidState> {
+        Model::evaluate(self, x, f, jac).map(|_| ())
+    }
+    fn residual_norm(&self, f: &[f64]) -> f64 {
+        Model::residual_norm(self, f)
+    }
+    fn add_metric(&self, jac: &mut [f64], scale: f64) {
+        Model::add_metric(self, jac, scale)
+    }
+}
+
+/// The bordered pattern of a model, built once per continuation.
+struct Bordered {
+    pattern: Pattern,
+    map: Vec<usize>,
+    /// Slots of the last column and the last row, (i, n) and (n, i) for i ≤ n.
+    last_col: Vec<usize>,
+    last_row: Vec<usize>,
+}
+
+impl Bordered {
+    fn new(model: &Model) -> Self {
+        let (pattern, map) = model.pattern().bordered();
+        let n = pattern.dim() - 1;
+        let last_col = (0..=n).map(|i| pattern.slot(i, n)).collect();
+        let last_row = (0..=n).map(|i| pattern.slot(n, i)).collect();
+        Self { pattern, map, last_col, last_row }
+    }
+}
+
+/// The pseudo-arclength corrector system in y = (x, t).
+struct ArcLength<'a> {
+    model: &'a Model,
+    param: Parameter,
+    bordered: &'a Bordered,
+    x0: &'a [f64],
+    t0: f64,
+    tx: &'a [f64],
+    tt: f64,
+    ds: f64,
+    scratch: RefCell<(Vec<f64>, Vec<f64>)>,
+}
+
+impl<'a> ArcLength<'a> {
+    /// A system of the right shape (for building solvers), not for solving.
+    fn probe(model: &'a Model, param: Parameter, bordered: &'a Bordered) -> Self {
+        ArcLength { model, param, bordered, x0: &[], t0: 0.0, tx: &[], tt: 0.0, ds: 0.0, scratch: RefCell::default() }
+    }
+
+    fn physics(&self, t: f64) -> Physics {
+        let mut ph = self.model.physics.clone();
+        ph.set(self.param, t);
+        ph
+    }
+
+    fn weight(&self) -> f64 {
+        1.0 / self.model.layout.geometric_dim() as f64
+    }
+}
+
+impl System for ArcLength<'_> {
+    fn pattern(&self) -> &Pattern {
+        &self.bordered.pattern
+    }
+
+    fn structure(&self) -> Option<Structure> {
+        Some(self.model.structure())
+    }
+
+    fn evaluate(&self, y: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), InvalidState> {
+        let n = y.len() - 1;
+        let t = y[n];
+        let ph = self.physics(t);
+        let (x, fx) = (&y[..n], &mut f[..n]);
+        let mut s = self.scratch.borrow_mut();
+        let (base, ft) = &mut *s;
+        let want_jac = jac.is_some();
+        self.model.evaluate_with(&ph, x, fx, want_jac.then_some(base.as_mut_slice()))?;
+        let w = self.weight();
+        let geo = self.model.layout.geometric_dim();
+        let mut g = self.tt * (t - self.t0) - self.ds;
+        for i in 0..geo {
+            g += w * self.tx[i] * (x[i] - self.x0[i]);
+        }
+        f[n] = g;
+        if let Some(jv) = jac {
+            jv.fill(0.0);
+            for (k, v) in base.iter().enumerate() {
+                jv[self.bordered.map[k]] = *v;
+            }
+            self.model.parameter_derivative(&ph, self.param, x, ft);
+            let b = self.bordered;
+            for i in 0..n {
+                jv[b.last_col[i]] = ft[i];
+                jv[b.last_row[i]] = if i < geo { w * self.tx[i] } else { 0.0 };
+            }
+            jv[b.last_col[n]] = self.tt;
+        }
+        Ok(())
+    }
+
+    fn residual_norm(&self, f: &[f64]) -> f64 {
+        let n = f.len() - 1;
+        self.model.residual_norm(&f[..n]).max(f[n].abs())
+    }
+
+    fn add_metric(&self, jac: &mut [f64], scale: f64) {
+        let mut s = self.scratch.borrow_mut();
+        let base = &mut s.0;
+        base.fill(0.0);
+        self.model.add_metric(base, scale);
+        for (k, v) in base.iter().enumerate() {
+            jac[self.bordered.map[k]] += v;
+        }
+    }
+}
+
+/// A point of a branch with its unit tangent.
+#[derive(Clone)]
+struct BranchPoint {
+    x: Vec<f64>,
+    t: f64,
+    tx: Vec<f64>,
+    tt: f64,
+}
+
+/// Continuation engine for one model shape: the bordered pattern and the
+/// Newton solvers (with their symbolic analyses) are built once and reused
+/// by every run.
+pub struct Continuation {
+    bordered: Bordered,
+    base: Newton,
+    aug: Newton,
+    /// Settings.
+    pub settings: ContinuationSettings,
+    /// Effort spent so far.
+    pub stats: Stats,
+}
+
+impl Continuation {
+    /// Engine for models shaped like `model`.
+    pub fn new(model: &Model, settings: ContinuationSettings) -> Self {
+        let bordered = Bordered::new(model);
+        let aug = Newton::new(&ArcLength::probe(model, Parameter::Bond, &bordered));
+        let base = Newton::new(model);
+        Self { bordered, base, aug, settings, stats: Stats::default() }
+    }
+
+    /// One Newton solve of `model` from `x` (in place).
+    pub fn solve(&mut self, model: &Model, x: &mut [f64]) -> Result<Report, NewtonError> {
+        let r = self.base.solve(model, x, &self.settings.newton);
+        self.stats.count(&r);
+        r
+    }
+
+    /// Unit tangent at a converged (x, t), oriented along (tx_prev, tt_prev).
+    fn tangent(
+        &mut self,
+        model: &Model,
+        param: Parameter,
+        x: &[f64],
+        t: f64,
+        tx_prev: &[f64],
+        tt_prev: f64,
+    ) -> Result<(Vec<f64>, f64), NewtonError> {
+        let n = x.len();
+        let sys = ArcLength {
+            model,
+            param,
+            bordered: &self.bordered,
+            x0: x,
+            t0: t,
+            tx: tx_prev,
+            tt: tt_prev,
+            ds: 0.0,
+            scratch: RefCell::new((vec![0.0; model.pattern().nnz()], vec![0.0; n])),
+        };
+        let mut y = x.to_vec();
+        y.push(t);
+        let mut rhs = vec![0.0; n + 1];
+        rhs[n] = 1.0;
+        self.aug.solve_linearised(&sys, &y, &mut rhs)?;
+        let geo = model.layout.geometric_dim();
+        let w = 1.0 / geo as f64;
+        let norm = (w * rhs[..geo].iter().map(|v| v * v).sum::<f64>() + rhs[n] * rhs[n]).sqrt();
+        let tt = rhs[n] / norm;
+        rhs.truncate(n);
+        rhs.iter_mut().for_each(|v| *v /= norm);
+        Ok((rhs, tt))
+    }
+
+    /// Follow the branch through the converged state `x` of `model` (at
+    /// its current value of `param`) to `target`, by pseudo-arclength. On
+    /// success `model.physics` holds `target` and the returned vector the
+    /// state there; on a fold or a failure it holds the start value.
+    pub fn arclength_to(
+        &mut self,
+        model: &mut Model,
+        param: Parameter,
+        target: f64,
+        x: Vec<f64>,
+    ) -> Result<Vec<f64>, ContinuationError> {
+        let t_start = model.physics.get(param);
+        if t_start == target {
+            return Ok(x);
+        }
+        let n = x.len();
+        let dir = (target - t_start).signum();
+        let zeros = vec![0.0; n];
+        let (tx, tt) = self
+            .tangent(model, param, &x, t_start, &zeros, dir)
+            .map_err(|source| ContinuationError::Tangent { parameter: param, at: t_start, source })?;
+        let mut here = BranchPoint { x, t: t_start, tx, tt };
+        let mut ds = ((target - t_start) / here.tt).abs();
+        let mut last_error = None;
+        for _ in 0..self.settings.max_steps {
+            if ds * here.tt.abs() < self.settings.min_step {
+                break;
+            }
+            let t_pred = here.t + ds * here.tt;
+            if (t_pred - target) * dir >= 0.0 {
+                // Finish with a plain Newton solve at the target.
+                let h = (target - here.t) / here.tt;
+                let mut xt: Vec<f64> = here.x.iter().zip(&here.tx).map(|(x, d)| x + h * d).collect();
+                model.physics.set(param, target);
+                match self.solve(model, &mut xt) {
+                    Ok(_) => {
+                        self.stats.steps += 1;
+                        return Ok(xt);
+                    }
+                    Err(e) => {
+                        model.physics.set(param, here.t);
+                        last_error = Some(e);
+                        self.stats.rejected += 1;
+                        ds = 0.5 * ds.min(h.abs());
+                        continue;
+                    }
+                }
+            }
+            match self.corrector(model, param, &here, ds) {
+                Err(e) => {
+                    last_error = Some(e);
+                    self.stats.rejected += 1;
+                    ds *= 0.5;
+                }
+                Ok((next, iterations)) => {
+                    self.stats.steps += 1;
+                    if next.tt * dir < 0.0 {
+                        let critical = self.locate_fold(model, param, &here, ds);
+                        model.physics.set(param, t_start);
+                        return Err(ContinuationError::Fold { parameter: param, critical });
+                    }
+                    here = next;
+                    model.physics.set(param, here.t);
+                    if iterations <= 3 {
+                        ds *= 2.0;
+                    } else if iterations > 6 {
+                        ds *= 0.5;
+                    }
+                }
+            }
+        }
+        model.physics.set(param, t_start);
+        Err(ContinuationError::Failed {
+            parameter: param,
+            reached: here.t,
+            target,
+            source: last_error.unwrap_or(NewtonError::MaximumIterations { iterations: 0, residual: f64::NAN }),
+        })
+    }
+
+    /// One pseudo-arclength step of length `ds` from `from`: corrected
+    /// point with its tangent, and the corrector's iteration count.
+    fn corrector(
+        &mut self,
+        model: &Model,
+        param: Parameter,
+        from: &BranchPoint,
+        ds: f64,
+    ) -> Result<(BranchPoint, usize), NewtonError> {
+        let n = from.x.len();
+        let sys = ArcLength {
+            model,
+            param,
+            bordered: &self.bordered,
+            x0: &from.x,
+            t0: from.t,
+            tx: &from.tx,
+            tt: from.tt,
+            ds,
+            scratch: RefCell::new((vec![0.0; model.pattern().nnz()], vec![0.0; n])),
+        };
+        let mut y: Vec<f64> = from.x.iter().zip(&from.tx).map(|(x, d)| x + ds * d).collect();
+        y.push(from.t + ds * from.tt);
+        let r = self.aug.solve(&sys, &mut y, &self.settings.newton);
+        self.stats.count(&r);
+        let report = r?;
+        let t = y[n];
+        y.truncate(n);
+        let (tx, tt) = self.tangent(model, param, &y, t, &from.tx, from.tt)?;
+        Ok((BranchPoint { x: y, t, tx, tt }, report.iterations))
+    }
+
+    /// Critical parameter of the fold between `left` (ṫ toward the target)
+    /// and the point a step `ds` further on (ṫ reversed).
+    fn locate_fold(&mut self, model: &Model, param: Parameter, left: &BranchPoint, ds: f64) -> f64 {
+        let dir = left.tt.signum();
+        let (mut lo, mut hi) = (0.0, ds);
+        let (mut t_lo, mut tt_lo) = (left.t, left.tt);
+        let mut tt_hi = f64::NAN;
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            match self.corrector(model, param, left, mid) {
+                Ok((p, _)) if p.tt * dir > 0.0 => {
+                    lo = mid;
+                    t_lo = p.t;
+                    tt_lo = p.tt;
+                }
+                Ok((p, _)) => {
+                    hi = mid;
+                    tt_hi = p.tt;
+                }
+                Err(_) => hi = mid,
+            }
+            let spread = (hi - lo) * tt_lo.abs().max(if tt_hi.is_nan() { 0.0 } else { tt_hi.abs() });
+            if spread < self.settings.fold_tolerance && !tt_hi.is_nan() {
+                break;
+            }
+        }
+        if tt_hi.is_nan() {
+            return t_lo;
+        }
+        // Parabola through the bracket with end slopes tt_lo, tt_hi: its maximum.
+        let curvature = (tt_lo - tt_hi) / (hi - lo);
+        t_lo + 0.5 * tt_lo * tt_lo / curvature
+    }
+
+    /// Follow `param` from the model's current value through every value of
+    /// `stops` in turn (monotone), calling `at_stop(k, model, x)` on arrival at
+    /// stop k. Returns the effort; on failure the states of the stops already
+    /// reached have been handed to `at_stop`, and `x` holds the last converged state.
+    pub fn natural_path(
+        &mut self,
+        model: &mut Model,
+        param: Parameter,
+        stops: &[f64],
+        x: &mut Vec<f64>,
+        mut at_stop: impl FnMut(usize, &Model, &[f64], &Stats),
+    ) -> Result<(), ContinuationError> {
+        let settings = self.settings.clone();
+        let n = x.len();
+        let mut ft = vec![0.0; n];
+        let mut step = settings.initial_step;
+        for (k, &stop) in stops.iter().enumerate() {
+            loop {
+                let t = model.physics.get(param);
+                if t == stop {
+                    break;
+                }
+                let dir = (stop - t).signum();
+                let mut t_new = t + dir * step.min((stop - t).abs());
+                if (stop - t_new).abs() < 0.25 * step {
+                    t_new = stop;
+                }
+                // Tangent predictor: J ẋ = −F_t.
+                model.parameter_derivative(&model.physics, param, x, &mut ft);
+                ft.iter_mut().for_each(|v| *v = -*v);
+                let fail = |source| ContinuationError::Tangent { parameter: param, at: t, source };
+                self.base.solve_linearised(&*model, x, &mut ft).map_err(fail)?;
+                let mut xt: Vec<f64> = x.iter().zip(&ft).map(|(x, d)| x + (t_new - t) * d).collect();
+                model.physics.set(param, t_new);
+                match self.solve(model, &mut xt) {
+                    Ok(rep) => {
+                        self.stats.steps += 1;
+                        *x = xt;
+                        if rep.iterations <= 4 {
+                            step = (step * 1.5).min(settings.max_step);
+                        } else if rep.iterations > 10 {
+                            step *= 0.6;
+                        }
+                    }
+                    Err(e) => {
+                        model.physics.set(param, t);
+                        self.stats.rejected += 1;
+                        step *= 0.5;
+                        if step < settings.min_step {
+                            return Err(ContinuationError::Failed {
+                                parameter: param,
+                                reached: t,
+                                target: stop,
+                                source: e,
+                            });
+                        }
+                    }
+                }
+            }
+            at_stop(k, model, x, &self.stats);
+        }
+        Ok(())
+    }
+}

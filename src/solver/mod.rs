@@ -1,0 +1,6 @@
+//! Solvers of the discrete equilibrium problem: [`newton`] for one state
+//! (KKT Newton with H¹ pseudo-time globalisation) and [`continuation`] for
+//! branches of states in one parameter (Bo, θw, Ṽ) with fold detection.
+
+pub mod continuation;
+pub mod newton;

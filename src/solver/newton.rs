@@ -1,0 +1,291 @@
+//! Newton's method on the KKT system, globalised by pseudo-transient
+//! continuation of the H¹ gradient flow.
+//!
+//! Each step solves (J + M/Δt) δ = −F, where J is the KKT matrix, M the H¹
+//! metric of the node coordinates (SPEC §4: the backward-Euler step of the
+//! gradient flow ⟨∂ₜσ, δσ⟩_H¹ + DL[δσ] = 0 linearised once) and Δt the
+//! pseudo-time step. Δt = ∞ is Newton's method; the step starts there when
+//! the initial guess is good (continuation) and a backtracking line search on
+//! the residual norm safeguards it. When Newton's step does not reduce the
+//! residual, Δt drops to a finite value and grows again by switched
+//! evolution relaxation, Δt ← Δt ‖F_old‖/‖F_new‖, recovering Newton's
+//! quadratic convergence near the solution.
+//!
+//! The energy of the membrane caps is C¹ and piecewise C² (see
+//! [`crate::energy::membrane`]); J is then the Hessian on the active face,
+//! which makes this a semismooth Newton method.
+//!
+//! Convergence: the residual norm ([`System::residual_norm`], nodal forces
+//! and constraint defects) below [`NewtonSettings::tolerance`] (1e-10).
+//!
+//! References: Kelley & Keyes, SIAM J. Numer. Anal. 35, 508 (1998) for ΨTC;
+//! Qi & Sun, Math. Program. 58, 353 (1993) for semismooth Newton.
+
+use crate::assembly::InvalidState;
+use crate::linalg::{KktSolver, LinearError, Pattern, Structure};
+
+/// A square nonlinear system F(x) = 0 with a sparse Jacobian.
+pub trait System {
+    /// Jacobian sparsity pattern.
+    fn pattern(&self) -> &Pattern;
+    /// Block structure of the Jacobian, if any (chains + border).
+    fn structure(&self) -> Option<Structure> {
+        None
+    }
+    /// Residual and, when asked, Jacobian values at `x`.
+    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), InvalidState>;
+    /// Norm used for convergence and the line search.
+    fn residual_norm(&self, f: &[f64]) -> f64;
+    /// Add `scale` × the pseudo-time metric to Jacobian values.
+    fn add_metric(&self, jac: &mut [f64], scale: f64);
+    /// Largest fraction of the step `dx` from `x` that stays admissible.
+    fn step_limit(&self, _x: &[f64], _dx: &[f64]) -> f64 {
+        1.0
+    }
+}
+
+/// Settings of the Newton iteration (validated by [`NewtonSettings::validate`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NewtonSettings {
+    /// Convergence tolerance on the residual max-norm.
+    pub tolerance: f64,
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Initial pseudo-time step; infinity starts with pure Newton.
+    pub initial_time_step: f64,
+    /// Pseudo-time step taken when a Newton step fails to reduce the residual.
+    pub fallback_time_step: f64,
+    /// Step halvings in the line search.
+    pub max_backtracks: usize,
+}
+
+impl Default for NewtonSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-10,
+            max_iterations: 60,
+            initial_time_step: f64::INFINITY,
+            fallback_time_step: 1.0,
+            max_backtracks: 8,
+        }
+    }
+}
+
+impl NewtonSettings {
+    /// Check the settings; the error names the offending field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
+            return Err(format!("solver.tolerance = {}: must be a positive number", self.tolerance));
+        }
+        if self.max_iterations == 0 {
+            return Err("solver.max_iterations = 0: must be at least 1".into());
+        }
+        if self.initial_time_step.is_nan() || self.initial_time_step <= 0.0 {
+            return Err(format!(
+                "solver.initial_time_step = {}: must be positive (inf for Newton)",
+                self.initial_time_step
+            ));
+        }
+        if !(self.fallback_time_step > 0.0 && self.fallback_time_step.is_finite()) {
+            return Err(format!("solver.fallback_time_step = {}: must be a positive number", self.fallback_time_step));
+        }
+        Ok(())
+    }
+}
+
+/// How a successful solve went.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Report {
+    /// Newton iterations taken.
+    pub iterations: usize,
+    /// Final scaled residual.
+    pub residual: f64,
+    /// Residual after each iteration (first entry: the initial guess).
+    pub history: Vec<f64>,
+}
+
+/// Why Newton stopped without converging.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum NewtonError {
+    /// Iteration limit reached.
+    #[error("no convergence in {iterations} Newton iterations (residual {residual:.3e})")]
+    MaximumIterations {
+        /// Iterations taken.
+        iterations: usize,
+        /// Residual reached.
+        residual: f64,
+    },
+    /// Even tiny pseudo-time steps could not reduce the residual or keep the state valid.
+    #[error(
+        "Newton stalled at iteration {iteration}: no admissible step even at pseudo-time step {time_step:.1e} (residual {residual:.3e}; last trial: {reason})"
+    )]
+    Stalled {
+        /// Iteration at which it stalled.
+        iteration: usize,
+        /// Residual reached.
+        residual: f64,
+        /// Pseudo-time step at the failure.
+        time_step: f64,
+        /// What the last trial step ran into.
+        reason: String,
+    },
+    /// The initial guess cannot be evaluated.
+    #[error("initial guess invalid: {0}")]
+    InvalidStart(InvalidState),
+    /// Backend failure of the linear solver.
+    #[error("linear solver: {0}")]
+    Linear(LinearError),
+}
+
+/// Reusable Newton solver for one sparsity pattern (the symbolic
+/// factorisation is computed once, here).
+pub struct Newton {
+    lu: KktSolver,
+    jac: Vec<f64>,
+    jac_trial: Vec<f64>,
+    mat: Vec<f64>,
+    f: Vec<f64>,
+    f_trial: Vec<f64>,
+    dx: Vec<f64>,
+    x_trial: Vec<f64>,
+}
+
+impl Newton {
+    /// Solver for systems shaped like `sys`.
+    pub fn new(sys: &impl System) -> Self {
+        let pattern = sys.pattern();
+        let (n, nnz) = (pattern.dim(), pattern.nnz());
+        Self {
+            lu: KktSolver::new(pattern, sys.structure().as_ref()),
+            jac: vec![0.0; nnz],
+            jac_trial: vec![0.0; nnz],
+            mat: vec![0.0; nnz],
+            f: vec![0.0; n],
+            f_trial: vec![0.0; n],
+            dx: vec![0.0; n],
+            x_trial: vec![0.0; n],
+        }
+    }
+
+    /// Solve F(x) = 0 from the initial guess in `x`; on success `x` holds the
+    /// solution, on failure the last accepted iterate.
+    pub fn solve(
+        &mut self,
+        sys: &impl System,
+        x: &mut [f64],
+        settings: &NewtonSettings,
+    ) -> Result<Report, NewtonError> {
+        sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        let mut res = sys.residual_norm(&self.f);
+        let mut history = vec![res];
+        let mut dt = settings.initial_time_step;
+        let mut last_reason = String::new();
+        for it in 1..=settings.max_iterations {
+            if res <= settings.tolerance {
+                return Ok(Report { iterations: it - 1, residual: res, history });
+            }
+            self.mat.copy_from_slice(&self.jac);
+            if dt.is_finite() {
+                sys.add_metric(&mut self.mat, 1.0 / dt);
+            }
+            let solved = self.lu.factor(&self.mat).and_then(|_| {
+                for (d, f) in self.dx.iter_mut().zip(&self.f) {
+                    *d = -f;
+                }
+                self.lu.solve(&mut self.dx)
+            });
+            let accepted = match solved {
+                Err(LinearError::Backend(e)) => return Err(NewtonError::Linear(LinearError::Backend(e))),
+                Err(e) => {
+                    last_reason = e.to_string();
+                    None
+                }
+                Ok(()) => self.line_search(sys, x, dt, settings, &mut last_reason),
+            };
+            match accepted {
+                Some(res_new) => {
+                    x.copy_from_slice(&self.x_trial);
+                    std::mem::swap(&mut self.f, &mut self.f_trial);
+                    std::mem::swap(&mut self.jac, &mut self.jac_trial);
+                    if dt.is_finite() {
+                        // Switched evolution relaxation.
+                        dt *= (res / res_new).min(1e3);
+                        if dt > 1e12 {
+                            dt = f64::INFINITY;
+                        }
+                    }
+                    res = res_new;
+                    history.push(res);
+                }
+                None => {
+                    dt = if dt.is_finite() { dt * 0.1 } else { settings.fallback_time_step };
+                    if dt < 1e-10 {
+                        return Err(NewtonError::Stalled {
+                            iteration: it,
+                            residual: res,
+                            time_step: dt,
+                            reason: last_reason,
+                        });
+                    }
+                }
+            }
+        }
+        if res <= settings.tolerance {
+            return Ok(Report { iterations: settings.max_iterations, residual: res, history });
+        }
+        Err(NewtonError::MaximumIterations { iterations: settings.max_iterations, residual: res })
+    }
+
+    /// Backtracking along `dx`; returns the accepted residual, with the
+    /// trial state, residual and Jacobian left in the `*_trial` buffers.
+    fn line_search(
+        &mut self,
+        sys: &impl System,
+        x: &[f64],
+        dt: f64,
+        settings: &NewtonSettings,
+        reason: &mut String,
+    ) -> Option<f64> {
+        // Merit ‖F‖₂: Newton's direction is a descent direction for it (the
+        // max-norm used for convergence is not smooth enough to backtrack on).
+        let merit = l2(&self.f);
+        let mut alpha = sys.step_limit(x, &self.dx).min(1.0);
+        for _ in 0..=settings.max_backtracks {
+            for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
+                *t = xi + alpha * di;
+            }
+            match sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)) {
+                Err(e) => *reason = e.to_string(),
+                Ok(()) => {
+                    let merit_new = l2(&self.f_trial);
+                    // Newton must decrease the merit (Armijo); the
+                    // gradient-flow step may let it grow moderately.
+                    let ok = if dt.is_finite() {
+                        merit_new <= 2.0 * merit
+                    } else {
+                        merit_new <= (1.0 - 1e-4 * alpha) * merit
+                    };
+                    if ok && merit_new.is_finite() {
+                        return Some(sys.residual_norm(&self.f_trial));
+                    }
+                    *reason = format!("residual norm {merit_new:.3e} not below {merit:.3e}");
+                }
+            }
+            alpha *= 0.5;
+        }
+        None
+    }
+
+    /// Factor J(x) and solve J y = rhs in place (tangents, predictors).
+    pub fn solve_linearised(&mut self, sys: &impl System, x: &[f64], rhs: &mut [f64]) -> Result<(), NewtonError> {
+        sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        self.lu.factor(&self.jac).map_err(NewtonError::Linear)?;
+        self.lu.solve(rhs).map_err(NewtonError::Linear)
+    }
+}
+
+/// Euclidean norm.
+fn l2(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
