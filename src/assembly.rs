@@ -160,6 +160,8 @@ pub struct Physics {
     pub drop_volume: f64,
     /// Prescribed oil volume V̄_ℓ = π R² h.
     pub oil_volume: f64,
+    /// Interior-point smoothing ε_b of the membrane relaxation (0: exact W*).
+    pub smoothing: f64,
 }
 
 /// Continuation parameters with an exact residual derivative.
@@ -204,7 +206,7 @@ pub enum Caps {
         laws: [Membrane; 2],
         /// Reference polylines of Γ1 and Γ2.
         reference: [Vec<Point>; 2],
-        /// Tensile pinning weight η.
+        /// Pinning weight η.
         eta: f64,
     },
 }
@@ -218,6 +220,12 @@ pub struct Evaluation {
     pub drop_volume: f64,
     /// Oil volume V_ℓ.
     pub oil_volume: f64,
+    /// Estimated round-off level of the nodal residual: max over segments of
+    /// ε · |∇ segment Lagrangian| · (|a| + |b|)/L.
+    pub round_off: f64,
+    /// Π = energy + parametrisation terms (penalty, pinning): the function
+    /// whose gradient is the residual's primal part at p = q = 0.
+    pub potential: f64,
 }
 
 /// Why a state cannot be evaluated.
@@ -272,6 +280,7 @@ pub struct Model {
     pattern: Pattern,
     segments: [Vec<SegmentSlots>; 3],
     wall_slots: [usize; 3],
+    multiplier_indices: [usize; 2],
 }
 
 impl Model {
@@ -324,7 +333,8 @@ impl Model {
         });
         let wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
 
-        Self { layout, physics, caps, spacing, pattern, segments, wall_slots }
+        let multiplier_indices = [layout.p_index(), layout.q_index()];
+        Self { layout, physics, caps, spacing, pattern, segments, wall_slots, multiplier_indices }
     }
 
     /// Set the mean-length unknowns m of `x` to the mean weighted segment
@@ -344,6 +354,12 @@ impl Model {
     /// The KKT sparsity pattern.
     pub fn pattern(&self) -> &Pattern {
         &self.pattern
+    }
+
+    /// Indices of the volume multipliers (p, q), whose residual rows are the
+    /// negated constraints.
+    pub fn multipliers(&self) -> &[usize] {
+        &self.multiplier_indices
     }
 
     /// Block structure of the KKT matrix: the three curves' unknowns are
@@ -394,6 +410,16 @@ impl Model {
         ph: &Physics,
         x: &[f64],
         f: &mut [f64],
+        jac: Option<&mut [f64]>,
+    ) -> Result<Evaluation, InvalidState> {
+        self.assemble(ph, x, f, jac)
+    }
+
+    fn assemble(
+        &self,
+        ph: &Physics,
+        x: &[f64],
+        f: &mut [f64],
         mut jac: Option<&mut [f64]>,
     ) -> Result<Evaluation, InvalidState> {
         let shape = self.layout.shape(x);
@@ -421,10 +447,12 @@ impl Model {
                 match (&self.caps, c) {
                     (Caps::Membrane { laws, reference, eta }, 0 | 1) => {
                         let (a0, b0) = (reference[c][e], reference[c][e + 1]);
-                        let j = laws[c].element(a, b, a0, b0);
+                        let j = laws[c].element(a, b, a0, b0, ph.smoothing);
                         ev.energy += j.value;
                         lag.add_scaled(&j, 1.0);
-                        lag.add_scaled(&pinning(*eta, n, a, b), 1.0);
+                        let pin = pinning(*eta, n, a, b);
+                        ev.potential += pin.value;
+                        lag.add_scaled(&pin, 1.0);
                     }
                     _ => {
                         let gamma = if c < 2 { ph.gamma[c] } else { 1.0 };
@@ -438,10 +466,14 @@ impl Model {
                 ev.oil_volume += sl * v.value;
                 lag.add_scaled(&v, -(p * sd + q * sl));
                 let s = &self.segments[c][e];
+                let gmax = lag.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+                let size = a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
+                ev.round_off = ev.round_off.max(f64::EPSILON * gmax * size / len.value);
                 scatter(s, &lag, f, jac.as_deref_mut());
                 if let Some(mi) = self.layout.mean_index(c) {
                     let w = self.spacing[c].weight(e, n);
-                    let (_, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
+                    let (value, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
+                    ev.potential += value;
                     f[mi] += g[4];
                     for k in 0..4 {
                         if s.dofs[k] != FIXED {
@@ -493,6 +525,7 @@ impl Model {
         }
         f[pi] = -(ev.drop_volume - ph.drop_volume);
         f[qi] = -(ev.oil_volume - ph.oil_volume);
+        ev.potential += ev.energy;
         Ok(ev)
     }
 
@@ -578,5 +611,126 @@ fn scatter(s: &SegmentSlots, lag: &SegmentJet, f: &mut [f64], jac: Option<&mut [
                 j[s.hess[k]] += lag.hess[k / 4][k % 4];
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analytic::Lens;
+
+    /// A smooth, non-equilibrium state: the lens with a wavy perturbation.
+    fn perturbed(model: &Model, lens: &Lens) -> Vec<f64> {
+        let mut x = vec![0.0; model.layout.dim()];
+        let mut shape = lens.shape(model.layout.elements);
+        for (c, pts) in shape.curves.iter_mut().enumerate() {
+            let n = pts.len();
+            for (i, p) in pts.iter_mut().enumerate().take(n - 1).skip(1) {
+                let s = i as f64 / n as f64;
+                p.r += 0.01 * (7.0 * s + c as f64).sin();
+                p.z += 0.02 * (5.0 * s - c as f64).cos();
+            }
+        }
+        model.layout.set_shape(&shape, &mut x);
+        model.init_means(&mut x);
+        x[model.layout.p_index()] = 3.0;
+        x[model.layout.q_index()] = 0.7;
+        x
+    }
+
+    fn physics() -> Physics {
+        Physics {
+            gamma: [2.5, 1.8],
+            bond: 1.3,
+            density_ratio: 0.6,
+            wall_angle: 0.3,
+            container_radius: 3.0,
+            drop_volume: 1.0,
+            oil_volume: 18.0 * std::f64::consts::PI,
+            smoothing: 0.0,
+        }
+    }
+
+    /// Every Jacobian entry against central differences of the residual,
+    /// and every residual entry of the parameter derivative likewise.
+    fn check_jacobian(model: &Model, x: &[f64]) {
+        let n = x.len();
+        let mut f = vec![0.0; n];
+        let mut jac = vec![0.0; model.pattern().nnz()];
+        model.evaluate(x, &mut f, Some(&mut jac)).unwrap();
+        let mut dense = vec![vec![0.0; n]; n];
+        for (i, j, k) in model.pattern().entries() {
+            dense[i][j] = jac[k];
+        }
+        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+        let mut worst: f64 = 0.0;
+        for j in 0..n {
+            let h = 1e-6 * (1.0 + x[j].abs());
+            let mut xp = x.to_vec();
+            xp[j] += h;
+            model.evaluate(&xp, &mut fp, None).unwrap();
+            xp[j] -= 2.0 * h;
+            model.evaluate(&xp, &mut fm, None).unwrap();
+            for i in 0..n {
+                let fd = (fp[i] - fm[i]) / (2.0 * h);
+                let err = (fd - dense[i][j]).abs() / (1.0 + fd.abs());
+                worst = worst.max(err);
+                assert!(err < 1e-5, "J[{i}][{j}] = {} but finite differences give {fd}", dense[i][j]);
+            }
+        }
+        for param in [Parameter::Bond, Parameter::WallAngle, Parameter::DropVolume] {
+            let mut d = vec![0.0; n];
+            model.parameter_derivative(&model.physics, param, x, &mut d);
+            let h = 1e-6;
+            let (mut pp, mut pm) = (model.physics.clone(), model.physics.clone());
+            pp.set(param, pp.get(param) + h);
+            pm.set(param, pm.get(param) - h);
+            model.evaluate_with(&pp, x, &mut fp, None).unwrap();
+            model.evaluate_with(&pm, x, &mut fm, None).unwrap();
+            for i in 0..n {
+                let fd = (fp[i] - fm[i]) / (2.0 * h);
+                assert!((fd - d[i]).abs() < 1e-6 * (1.0 + fd.abs()), "dF/d{param:?}[{i}] = {} vs {fd}", d[i]);
+            }
+        }
+        println!("worst relative Jacobian discrepancy {worst:.2e}");
+    }
+
+    #[test]
+    fn reference_jacobian_matches_finite_differences() {
+        let ph = physics();
+        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
+        let layout = Layout::new([12, 10, 14], [true; 3], 3.0);
+        let spacing = [Spacing::Uniform, Spacing::Graded(0.3), Spacing::Uniform];
+        let model = Model::new(layout, ph, Caps::Liquid, spacing);
+        let x = perturbed(&model, &lens);
+        check_jacobian(&model, &x);
+    }
+
+    #[test]
+    fn membrane_jacobian_matches_finite_differences() {
+        let ph = physics();
+        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
+        let elements = [12, 10, 14];
+        let reference = lens.shape(elements);
+        let laws = [Membrane::new(18.0, 0.5, 2.5), Membrane::new(18.0, 0.5, 1.8)];
+        let caps =
+            Caps::Membrane { laws, reference: [reference.curves[0].clone(), reference.curves[1].clone()], eta: 1e-3 };
+        let layout = Layout::new(elements, [false, false, true], 3.0);
+        let model = Model::new(layout, ph, caps, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
+        // Deflate the lens radially so that elements are taut, wrinkled and crumpled.
+        let mut x = perturbed(&model, &lens);
+        let mut shape = model.layout.shape(&x);
+        for pts in shape.curves[..2].iter_mut() {
+            let n = pts.len() - 1;
+            for (i, p) in pts.iter_mut().enumerate().take(n).skip(1) {
+                p.r *= 0.8 + 0.3 * (i as f64 / n as f64);
+            }
+        }
+        model.layout.set_shape(&shape, &mut x);
+        let regimes: std::collections::HashSet<_> =
+            (0..2).flat_map(|c| model.regimes(&model.layout.shape(&x), c).unwrap()).collect();
+        println!("regimes present: {regimes:?}");
+        assert!(regimes.len() >= 2, "the test state must mix regimes");
+        check_jacobian(&model, &x);
     }
 }

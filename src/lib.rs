@@ -8,9 +8,14 @@
 
 pub mod analytic;
 pub mod assembly;
+pub mod bench;
 pub mod config;
 pub mod energy;
+pub mod evaporation;
 pub mod geometry;
 pub mod linalg;
+pub mod output;
 pub mod reference;
+pub mod run;
 pub mod solver;
+pub mod state;

@@ -1,14 +1,75 @@
-use floatdrop::config::Problem;
-use floatdrop::reference::{ReferenceOptions, solve};
+//! The `floatdrop` binary: a thin command line over the library.
 
-fn main() {
-    let p = Problem::worked_example();
-    let n: usize = std::env::args().nth(1).map(|a| a.parse().unwrap()).unwrap_or(200);
-    let reps = 30;
-    let t = std::time::Instant::now();
-    for _ in 0..reps {
-        let s = solve(&p.parameters, &ReferenceOptions::new([n; 3])).unwrap();
-        std::hint::black_box(s.x);
+use clap::{Parser, Subcommand};
+use floatdrop::config::Problem;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "floatdrop",
+    version,
+    about = "Shapes of bare and encapsulated droplets floating at an oil–air interface"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Reference state, then the evaporation path (no CONFIG: the worked example of SPEC §6).
+    Solve {
+        /// Configuration file (TOML).
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Timings of the standard problems.
+    Bench {
+        /// Fewer repetitions, smaller problems.
+        #[arg(long)]
+        quick: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", one_line(&e));
+            ExitCode::FAILURE
+        }
     }
-    println!("N={n}: {:?} per solve", t.elapsed() / reps);
+}
+
+/// The error and its causes on one line.
+fn one_line(e: &anyhow::Error) -> String {
+    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Solve { config, out } => {
+            let problem = match &config {
+                Some(path) => Problem::from_file(path)?,
+                None => Problem::worked_example(),
+            };
+            let progress = std::io::stderr().is_terminal();
+            let result = floatdrop::run::solve(&problem, &out, progress);
+            if let Ok(summary) = &result {
+                print!("{}", floatdrop::run::table(summary));
+                println!("wrote {}", out.join("summary.json").display());
+            }
+            result?;
+            Ok(())
+        }
+        Command::Bench { quick } => {
+            floatdrop::bench::run(&mut std::io::stdout().lock(), quick)?;
+            Ok(())
+        }
+    }
 }

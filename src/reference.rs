@@ -105,6 +105,7 @@ pub fn physics(params: &Parameters, drop_volume: f64) -> Physics {
         container_radius: params.container_radius,
         drop_volume,
         oil_volume: params.oil_volume(),
+        smoothing: 0.0,
     }
 }
 

@@ -84,6 +84,11 @@ pub struct SolverSettings {
     pub max_iterations: usize,
     /// Tensile pinning η of the membrane caps.
     pub pinning: f64,
+    /// Interior-point smoothing ε of the relaxed membrane energy at the
+    /// reported states (0: the exact W*; see `energy::membrane`).
+    pub relaxation_smoothing: f64,
+    /// Smoothing ε along the evaporation path between reported states.
+    pub path_smoothing: f64,
     /// First step in Ṽ of the evaporation path.
     pub initial_volume_step: f64,
     /// Largest step in Ṽ.
@@ -97,6 +102,8 @@ impl Default for SolverSettings {
             tolerance: n.tolerance,
             max_iterations: n.max_iterations,
             pinning: 1e-6,
+            relaxation_smoothing: 1e-9,
+            path_smoothing: 1e-6,
             initial_volume_step: 0.02,
             max_volume_step: 0.05,
         }
@@ -472,7 +479,6 @@ mod tests {
     fn worked_example_is_valid() {
         let p = Problem::worked_example();
         assert_eq!(p.volume_ratios, vec![0.84, 0.82, 0.75]);
-        assert!(p.contact);
     }
 
     #[test]

@@ -93,6 +93,80 @@ impl Membrane {
         Self { k: young / (1.0 - poisson * poisson), nu: poisson, gamma }
     }
 
+    /// The energy density the solver minimises: W*_ε for smoothing ε > 0
+    /// (see [`Membrane::smoothed`]), W* for ε = 0.
+    pub fn density(&self, ls: f64, lt: f64, eps: f64) -> Relaxed {
+        if eps > 0.0 { self.smoothed(ls, lt, eps) } else { self.relaxed(ls, lt) }
+    }
+
+    /// Interior-point smoothing of the relaxation,
+    ///
+    /// W*_ε(λ) = min over y > 0 of W(λ + y) − ε (log y_s + log y_θ),
+    ///
+    /// a partial minimisation of a jointly convex function, hence convex and
+    /// C∞ in λ. Its gradient is ∇W(λ + y) = ε/y (the barrier multipliers,
+    /// → the exact tensions as ε → 0, |error| ≈ kε/τ in taut directions),
+    /// its Hessian the harmonic combination (H⁻¹ + D⁻¹)⁻¹ of the elastic
+    /// Hessian H and D = diag(ε/y²): H where the membrane is taut, the tiny
+    /// residual stiffness D where it is relaxed, with a smooth transition over
+    /// strains of width √(ε/k) instead of the jump of W*'s second derivative.
+    /// Semismooth Newton on W* cycles between active sets across that jump
+    /// (stiffness ratio 10⁷ between a taut element and a crumpled one); on
+    /// W*_ε it converges. The inner problem is solved by Newton with a
+    /// fraction-to-the-boundary rule, started from the exact relaxation.
+    ///
+    /// Reference: Nocedal & Wright, *Numerical Optimization* (2006), ch. 19.
+    pub fn smoothed(&self, ls: f64, lt: f64, eps: f64) -> Relaxed {
+        let exact = self.relaxed(ls, lt);
+        let (k, kab) = (self.k, self.k * self.nu + self.gamma);
+        let s = [ls - 1.0, lt - 1.0];
+        let floor = (eps * k).sqrt();
+        let mut y = [0.0; 2];
+        for i in 0..2 {
+            let slack = exact.mu[i] - [ls, lt][i];
+            y[i] = slack.max(eps / (exact.dw[i].max(0.0) + floor));
+        }
+        for _ in 0..100 {
+            let g = self.dw(s[0] + y[0], s[1] + y[1]);
+            let r = [g[0] - eps / y[0], g[1] - eps / y[1]];
+            let (d0, d1) = (eps / (y[0] * y[0]), eps / (y[1] * y[1]));
+            let (a, b, c) = (k + d0, kab, k + d1);
+            let det = a * c - b * b;
+            let step = [-(c * r[0] - b * r[1]) / det, -(a * r[1] - b * r[0]) / det];
+            let mut alpha: f64 = 1.0;
+            for i in 0..2 {
+                if step[i] < 0.0 {
+                    alpha = alpha.min(-0.99 * y[i] / step[i]);
+                }
+            }
+            y[0] += alpha * step[0];
+            y[1] += alpha * step[1];
+            // Round-off level of r: terms of size k|strain| + γ.
+            let noise = 1e-2 * (k + self.gamma);
+            let scale = [g[0].abs() + eps / y[0] + noise, g[1].abs() + eps / y[1] + noise];
+            if alpha == 1.0
+                && (step[0].abs() <= 1e-13 * y[0] || r[0].abs() <= 1e-13 * scale[0])
+                && (step[1].abs() <= 1e-13 * y[1] || r[1].abs() <= 1e-13 * scale[1])
+            {
+                break;
+            }
+        }
+        let (a, b) = (s[0] + y[0], s[1] + y[1]);
+        let dw = [eps / y[0], eps / y[1]];
+        // (H⁻¹ + D⁻¹)⁻¹ with H = [[k, kab], [kab, k]], D = diag(ε/y²).
+        let hdet = k * k - kab * kab;
+        let m = [[k / hdet + y[0] * y[0] / eps, -kab / hdet], [-kab / hdet, k / hdet + y[1] * y[1] / eps]];
+        let mdet = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        let d2w = [[m[1][1] / mdet, -m[0][1] / mdet], [-m[1][0] / mdet, m[0][0] / mdet]];
+        Relaxed {
+            w: self.w(a, b) - eps * (y[0].ln() + y[1].ln()),
+            dw,
+            d2w,
+            regime: exact.regime,
+            mu: [1.0 + a, 1.0 + b],
+        }
+    }
+
     /// Unrelaxed W at strains (a, b).
     fn w(&self, a: f64, b: f64) -> f64 {
         0.5 * self.k * (a * a + b * b + 2.0 * self.nu * a * b) + self.gamma * (1.0 + a) * (1.0 + b)
@@ -201,35 +275,68 @@ impl Membrane {
         if from == lo { f } else { -f }
     }
 
-    /// ∫ W* dA0 over one element, current end points `a`, `b`, reference
-    /// end points `a0`, `b0`; two-point Gauss rule in ξ.
-    pub fn element(&self, a: Point, b: Point, a0: Point, b0: Point) -> SegmentJet {
-        const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
-        let len = length(a, b);
-        let l0 = a0.distance(b0);
-        let ls = len.value / l0;
-        let dls: [f64; 4] = std::array::from_fn(|i| len.grad[i] / l0);
+    /// ∫ W*_ε dA0 over one element, current end points `a`, `b`, reference
+    /// end points `a0`, `b0`, smoothing `eps` (0: exact W*); two-point Gauss
+    /// rule in ξ.
+    pub fn element(&self, a: Point, b: Point, a0: Point, b0: Point, eps: f64) -> SegmentJet {
+        let k = Kinematics::new(a, b, a0, b0);
         let mut out = SegmentJet::default();
-        for xi in XI {
-            let r = a.r * (1.0 - xi) + b.r * xi;
-            let r0 = a0.r * (1.0 - xi) + b0.r * xi;
-            let lt = r / r0;
-            let dlt = [(1.0 - xi) / r0, 0.0, xi / r0, 0.0];
-            let c = 0.5 * 2.0 * std::f64::consts::PI * r0 * l0;
-            let w = self.relaxed(ls, lt);
-            out.value += c * w.w;
+        for g in &k.gauss {
+            let w = self.density(k.ls, g.lt, eps);
+            out.value += g.weight * w.w;
+            let dl = [k.dls, g.dlt];
             for i in 0..4 {
-                out.grad[i] += c * (w.dw[0] * dls[i] + w.dw[1] * dlt[i]);
+                out.grad[i] += g.weight * (w.dw[0] * k.dls[i] + w.dw[1] * g.dlt[i]);
                 for j in 0..4 {
-                    out.hess[i][j] += c
-                        * (w.d2w[0][0] * dls[i] * dls[j]
-                            + w.d2w[0][1] * (dls[i] * dlt[j] + dlt[i] * dls[j])
-                            + w.d2w[1][1] * dlt[i] * dlt[j]
-                            + w.dw[0] * len.hess[i][j] / l0);
+                    let mut h = w.dw[0] * k.d2ls[i][j];
+                    for p in 0..2 {
+                        for q in 0..2 {
+                            h += w.d2w[p][q] * dl[p][i] * dl[q][j];
+                        }
+                    }
+                    out.hess[i][j] += g.weight * h;
                 }
             }
         }
         out
+    }
+}
+
+/// Kinematics of one cap element: λs and its derivatives, and at each
+/// Gauss point λθ, ∂λθ/∂x and the weight 2π r0 L0 w_g.
+struct Kinematics {
+    ls: f64,
+    dls: [f64; 4],
+    d2ls: [[f64; 4]; 4],
+    gauss: [GaussPoint; 2],
+}
+
+struct GaussPoint {
+    lt: f64,
+    dlt: [f64; 4],
+    weight: f64,
+}
+
+impl Kinematics {
+    fn new(a: Point, b: Point, a0: Point, b0: Point) -> Self {
+        const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
+        let len = length(a, b);
+        let l0 = a0.distance(b0);
+        let gauss = XI.map(|xi| {
+            let r = a.r * (1.0 - xi) + b.r * xi;
+            let r0 = a0.r * (1.0 - xi) + b0.r * xi;
+            GaussPoint {
+                lt: r / r0,
+                dlt: [(1.0 - xi) / r0, 0.0, xi / r0, 0.0],
+                weight: 0.5 * 2.0 * std::f64::consts::PI * r0 * l0,
+            }
+        });
+        Self {
+            ls: len.value / l0,
+            dls: std::array::from_fn(|i| len.grad[i] / l0),
+            d2ls: std::array::from_fn(|i| std::array::from_fn(|j| len.hess[i][j] / l0)),
+            gauss,
+        }
     }
 }
 
@@ -324,6 +431,44 @@ mod tests {
     }
 
     #[test]
+    fn smoothed_relaxation_converges_to_the_exact_one() {
+        let m = law();
+        for (ls, lt) in stretch_grid() {
+            let exact = m.relaxed(ls, lt);
+            let (mut prev_w, mut prev_g) = (f64::INFINITY, f64::INFINITY);
+            for eps in [1e-4, 1e-6, 1e-8] {
+                let sm = m.smoothed(ls, lt, eps);
+                let (ew, eg) =
+                    ((sm.w - exact.w).abs(), (sm.dw[0] - exact.dw[0]).abs().max((sm.dw[1] - exact.dw[1]).abs()));
+                // O(ε log 1/ε) in the energy, O(√ε) at worst (at a regime boundary) in the gradient.
+                assert!(ew <= 4.0 * eps * (1.0 / eps).ln() + 1e-14, "({ls}, {lt}), ε = {eps}: energy error {ew}");
+                assert!(eg <= 10.0 * (eps * m.k).sqrt(), "({ls}, {lt}), ε = {eps}: gradient error {eg}");
+                assert!(ew <= prev_w && eg <= prev_g + 1e-15);
+                (prev_w, prev_g) = (ew, eg);
+            }
+        }
+    }
+
+    #[test]
+    fn smoothed_relaxation_derivatives_match_finite_differences_everywhere() {
+        // Smooth: no points to skip, regime boundaries included.
+        let m = law();
+        let eps = 1e-6;
+        let h = 1e-7;
+        for (ls, lt) in stretch_grid() {
+            let w = m.smoothed(ls, lt, eps);
+            let (wp, wm) = (m.smoothed(ls + h, lt, eps), m.smoothed(ls - h, lt, eps));
+            let (vp, vm) = (m.smoothed(ls, lt + h, eps), m.smoothed(ls, lt - h, eps));
+            let tol = |x: f64| 1e-5 * (1.0 + x.abs());
+            assert!(((wp.w - wm.w) / (2.0 * h) - w.dw[0]).abs() < tol(w.dw[0]));
+            assert!(((vp.w - vm.w) / (2.0 * h) - w.dw[1]).abs() < tol(w.dw[1]));
+            assert!(((wp.dw[0] - wm.dw[0]) / (2.0 * h) - w.d2w[0][0]).abs() < 1e-3 * (1.0 + w.d2w[0][0].abs()));
+            assert!(((vp.dw[1] - vm.dw[1]) / (2.0 * h) - w.d2w[1][1]).abs() < 1e-3 * (1.0 + w.d2w[1][1].abs()));
+            assert!(((vp.dw[0] - vm.dw[0]) / (2.0 * h) - w.d2w[0][1]).abs() < 1e-3 * (1.0 + w.d2w[0][1].abs()));
+        }
+    }
+
+    #[test]
     fn stress_free_reference_has_surface_tension_only() {
         let m = law();
         let (ts, tt, regime) = m.tensions(1.0, 1.0);
@@ -380,7 +525,8 @@ mod tests {
                 assert_eq!(m.relaxed(ls, lt).regime, expected);
             }
             seen.insert(expected);
-            crate::geometry::tests::check_jet(|p, q| m.element(p, q, a0, b0), a, b, 2e-6);
+            crate::geometry::tests::check_jet(|p, q| m.element(p, q, a0, b0, 0.0), a, b, 2e-6);
+            crate::geometry::tests::check_jet(|p, q| m.element(p, q, a0, b0, 1e-6), a, b, 2e-6);
         }
         assert!(seen.len() == 4, "elements must exercise several regimes, saw {seen:?}");
     }

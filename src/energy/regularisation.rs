@@ -26,27 +26,19 @@
 //!   smooth redistributions nearly free, ~h²∫u''², and Newton stalls.)
 //!   Uniform weights give arc-length spacing; the tests show graded weights
 //!   give the same shape to O(h²).
-//! - **Tensile pinning on the membrane caps** (current state):
-//!   η ∫|σ'|² ds = η N Σ L_e², a tension of order 2η·|Γ| that pins nodes
-//!   where W* has no stiffness (crumpled patches, and along a meridionally
-//!   wrinkled wall), with η ≈ 1e-6 — tiny against γ, E.
+//! - **Tensile pinning of the membrane caps** (current state):
+//!   η ∫ |σ'|² ds = η N Σ_e L_e², a tension ≈ 2η|Γ| that holds nodes where W*
+//!   has no stiffness (crumpled patches; the meridian spacing along a
+//!   meridionally wrinkled wall). Being tensile it pulls a crumpled patch's
+//!   nodes to uniform spacing *inside* the crumpled set (λθ falls towards the
+//!   axis), whereas a pinning towards the reference (η∫|σ' − σ0'|²) pushes
+//!   them onto the crumpled/meridional boundary, where the Hessian jumps and
+//!   Newton crawls. With η = 1e-6 its tension is ~1e-6 γ: the Ṽ = 1 state
+//!   differs from the reference by that much (tests measure it).
 //!
 //! Reference: SPEC §4 (reference-state parametrisation, crumpled patches).
 
 use crate::geometry::{Point, SegmentJet, length};
-
-/// L² = |b − a|² of one segment with its (constant-Hessian) derivatives.
-pub fn squared_length(a: Point, b: Point) -> SegmentJet {
-    let (dr, dz) = (b.r - a.r, b.z - a.z);
-    let mut hess = [[0.0; 4]; 4];
-    for i in 0..2 {
-        hess[i][i] = 2.0;
-        hess[i + 2][i + 2] = 2.0;
-        hess[i][i + 2] = -2.0;
-        hess[i + 2][i] = -2.0;
-    }
-    SegmentJet { value: dr * dr + dz * dz, grad: [-2.0 * dr, -2.0 * dz, 2.0 * dr, 2.0 * dz], hess }
-}
 
 /// Equidistribution penalty c (L/w − m)² of one segment: value, gradient
 /// and Hessian in (r_a, z_a, r_b, z_b, m). `c` is the curve's factor N.
@@ -74,7 +66,20 @@ pub fn equidistribution_with_length(c: f64, w: f64, m: f64, l: &SegmentJet) -> (
 
 /// Tensile pinning η N L² of one cap segment (N elements on the cap).
 pub fn pinning(eta: f64, elements: usize, a: Point, b: Point) -> SegmentJet {
-    squared_length(a, b).scaled(eta * elements as f64)
+    let c = eta * elements as f64;
+    let (dr, dz) = (b.r - a.r, b.z - a.z);
+    let mut hess = [[0.0; 4]; 4];
+    for i in 0..2 {
+        hess[i][i] = 2.0 * c;
+        hess[i + 2][i + 2] = 2.0 * c;
+        hess[i][i + 2] = -2.0 * c;
+        hess[i + 2][i] = -2.0 * c;
+    }
+    SegmentJet {
+        value: c * (dr * dr + dz * dz),
+        grad: [-2.0 * c * dr, -2.0 * c * dz, 2.0 * c * dr, 2.0 * c * dz],
+        hess,
+    }
 }
 
 /// Uniform or graded equidistribution weights of a curve.
@@ -126,8 +131,7 @@ mod tests {
     }
 
     #[test]
-    fn squared_length_derivatives_match_finite_differences() {
-        check_jet(squared_length, Point::new(0.2, 0.5), Point::new(0.7, -0.1), 1e-7);
+    fn pinning_derivatives_match_finite_differences() {
         check_jet(|a, b| pinning(1e-3, 50, a, b), Point::new(0.2, 0.5), Point::new(0.7, -0.1), 1e-7);
     }
 }

@@ -25,8 +25,8 @@
 //! Reference: Keller, in *Applications of Bifurcation Theory* (1977);
 //! Allgower & Georg, *Introduction to Numerical Continuation Methods* (2003), ch. 2.
 
-use super::newton::{Newton, NewtonError, NewtonSettings, Report, System};
-use crate::assembly::{InvalidState, Model, Parameter, Physics};
+use super::newton::{Eval, Newton, NewtonError, NewtonSettings, Report, System};
+use crate::assembly::{Caps, InvalidState, Model, Parameter, Physics};
 use crate::linalg::{Pattern, Structure};
 use std::cell::RefCell;
 
@@ -45,6 +45,9 @@ pub struct ContinuationSettings {
     pub max_step: f64,
     /// Tolerance on the critical parameter of a fold.
     pub fold_tolerance: f64,
+    /// Relaxation smoothing ε of a membrane path between its stops; at
+    /// each stop the state is sharpened to the model's ε.
+    pub path_smoothing: f64,
 }
 
 impl Default for ContinuationSettings {
@@ -56,6 +59,7 @@ impl Default for ContinuationSettings {
             initial_step: 0.05,
             max_step: 0.1,
             fold_tolerance: 1e-6,
+            path_smoothing: 1e-6,
         }
     }
 }
@@ -131,14 +135,46 @@ impl System for Model {
     fn structure(&self) -> Option<Structure> {
         Some(Model::structure(self))
     }
-    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), InvalidState> {
-        Model::evaluate(self, x, f, jac).map(|_| ())
+    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+        Model::evaluate(self, x, f, jac).map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
+    }
+    fn multipliers(&self) -> &[usize] {
+        Model::multipliers(self)
     }
     fn residual_norm(&self, f: &[f64]) -> f64 {
         Model::residual_norm(self, f)
     }
     fn add_metric(&self, jac: &mut [f64], scale: f64) {
         Model::add_metric(self, jac, scale)
+    }
+}
+
+/// A model evaluated with other physical parameters.
+struct WithPhysics<'a> {
+    model: &'a Model,
+    physics: Physics,
+}
+
+impl System for WithPhysics<'_> {
+    fn pattern(&self) -> &Pattern {
+        self.model.pattern()
+    }
+    fn structure(&self) -> Option<Structure> {
+        Some(self.model.structure())
+    }
+    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+        self.model
+            .evaluate_with(&self.physics, x, f, jac)
+            .map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
+    }
+    fn multipliers(&self) -> &[usize] {
+        self.model.multipliers()
+    }
+    fn residual_norm(&self, f: &[f64]) -> f64 {
+        self.model.residual_norm(f)
+    }
+    fn add_metric(&self, jac: &mut [f64], scale: f64) {
+        self.model.add_metric(jac, scale)
     }
 }
 
@@ -200,7 +236,7 @@ impl System for ArcLength<'_> {
         Some(self.model.structure())
     }
 
-    fn evaluate(&self, y: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), InvalidState> {
+    fn evaluate(&self, y: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
         let n = y.len() - 1;
         let t = y[n];
         let ph = self.physics(t);
@@ -208,7 +244,7 @@ impl System for ArcLength<'_> {
         let mut s = self.scratch.borrow_mut();
         let (base, ft) = &mut *s;
         let want_jac = jac.is_some();
-        self.model.evaluate_with(&ph, x, fx, want_jac.then_some(base.as_mut_slice()))?;
+        let round_off = self.model.evaluate_with(&ph, x, fx, want_jac.then_some(base.as_mut_slice()))?.round_off;
         let w = self.weight();
         let geo = self.model.layout.geometric_dim();
         let mut g = self.tt * (t - self.t0) - self.ds;
@@ -229,7 +265,7 @@ impl System for ArcLength<'_> {
             }
             jv[b.last_col[n]] = self.tt;
         }
-        Ok(())
+        Ok(Eval { round_off, potential: None })
     }
 
     fn residual_norm(&self, f: &[f64]) -> f64 {
@@ -484,6 +520,12 @@ impl Continuation {
         let n = x.len();
         let mut ft = vec![0.0; n];
         let mut step = settings.initial_step;
+        let mut previous: Option<(Vec<f64>, f64)> = None;
+        // Membrane paths step with a smoother relaxation and sharpen it at the stops.
+        let final_smoothing = model.physics.smoothing;
+        if matches!(model.caps, Caps::Membrane { .. }) {
+            model.physics.smoothing = final_smoothing.max(settings.path_smoothing);
+        }
         for (k, &stop) in stops.iter().enumerate() {
             loop {
                 let t = model.physics.get(param);
@@ -495,22 +537,32 @@ impl Continuation {
                 if (stop - t_new).abs() < 0.25 * step {
                     t_new = stop;
                 }
-                // Tangent predictor: J ẋ = −F_t.
-                model.parameter_derivative(&model.physics, param, x, &mut ft);
-                ft.iter_mut().for_each(|v| *v = -*v);
-                let fail = |source| ContinuationError::Tangent { parameter: param, at: t, source };
-                self.base.solve_linearised(&*model, x, &mut ft).map_err(fail)?;
-                let mut xt: Vec<f64> = x.iter().zip(&ft).map(|(x, d)| x + (t_new - t) * d).collect();
+                // Predictor: secant through the last two states when there are
+                // two (the tangent of a state with crumpled patches has huge
+                // components along their nearly free directions), else the
+                // tangent J ẋ = −F_t.
+                let xt: Vec<f64> = match &previous {
+                    Some((xp, tp)) => {
+                        let s = (t_new - t) / (t - tp);
+                        x.iter().zip(xp).map(|(x, xp)| x + s * (x - xp)).collect()
+                    }
+                    _ => {
+                        model.parameter_derivative(&model.physics, param, x, &mut ft);
+                        ft.iter_mut().for_each(|v| *v = -*v);
+                        let fail = |source| ContinuationError::Tangent { parameter: param, at: t, source };
+                        self.base.solve_linearised(&*model, x, &mut ft).map_err(fail)?;
+                        x.iter().zip(&ft).map(|(x, d)| x + (t_new - t) * d).collect()
+                    }
+                };
+                let mut xt = xt;
                 model.physics.set(param, t_new);
                 match self.solve(model, &mut xt) {
                     Ok(rep) => {
                         self.stats.steps += 1;
-                        *x = xt;
-                        if rep.iterations <= 4 {
-                            step = (step * 1.5).min(settings.max_step);
-                        } else if rep.iterations > 10 {
-                            step *= 0.6;
-                        }
+                        previous = Some((std::mem::replace(x, xt), t));
+                        // Aim at about eight Newton iterations per step.
+                        let factor = (8.0 / rep.iterations.max(1) as f64).sqrt().clamp(0.5, 2.0);
+                        step = (step * factor).min(settings.max_step);
                     }
                     Err(e) => {
                         model.physics.set(param, t);
@@ -527,8 +579,44 @@ impl Continuation {
                     }
                 }
             }
-            at_stop(k, model, x, &self.stats);
+            if model.physics.smoothing > final_smoothing {
+                let path_smoothing = model.physics.smoothing;
+                let mut xr = x.clone();
+                let r = self.sharpen(model, &mut xr, path_smoothing, final_smoothing);
+                self.stats.count(&r);
+                r.map_err(|source| ContinuationError::Failed {
+                    parameter: param,
+                    reached: stop,
+                    target: stop,
+                    source,
+                })?;
+                model.physics.smoothing = final_smoothing;
+                at_stop(k, model, &xr, &self.stats);
+                model.physics.smoothing = path_smoothing;
+            } else {
+                at_stop(k, model, x, &self.stats);
+            }
         }
+        model.physics.smoothing = final_smoothing;
         Ok(())
+    }
+
+    /// Continuation in the relaxation smoothing, from `from` down tenfold per
+    /// stage to `to`, each stage a Newton solve from the last.
+    fn sharpen(&mut self, model: &Model, x: &mut [f64], from: f64, to: f64) -> Result<Report, NewtonError> {
+        let mut total = Report::default();
+        let stages = (from / to).log10().ceil().max(1.0) as i32;
+        let mut settings = self.settings.newton.clone();
+        settings.max_iterations = settings.max_iterations.max(200);
+        for k in 1..=stages {
+            let eps = if k == stages { to } else { from * 10f64.powi(-k) };
+            let mut physics = model.physics.clone();
+            physics.smoothing = eps;
+            let r = self.base.solve(&WithPhysics { model, physics }, x, &settings)?;
+            total.iterations += r.iterations;
+            total.residual = r.residual;
+            total.history.extend(r.history);
+        }
+        Ok(total)
     }
 }

@@ -5,18 +5,36 @@
 //! metric of the node coordinates (SPEC §4: the backward-Euler step of the
 //! gradient flow ⟨∂ₜσ, δσ⟩_H¹ + DL[δσ] = 0 linearised once) and Δt the
 //! pseudo-time step. Δt = ∞ is Newton's method; the step starts there when
-//! the initial guess is good (continuation) and a backtracking line search on
-//! the residual norm safeguards it. When Newton's step does not reduce the
-//! residual, Δt drops to a finite value and grows again by switched
-//! evolution relaxation, Δt ← Δt ‖F_old‖/‖F_new‖, recovering Newton's
-//! quadratic convergence near the solution.
+//! the initial guess is good (continuation) and a backtracking line search
+//! safeguards it. When Newton's step is not acceptable, Δt drops to a finite
+//! value and grows again by switched evolution relaxation,
+//! Δt ← Δt ‖F_old‖/‖F_new‖, recovering Newton's quadratic convergence near
+//! the solution.
+//!
+//! Line search (a two-criterion filter, after Fletcher & Leyffer, Math.
+//! Program. 91, 239 (2002)). For a constrained minimisation (the equilibrium
+//! problems: stationary points of Π − Σ λ_k c_k) a trial step is accepted when
+//! it satisfies the Armijo condition on the ℓ1 exact penalty
+//! φ = Π + μ Σ|c_k|, μ = 2 max|λ_k| + 1, with directional derivative
+//! Dφ = ∇Π·δ − μ Σ|c_k| (∇Π·δ from the residual and the linearised
+//! constraints), *or* when it reduces ‖F‖₂ by 1 %. The merit alone stalls
+//! at round-off (φ ~ 10², changes ~ |F|² ≪ ε φ) and blocks the full steps
+//! that move a membrane's regime front by many elements at once; the
+//! residual alone lets steps climb away from a minimum. A step that is no
+//! descent direction of φ (an indefinite Hessian) sends the iteration to the
+//! gradient flow. Systems without a potential (the pseudo-arclength
+//! corrector) backtrack on ‖F‖₂ only.
 //!
 //! The energy of the membrane caps is C¹ and piecewise C² (see
 //! [`crate::energy::membrane`]); J is then the Hessian on the active face,
 //! which makes this a semismooth Newton method.
 //!
 //! Convergence: the residual norm ([`System::residual_norm`], nodal forces
-//! and constraint defects) below [`NewtonSettings::tolerance`] (1e-10).
+//! and constraint defects) below [`NewtonSettings::tolerance`] (1e-10), or
+//! below 16 × the round-off floor the evaluation reports when that is larger
+//! (large containers and fine meshes: node forces are differences of terms of
+//! size γ·2πr, computed from coordinates |x| over segments of length L, so
+//! their rounding error is ≈ ε γ 2πr |x|/L).
 //!
 //! References: Kelley & Keyes, SIAM J. Numer. Anal. 35, 508 (1998) for ΨTC;
 //! Qi & Sun, Math. Program. 58, 353 (1993) for semismooth Newton.
@@ -33,7 +51,13 @@ pub trait System {
         None
     }
     /// Residual and, when asked, Jacobian values at `x`.
-    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), InvalidState>;
+    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState>;
+    /// For a constrained minimisation: the indices k whose residual is −c_k
+    /// (a constraint) and whose unknown x_k is its multiplier. Together with
+    /// [`Eval::potential`] they define the line-search merit.
+    fn multipliers(&self) -> &[usize] {
+        &[]
+    }
     /// Norm used for convergence and the line search.
     fn residual_norm(&self, f: &[f64]) -> f64;
     /// Add `scale` × the pseudo-time metric to Jacobian values.
@@ -42,6 +66,16 @@ pub trait System {
     fn step_limit(&self, _x: &[f64], _dx: &[f64]) -> f64 {
         1.0
     }
+}
+
+/// What an evaluation reports besides the residual.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Eval {
+    /// Estimated round-off level of the residual norm (the attainable floor).
+    pub round_off: f64,
+    /// Potential Π whose gradient is the residual's primal part at zero
+    /// multipliers, when the system is a constrained minimisation.
+    pub potential: Option<f64>,
 }
 
 /// Settings of the Newton iteration (validated by [`NewtonSettings::validate`]).
@@ -149,6 +183,7 @@ pub struct Newton {
     f_trial: Vec<f64>,
     dx: Vec<f64>,
     x_trial: Vec<f64>,
+    potential: Option<f64>,
 }
 
 impl Newton {
@@ -165,6 +200,7 @@ impl Newton {
             f_trial: vec![0.0; n],
             dx: vec![0.0; n],
             x_trial: vec![0.0; n],
+            potential: None,
         }
     }
 
@@ -176,13 +212,15 @@ impl Newton {
         x: &mut [f64],
         settings: &NewtonSettings,
     ) -> Result<Report, NewtonError> {
-        sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        let first = sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        let mut floor = first.round_off;
+        self.potential = first.potential;
         let mut res = sys.residual_norm(&self.f);
         let mut history = vec![res];
         let mut dt = settings.initial_time_step;
         let mut last_reason = String::new();
         for it in 1..=settings.max_iterations {
-            if res <= settings.tolerance {
+            if res <= settings.tolerance.max(16.0 * floor) {
                 return Ok(Report { iterations: it - 1, residual: res, history });
             }
             self.mat.copy_from_slice(&self.jac);
@@ -204,13 +242,20 @@ impl Newton {
                 Ok(()) => self.line_search(sys, x, dt, settings, &mut last_reason),
             };
             match accepted {
-                Some(res_new) => {
+                Some((res_new, eval, alpha)) => {
+                    floor = eval.round_off;
+                    self.potential = eval.potential;
                     x.copy_from_slice(&self.x_trial);
                     std::mem::swap(&mut self.f, &mut self.f_trial);
                     std::mem::swap(&mut self.jac, &mut self.jac_trial);
-                    if dt.is_finite() {
-                        // Switched evolution relaxation.
-                        dt *= (res / res_new).min(1e3);
+                    if alpha < 1.0 {
+                        // A cut step means the linear model overshoots (soft
+                        // directions next to stiff ones): damp the next step
+                        // with the gradient-flow metric, a proximal term.
+                        dt = if dt.is_finite() { dt * alpha } else { settings.fallback_time_step };
+                    } else if dt.is_finite() {
+                        // Switched evolution relaxation, at least tenfold after a full step.
+                        dt *= (res / res_new).clamp(10.0, 1e3);
                         if dt > 1e12 {
                             dt = f64::INFINITY;
                         }
@@ -231,14 +276,15 @@ impl Newton {
                 }
             }
         }
-        if res <= settings.tolerance {
+        if res <= settings.tolerance.max(16.0 * floor) {
             return Ok(Report { iterations: settings.max_iterations, residual: res, history });
         }
         Err(NewtonError::MaximumIterations { iterations: settings.max_iterations, residual: res })
     }
 
-    /// Backtracking along `dx`; returns the accepted residual, with the
-    /// trial state, residual and Jacobian left in the `*_trial` buffers.
+    /// Backtracking along `dx`; returns the accepted residual norm, the
+    /// trial's evaluation and the step fraction, with the trial state, residual and Jacobian left in
+    /// the `*_trial` buffers.
     fn line_search(
         &mut self,
         sys: &impl System,
@@ -246,10 +292,25 @@ impl Newton {
         dt: f64,
         settings: &NewtonSettings,
         reason: &mut String,
-    ) -> Option<f64> {
-        // Merit ‖F‖₂: Newton's direction is a descent direction for it (the
-        // max-norm used for convergence is not smooth enough to backtrack on).
-        let merit = l2(&self.f);
+    ) -> Option<(f64, Eval, f64)> {
+        let cons = sys.multipliers();
+        let merit = self.potential.filter(|_| !cons.is_empty()).map(|pot| {
+            let mu = 2.0 * cons.iter().map(|&k| (x[k] + self.dx[k]).abs()).fold(0.0, f64::max) + 1.0;
+            let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
+            let mut slope: f64 = self.f.iter().zip(&self.dx).map(|(f, d)| f * d).sum();
+            for &k in cons {
+                slope -= self.f[k] * self.dx[k];
+                slope += x[k] * self.f[k];
+            }
+            (mu, pot + mu * violation, slope - mu * violation)
+        });
+        if let Some((_, _, slope)) = merit
+            && slope >= 0.0
+        {
+            *reason = format!("no descent direction of the merit (slope {slope:.3e})");
+            return None;
+        }
+        let norm = l2(&self.f);
         let mut alpha = sys.step_limit(x, &self.dx).min(1.0);
         for _ in 0..=settings.max_backtracks {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
@@ -257,19 +318,28 @@ impl Newton {
             }
             match sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)) {
                 Err(e) => *reason = e.to_string(),
-                Ok(()) => {
-                    let merit_new = l2(&self.f_trial);
-                    // Newton must decrease the merit (Armijo); the
-                    // gradient-flow step may let it grow moderately.
-                    let ok = if dt.is_finite() {
-                        merit_new <= 2.0 * merit
-                    } else {
-                        merit_new <= (1.0 - 1e-4 * alpha) * merit
+                Ok(eval) => {
+                    let norm_new = l2(&self.f_trial);
+                    let ok = match (merit, eval.potential) {
+                        (Some((mu, phi, slope)), Some(pot)) => {
+                            let phi_new = pot + mu * cons.iter().map(|&k| self.f_trial[k].abs()).sum::<f64>();
+                            *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
+                            phi_new <= phi + 1e-4 * alpha * slope || norm_new <= 0.99 * norm
+                        }
+                        _ => {
+                            *reason = format!("residual norm {norm_new:.3e} not below {norm:.3e}");
+                            // Newton must decrease ‖F‖ (Armijo); the gradient-flow
+                            // step may let it grow moderately.
+                            if dt.is_finite() {
+                                norm_new <= 2.0 * norm
+                            } else {
+                                norm_new <= (1.0 - 1e-4 * alpha) * norm
+                            }
+                        }
                     };
-                    if ok && merit_new.is_finite() {
-                        return Some(sys.residual_norm(&self.f_trial));
+                    if ok && norm_new.is_finite() {
+                        return Some((sys.residual_norm(&self.f_trial), eval, alpha));
                     }
-                    *reason = format!("residual norm {merit_new:.3e} not below {merit:.3e}");
                 }
             }
             alpha *= 0.5;

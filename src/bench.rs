@@ -1,0 +1,105 @@
+//! `floatdrop bench`: timings of the standard problems (SPEC §8), the same
+//! work as `cargo bench`. Each timing is the median of repeated runs on a
+//! warm process; the machine is named in the output because timings on
+//! shared machines are only comparable as ratios or on the same machine.
+//!
+//! - Reference solve (analytic guess, θw and Bo continuation) of the worked
+//!   example at N = 100, 200, 400, 800 per curve: total time, Newton
+//!   iterations, time per iteration (O(N) per iteration shows as a ratio
+//!   ≈ 8 between N = 800 and 100).
+//! - Evaporation path to Ṽ = 0.4 of the benchmark case (D = 0.6, γ1 = 2.5,
+//!   γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5) at N = 200 and 800.
+
+use crate::config::{Parameters, Problem};
+use crate::evaporation::{self, EvaporationOptions};
+use crate::reference::{self, ReferenceOptions};
+use std::io::{self, Write};
+use std::time::{Duration, Instant};
+
+/// The evaporation benchmark case of issue #3.
+pub fn evaporation_case() -> Parameters {
+    let mut p = Problem::worked_example().parameters;
+    p.density_ratio = 0.6;
+    p.bond = 1.0;
+    p.young = Some([18.0, 18.0]);
+    p
+}
+
+fn median(mut v: Vec<Duration>) -> Duration {
+    v.sort();
+    v[v.len() / 2]
+}
+
+/// CPU model and core count, from /proc/cpuinfo where available.
+pub fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!("{model}, {cores} cores")
+}
+
+/// Run the benchmarks, printing to `w`; `quick` runs fewer repetitions and
+/// skips N = 800 of the evaporation path.
+pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
+    writeln!(w, "floatdrop {} bench on {}", env!("CARGO_PKG_VERSION"), machine())?;
+    writeln!(w, "\nreference solve, worked example (SPEC §6), from the analytic lens:")?;
+    writeln!(w, "{:>6} {:>12} {:>10} {:>14}", "N", "total", "Newton its", "per iteration")?;
+    let params = Problem::worked_example().parameters;
+    let mut per_iter = Vec::new();
+    for n in [100, 200, 400, 800] {
+        let reps = if quick { 3 } else { (4000 / n).max(5) };
+        let mut times = Vec::new();
+        let mut its = 0;
+        for _ in 0..reps {
+            let t = Instant::now();
+            let s = reference::solve(&params, &ReferenceOptions::new([n; 3])).map_err(io::Error::other)?;
+            times.push(t.elapsed());
+            its = s.stats.newton_iterations;
+        }
+        let t = median(times);
+        let pi = t / its.max(1) as u32;
+        per_iter.push(pi);
+        writeln!(w, "{n:>6} {:>12.3?} {its:>10} {pi:>14.3?}", t)?;
+    }
+    writeln!(
+        w,
+        "time per iteration, N = 800 over N = 100: {:.2} (linear: 8)",
+        per_iter[3].as_secs_f64() / per_iter[0].as_secs_f64()
+    )?;
+
+    writeln!(w, "\nevaporation path to Ṽ = 0.4 (D = 0.6, γ1 = 2.5, γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5):")?;
+    writeln!(w, "{:>6} {:>12} {:>8} {:>10} {:>14}", "N", "total", "steps", "Newton its", "its per step")?;
+    let case = evaporation_case();
+    let sizes: &[usize] = if quick { &[200] } else { &[200, 800] };
+    for &n in sizes {
+        let reference = reference::solve(&case, &ReferenceOptions::new([n; 3])).map_err(io::Error::other)?;
+        let laws = evaporation::laws(&case);
+        let reps = if quick || n > 200 { 1 } else { 3 };
+        let mut times = Vec::new();
+        let mut result = None;
+        for _ in 0..reps {
+            let t = Instant::now();
+            let r = evaporation::evaporate(&reference, laws, &[0.4], &EvaporationOptions::default(), |_| {});
+            times.push(t.elapsed());
+            result = Some(r);
+        }
+        match result.unwrap() {
+            Ok(stats) => writeln!(
+                w,
+                "{n:>6} {:>12.3?} {:>8} {:>10} {:>14.1}",
+                median(times),
+                stats.steps,
+                stats.newton_iterations,
+                stats.newton_iterations as f64 / stats.steps.max(1) as f64
+            )?,
+            Err(e) => writeln!(w, "{n:>6} failed after {:.3?}: {e}", median(times))?,
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! Quasi-static evaporation of the encapsulated drop (SPEC §3–§4): the
+//! membrane forms stress-free on the reference state; the current state at
+//! drop volume Ṽ is a stationary point of
+//!
+//! L* = Σα ∫_Γ0α W*α dA0 + |Γ3| − 2πR sin θw z_w + Bo·D·M_d + Bo·M_ℓ − p(V_d − Ṽ) − q(V_ℓ − πR²h)
+//!
+//! with the caps' nodes material points of the reference mesh (stretches
+//! λs = |σ'|/|σ0'|, λθ = r/r0), Γ3 equidistributed, and the pinning term of
+//! [`crate::energy::regularisation`]. The path runs from Ṽ = 1, where the
+//! reference state is the solution, down (or up) through every requested Ṽ by
+//! natural-parameter continuation with tangent predictor, adaptive steps and
+//! retries ([`crate::solver::continuation`]); each requested state is handed
+//! over as soon as it converges, so a path that cannot go on keeps them.
+//!
+//! Reference: SPEC §4 (quasi-static evaporation); source paper §3.4.2.
+
+use crate::assembly::{Caps, Layout, Model, Parameter};
+use crate::config::Parameters;
+use crate::energy::membrane::Membrane;
+use crate::energy::regularisation::Spacing;
+use crate::geometry::{EXPOSED, SUBMERGED};
+use crate::reference::ReferenceState;
+use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats};
+
+/// Options of an evaporation path.
+#[derive(Clone, Debug)]
+pub struct EvaporationOptions {
+    /// Pinning weight η of the caps.
+    pub pinning: f64,
+    /// Interior-point smoothing ε_b of the relaxed energy.
+    pub smoothing: f64,
+    /// Continuation settings (initial and largest step in Ṽ, Newton settings).
+    pub continuation: ContinuationSettings,
+}
+
+impl Default for EvaporationOptions {
+    fn default() -> Self {
+        Self {
+            pinning: 1e-6,
+            smoothing: 1e-9,
+            continuation: ContinuationSettings { initial_step: 0.02, max_step: 0.05, ..Default::default() },
+        }
+    }
+}
+
+/// Constitutive laws (Γ1, Γ2) from the parameters.
+pub fn laws(params: &Parameters) -> [Membrane; 2] {
+    let young = params.young.expect("a membrane law is needed for deflated states");
+    let nu = params.poisson.expect("a membrane law is needed for deflated states");
+    [Membrane::new(young[0], nu, params.gamma1), Membrane::new(young[1], nu, params.gamma2)]
+}
+
+/// The current-state model on the reference state `reference`, with its
+/// unknowns initialised to the reference solution (the state at Ṽ = 1).
+pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f64) -> (Model, Vec<f64>) {
+    let rm = &reference.model;
+    let shape = reference.shape();
+    let layout = Layout::new(rm.layout.elements, [false, false, true], rm.layout.container_radius);
+    let caps = Caps::Membrane {
+        laws,
+        reference: [shape.curves[EXPOSED].clone(), shape.curves[SUBMERGED].clone()],
+        eta: pinning,
+    };
+    let spacing = [Spacing::Uniform, Spacing::Uniform, rm.spacing[2].clone()];
+    let model = Model::new(layout, rm.physics.clone(), caps, spacing);
+    let mut x = vec![0.0; model.layout.dim()];
+    model.layout.set_shape(&shape, &mut x);
+    model.init_means(&mut x);
+    x[model.layout.p_index()] = reference.x[rm.layout.p_index()];
+    x[model.layout.q_index()] = reference.x[rm.layout.q_index()];
+    (model, x)
+}
+
+/// A converged current state handed to the caller.
+pub struct CurrentState<'a> {
+    /// Index of the requested Ṽ.
+    pub index: usize,
+    /// The model (its physics holds this Ṽ).
+    pub model: &'a Model,
+    /// Converged unknowns.
+    pub x: &'a [f64],
+    /// Effort since the start of the path.
+    pub stats: &'a Stats,
+}
+
+/// Follow the evaporation path through `volume_ratios` (ordered away from 1,
+/// as [`crate::config::Problem`] keeps them), calling `on_state` for each.
+pub fn evaporate(
+    reference: &ReferenceState,
+    laws: [Membrane; 2],
+    volume_ratios: &[f64],
+    opts: &EvaporationOptions,
+    mut on_state: impl FnMut(CurrentState<'_>),
+) -> Result<Stats, ContinuationError> {
+    let (mut model, mut x) = current_model(reference, laws, opts.pinning);
+    model.physics.smoothing = opts.smoothing;
+    let mut cont = Continuation::new(&model, opts.continuation.clone());
+    // Ṽ = 1: the reference is the solution up to the pinning and
+    // equidistribution forces it carried; converge it in the current model.
+    cont.solve(&model, &mut x).map_err(|source| ContinuationError::Failed {
+        parameter: Parameter::DropVolume,
+        reached: 1.0,
+        target: 1.0,
+        source,
+    })?;
+    // Two monotone legs from Ṽ = 1: deflation, then inflation if asked.
+    let below: Vec<f64> = volume_ratios.iter().copied().filter(|v| *v <= 1.0).collect();
+    let above: Vec<f64> = volume_ratios.iter().copied().filter(|v| *v > 1.0).collect();
+    let start = x.clone();
+    for (leg, stops) in [below, above].into_iter().enumerate() {
+        if stops.is_empty() {
+            continue;
+        }
+        if leg == 1 {
+            x = start.clone();
+            model.physics.set(Parameter::DropVolume, 1.0);
+        }
+        let index_of = |v: f64| volume_ratios.iter().position(|w| *w == v).unwrap();
+        cont.natural_path(&mut model, Parameter::DropVolume, &stops, &mut x, |k, m, x, stats| {
+            on_state(CurrentState { index: index_of(stops[k]), model: m, x, stats })
+        })?;
+    }
+    Ok(cont.stats.clone())
+}

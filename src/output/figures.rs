@@ -1,0 +1,298 @@
+//! Figures (SVG and PNG, same drawing): meridian profiles on equal axes
+//! with the container's wall and floor, the reference state in blue and the
+//! current state coloured by membrane regime (taut black, crumpled light
+//! blue, circumferential wrinkling orange, meridional wrinkling red; SPEC
+//! §6), crossings marked; and the tension profiles τs(s0), τθ(s0) of Γ1, Γ2.
+//!
+//! Text uses an embedded DejaVu Sans subset (`assets/`), registered with
+//! plotters' ab_glyph backend, so figures render identically on a machine
+//! without fonts.
+
+use super::{OutputError, StateOutput, write_file};
+use crate::energy::membrane::Regime;
+use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape};
+use crate::state::ElementState;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+            .unwrap_or_else(|_| panic!("the embedded font is valid"));
+    });
+}
+
+/// Colour of a regime (SPEC §6).
+pub fn regime_colour(r: Regime) -> RGBColor {
+    match r {
+        Regime::Taut => RGBColor(0, 0, 0),
+        Regime::Crumpled => RGBColor(90, 180, 250),
+        Regime::CircumferentialWrinkling => RGBColor(255, 140, 0),
+        Regime::MeridionalWrinkling => RGBColor(215, 25, 28),
+    }
+}
+
+/// Colour of the reference profile.
+pub const REFERENCE: RGBColor = RGBColor(30, 60, 220);
+const MENISCUS_COLOUR: RGBColor = RGBColor(110, 110, 110);
+const CONTAINER: RGBColor = RGBColor(160, 160, 160);
+
+/// What one profile panel shows.
+#[derive(Clone, Debug)]
+pub struct ProfileState {
+    /// Current curves.
+    pub shape: Shape,
+    /// Reference curves (drawn when the state is a current one).
+    pub reference: Option<Shape>,
+    /// Regime of each cap element, when the caps carry a membrane.
+    pub regimes: Option<[Vec<Regime>; 2]>,
+    /// Crossing points to mark.
+    pub crossings: Vec<Point>,
+}
+
+impl ProfileState {
+    /// The panel of a post-processed state.
+    pub fn of(s: &StateOutput) -> Self {
+        Self {
+            shape: s.shape.clone(),
+            reference: s.elements.as_ref().map(|_| s.reference.clone()),
+            regimes: s.elements.as_ref().map(|e| std::array::from_fn(|c| e[c].iter().map(|x| x.regime).collect())),
+            crossings: s.record.crossings.iter().map(|c| Point::new(c.r, c.z)).collect(),
+        }
+    }
+}
+
+/// Render `draw` to `base.svg` and `base.png` at `size` pixels.
+pub fn render_both(
+    base: &Path,
+    size: (u32, u32),
+    draw: impl Fn(&DrawingArea<SVGBackend, Shift>) -> Result<(), String> + Copy,
+    draw_png: impl Fn(&DrawingArea<BitMapBackend, Shift>) -> Result<(), String>,
+) -> Result<(), OutputError> {
+    register_font();
+    let err =
+        |path: &Path, e: String| OutputError { path: path.display().to_string(), source: std::io::Error::other(e) };
+    let svg_path = base.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw(&root).map_err(|e| err(&svg_path, e))?;
+        root.present().map_err(|e| err(&svg_path, e.to_string()))?;
+    }
+    write_file(&svg_path, svg.as_bytes())?;
+    let png_path = base.with_extension("png");
+    let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+        draw_png(&root).map_err(|e| err(&png_path, e))?;
+        root.present().map_err(|e| err(&png_path, e.to_string()))?;
+    }
+    let img = image::RgbImage::from_raw(size.0, size.1, buf).expect("buffer size");
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| err(&png_path, e.to_string()))?;
+    write_file(&png_path, &png)
+}
+
+/// Vertical extent of a set of profiles, with a margin.
+fn z_range(states: &[ProfileState]) -> (f64, f64) {
+    let mut zmax: f64 = 0.0;
+    for s in states {
+        for c in &s.shape.curves {
+            zmax = zmax.max(c.iter().map(|p| p.z).fold(0.0, f64::max));
+        }
+        if let Some(r) = &s.reference {
+            zmax = zmax.max(r.curves[EXPOSED][0].z);
+        }
+    }
+    (0.0, zmax * 1.08 + 0.05)
+}
+
+/// Draw profiles into `area` (used by the single-state figure and by the
+/// sweep panels).
+pub fn draw_profiles<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    states: &[ProfileState],
+    container_radius: f64,
+    title: &str,
+    legend: bool,
+    z_extent: Option<(f64, f64)>,
+) -> Result<(), String> {
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    area.fill(&WHITE).map_err(|x| e(&x))?;
+    let (z0, z1) = z_extent.unwrap_or_else(|| z_range(states));
+    let r = container_radius;
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(-r * 1.02..r * 1.02, z0..z1)
+        .map_err(|x| e(&x))?;
+    chart.configure_mesh().x_desc("r").y_desc("z").label_style(("sans-serif", 14)).draw().map_err(|x| e(&x))?;
+    // Container: floor and wall.
+    let wall = ShapeStyle::from(&CONTAINER).stroke_width(2);
+    chart.draw_series(LineSeries::new([(-r, z1), (-r, 0.0), (r, 0.0), (r, z1)], wall)).map_err(|x| e(&x))?;
+    let mirrored = |pts: &[Point]| -> [Vec<(f64, f64)>; 2] {
+        [pts.iter().map(|p| (p.r, p.z)).collect(), pts.iter().map(|p| (-p.r, p.z)).collect()]
+    };
+    let mut labelled = std::collections::HashSet::new();
+    for s in states {
+        if let Some(reference) = &s.reference {
+            for c in [EXPOSED, SUBMERGED] {
+                for side in mirrored(&reference.curves[c]) {
+                    let series = chart
+                        .draw_series(LineSeries::new(side, ShapeStyle::from(&REFERENCE).stroke_width(1)))
+                        .map_err(|x| e(&x))?;
+                    if legend && labelled.insert("reference") {
+                        series
+                            .label("reference")
+                            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], REFERENCE));
+                    }
+                }
+            }
+        }
+        for side in mirrored(&s.shape.curves[MENISCUS]) {
+            chart
+                .draw_series(LineSeries::new(side, ShapeStyle::from(&MENISCUS_COLOUR).stroke_width(2)))
+                .map_err(|x| e(&x))?;
+        }
+        for c in [EXPOSED, SUBMERGED] {
+            let pts = &s.shape.curves[c];
+            for e_idx in 0..pts.len() - 1 {
+                let regime = s.regimes.as_ref().map(|r| r[c][e_idx]);
+                let colour = regime.map_or(REFERENCE, regime_colour);
+                for sign in [1.0, -1.0] {
+                    let seg = [(sign * pts[e_idx].r, pts[e_idx].z), (sign * pts[e_idx + 1].r, pts[e_idx + 1].z)];
+                    let series = chart
+                        .draw_series(LineSeries::new(seg, ShapeStyle::from(&colour).stroke_width(3)))
+                        .map_err(|x| e(&x))?;
+                    if let Some(reg) = regime
+                        && legend
+                        && labelled.insert(reg.name())
+                    {
+                        let col = regime_colour(reg);
+                        series
+                            .label(reg.name().replace('_', " "))
+                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(3)));
+                    }
+                }
+            }
+        }
+        for p in &s.crossings {
+            for sign in [1.0, -1.0] {
+                chart.draw_series([Cross::new((sign * p.r, p.z), 7, RED.stroke_width(2))]).map_err(|x| e(&x))?;
+            }
+        }
+        if legend && !s.crossings.is_empty() && labelled.insert("crossing") {
+            chart
+                .draw_series(std::iter::empty::<Cross<(f64, f64), i32>>())
+                .map_err(|x| e(&x))?
+                .label("curves cross (not admissible)")
+                .legend(|(x, y)| Cross::new((x + 9, y), 6, RED.stroke_width(2)));
+        }
+    }
+    if legend {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|x| e(&x))?;
+    }
+    Ok(())
+}
+
+/// Pixel size for equal axes: width 1200, height from the data's aspect.
+fn profile_size(states: &[ProfileState], container_radius: f64) -> (u32, u32) {
+    let (z0, z1) = z_range(states);
+    let aspect = (z1 - z0) / (2.04 * container_radius);
+    let w = 1200u32;
+    // Plot area ≈ width − 60 px of labels and margins; height adds 80 px of caption and labels.
+    let h = ((w - 60) as f64 * aspect) as u32 + 80;
+    (w, h.clamp(240, 1600))
+}
+
+/// Profile figure `base.svg`/`base.png` of one or more states.
+pub fn profile(base: &Path, states: &[ProfileState], container_radius: f64, title: &str) -> Result<(), OutputError> {
+    let size = profile_size(states, container_radius);
+    render_both(
+        base,
+        size,
+        |a| draw_profiles(a, states, container_radius, title, true, None),
+        |a| draw_profiles(a, states, container_radius, title, true, None),
+    )
+}
+
+/// Tension profiles τs(s0), τθ(s0) on Γ1 and Γ2 for each (Ṽ, elements),
+/// the paper's stress figure: one panel per cap, τs solid, τθ dashed.
+pub fn tensions(base: &Path, states: &[(f64, &[Vec<ElementState>; 2])]) -> Result<(), OutputError> {
+    render_both(base, (1200, 520), |a| draw_tensions(a, states), |a| draw_tensions(a, states))
+}
+
+fn draw_tensions<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    states: &[(f64, &[Vec<ElementState>; 2])],
+) -> Result<(), String> {
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    area.fill(&WHITE).map_err(|x| e(&x))?;
+    let panels = area.split_evenly((1, 2));
+    let palette = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(23, 190, 207),
+    ];
+    for (c, panel) in panels.iter().enumerate() {
+        let tmax =
+            states.iter().flat_map(|(_, els)| els[c].iter().map(|x| x.tau_s.max(x.tau_theta))).fold(0.0, f64::max)
+                * 1.08
+                + 1e-3;
+        let mut chart = ChartBuilder::on(panel)
+            .caption(if c == 0 { "Γ1 (drop–air)" } else { "Γ2 (drop–oil)" }, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(52)
+            .build_cartesian_2d(0.0..1.0, 0.0..tmax)
+            .map_err(|x| e(&x))?;
+        chart
+            .configure_mesh()
+            .x_desc("s0 (reference arc length, axis → triple line)")
+            .y_desc("tension")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|x| e(&x))?;
+        for (k, (v, els)) in states.iter().enumerate() {
+            let col = palette[k % palette.len()];
+            let ts: Vec<(f64, f64)> = els[c].iter().map(|x| (x.s0_mid, x.tau_s)).collect();
+            let tt: Vec<(f64, f64)> = els[c].iter().map(|x| (x.s0_mid, x.tau_theta)).collect();
+            chart
+                .draw_series(LineSeries::new(ts, col.stroke_width(2)))
+                .map_err(|x| e(&x))?
+                .label(format!("τs, V/V₀ = {v:.3}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2)));
+            chart
+                .draw_series(DashedLineSeries::new(tt, 6, 4, col.stroke_width(2)))
+                .map_err(|x| e(&x))?
+                .label(format!("τθ, V/V₀ = {v:.3}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 6, y)], col.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 12))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(|x| e(&x))?;
+    }
+    Ok(())
+}

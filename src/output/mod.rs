@@ -1,0 +1,376 @@
+//! Output files of SPEC §8: `summary.json` (parameters and one record per
+//! state), per state `nodes.csv` and `elements.csv`, and the figures
+//! ([`figures`]). Every file is written atomically (a temporary file in the
+//! same directory, then a rename), so an interrupted or failed run never
+//! leaves a half-written file, and `summary.json` is rewritten after each
+//! state, so what was computed before a failure is kept.
+
+pub mod figures;
+
+use crate::assembly::Model;
+use crate::config::{Dimensional, Problem};
+use crate::energy::membrane::Regime;
+use crate::geometry::{CURVE_NAMES, Point, Shape};
+use crate::state::{self, Crossing, ElementState, RegimeInterval};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// Write `bytes` to `path` atomically: a temporary sibling, then a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+/// An I/O error with the file it concerns.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {source}")]
+pub struct OutputError {
+    /// The file.
+    pub path: String,
+    /// What went wrong.
+    pub source: io::Error,
+}
+
+/// Write atomically, naming the file in the error.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_atomic(path, bytes).map_err(|source| OutputError { path: path.display().to_string(), source })
+}
+
+/// Parameters block of `summary.json`: the non-dimensional set and, when
+/// given, the dimensional input with its scales.
+#[derive(Clone, Debug, Serialize)]
+pub struct ParametersRecord {
+    /// γ1.
+    pub gamma1: f64,
+    /// γ2.
+    pub gamma2: f64,
+    /// Bo.
+    pub bond: f64,
+    /// D.
+    pub density_ratio: f64,
+    /// θw.
+    pub wall_angle: f64,
+    /// R.
+    pub container_radius: f64,
+    /// h.
+    pub oil_depth: f64,
+    /// E on (Γ1, Γ2).
+    pub young: Option<[f64; 2]>,
+    /// ν.
+    pub poisson: Option<f64>,
+    /// N1, N2, N3.
+    pub elements: [usize; 3],
+    /// Non-penetration on.
+    pub contact: bool,
+    /// Requested Ṽ.
+    pub volume_ratios: Vec<f64>,
+    /// Dimensional input and its scales.
+    pub dimensional: Option<DimensionalRecord>,
+}
+
+/// The dimensional input with the derived scales.
+#[derive(Clone, Debug, Serialize)]
+pub struct DimensionalRecord {
+    /// As given (mN/m, kg/m³, µL, mm, rad).
+    #[serde(flatten)]
+    pub input: Dimensional,
+    /// Length scale ℓ = V0^(1/3), mm.
+    pub length_scale_mm: f64,
+    /// Tension scale γ3, mN/m.
+    pub tension_scale_mn_per_m: f64,
+}
+
+impl ParametersRecord {
+    /// The record of a problem.
+    pub fn new(problem: &Problem) -> Self {
+        let p = &problem.parameters;
+        Self {
+            gamma1: p.gamma1,
+            gamma2: p.gamma2,
+            bond: p.bond,
+            density_ratio: p.density_ratio,
+            wall_angle: p.wall_angle,
+            container_radius: p.container_radius,
+            oil_depth: p.oil_depth,
+            young: p.young,
+            poisson: p.poisson,
+            elements: problem.elements,
+            contact: problem.contact,
+            volume_ratios: problem.volume_ratios.clone(),
+            dimensional: problem.dimensional.as_ref().map(|d| DimensionalRecord {
+                input: d.clone(),
+                length_scale_mm: d.length_scale() * 1e3,
+                tension_scale_mn_per_m: d.tension_oil_air,
+            }),
+        }
+    }
+}
+
+/// Which state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StateKind {
+    /// Membrane-free reference state.
+    Reference,
+    /// Encapsulated state at Ṽ.
+    Current,
+}
+
+/// Per-regime area fractions of a cap.
+pub type AreaFraction = BTreeMap<&'static str, f64>;
+
+/// One state of `summary.json` (SPEC §8).
+#[derive(Clone, Debug, Serialize)]
+pub struct StateRecord {
+    /// Reference or current.
+    pub kind: StateKind,
+    /// Ṽ.
+    pub volume_ratio: f64,
+    /// Converged to the tolerance (always true for a recorded state).
+    pub converged: bool,
+    /// Newton iterations spent reaching this state (from the previous one).
+    pub iterations: usize,
+    /// Residual norm of the state.
+    pub residual: f64,
+    /// Energy E0 or E*.
+    pub energy: f64,
+    /// Drop pressure p.
+    pub p: f64,
+    /// Oil pressure q.
+    pub q: f64,
+    /// Triple-line point.
+    pub triple_line: Point,
+    /// Top apex height.
+    pub apex_top: f64,
+    /// Bottom apex height.
+    pub apex_bottom: f64,
+    /// Wall contact height.
+    pub wall_height: f64,
+    /// Drop volume.
+    pub drop_volume: f64,
+    /// Oil volume.
+    pub oil_volume: f64,
+    /// No curve crosses itself or another.
+    pub admissible: bool,
+    /// Where curves cross (empty when admissible).
+    pub crossings: Vec<Crossing>,
+    /// Regime intervals per cap (in s0).
+    pub regimes: BTreeMap<&'static str, Vec<RegimeInterval>>,
+    /// Area fraction of each regime per cap.
+    pub area_fraction: BTreeMap<&'static str, AreaFraction>,
+    /// Files of this state, relative to the output directory.
+    pub files: BTreeMap<&'static str, String>,
+}
+
+/// Everything post-processed about one converged state.
+pub struct StateOutput {
+    /// The summary record.
+    pub record: StateRecord,
+    /// Current curves.
+    pub shape: Shape,
+    /// Reference curves.
+    pub reference: Shape,
+    /// Element states of the caps (current states).
+    pub elements: Option<[Vec<ElementState>; 2]>,
+}
+
+impl StateOutput {
+    /// Post-process the converged state `x` of `model`. `reference` is the
+    /// reference shape; `iterations` the effort spent reaching this state.
+    pub fn new(kind: StateKind, model: &Model, x: &[f64], reference: &Shape, iterations: usize) -> Self {
+        let sm = state::summary(model, x);
+        let shape = model.layout.shape(x);
+        let mut f = vec![0.0; x.len()];
+        let residual = model.evaluate(x, &mut f, None).map(|_| model.residual_norm(&f)).unwrap_or(f64::NAN);
+        let crossings = state::crossings(&shape);
+        let (mut regimes, mut area_fraction) = (BTreeMap::new(), BTreeMap::new());
+        let elements = match &model.caps {
+            crate::assembly::Caps::Membrane { laws, reference: refc, .. } => {
+                let els: [Vec<ElementState>; 2] =
+                    std::array::from_fn(|c| state::cap_elements(model, x, c).expect("membrane cap"));
+                for c in 0..2 {
+                    let iv = state::regime_intervals(&laws[c], &els[c]);
+                    let fr = state::area_fractions(&refc[c], &iv);
+                    regimes.insert(CURVE_NAMES[c], iv);
+                    area_fraction.insert(CURVE_NAMES[c], fractions(fr));
+                }
+                Some(els)
+            }
+            crate::assembly::Caps::Liquid => {
+                // The membrane forms stress-free on the reference state: τ = γα, taut.
+                for c in 0..2 {
+                    let iv = vec![RegimeInterval { regime: Regime::Taut, s0_start: 0.0, s0_end: 1.0 }];
+                    regimes.insert(CURVE_NAMES[c], iv);
+                    area_fraction.insert(CURVE_NAMES[c], fractions([1.0, 0.0, 0.0, 0.0]));
+                }
+                None
+            }
+        };
+        let record = StateRecord {
+            kind,
+            volume_ratio: if kind == StateKind::Reference { 1.0 } else { model.physics.drop_volume },
+            converged: true,
+            iterations,
+            residual,
+            energy: sm.energy,
+            p: sm.p,
+            q: sm.q,
+            triple_line: sm.triple_line,
+            apex_top: sm.apex_top,
+            apex_bottom: sm.apex_bottom,
+            wall_height: sm.wall_height,
+            drop_volume: sm.drop_volume,
+            oil_volume: sm.oil_volume,
+            admissible: crossings.is_empty(),
+            crossings,
+            regimes,
+            area_fraction,
+            files: BTreeMap::new(),
+        };
+        Self { record, shape, reference: reference.clone(), elements }
+    }
+
+    /// Name of this state's subdirectory.
+    pub fn dir_name(&self) -> String {
+        match self.record.kind {
+            StateKind::Reference => "reference".into(),
+            StateKind::Current => format!("v{:.4}", self.record.volume_ratio),
+        }
+    }
+
+    /// Write nodes.csv, elements.csv (current states) and the figures under
+    /// `out/<dir_name>/`, recording the paths in the record.
+    pub fn write(&mut self, out: &Path, figures: bool, container_radius: f64) -> Result<(), OutputError> {
+        let dir = self.dir_name();
+        let rel = |name: &str| format!("{dir}/{name}");
+        write_file(&out.join(rel("nodes.csv")), nodes_csv(&self.shape, &self.reference).as_bytes())?;
+        self.record.files.insert("nodes", rel("nodes.csv"));
+        if let Some(els) = &self.elements {
+            write_file(&out.join(rel("elements.csv")), elements_csv(els).as_bytes())?;
+            self.record.files.insert("elements", rel("elements.csv"));
+        }
+        if figures {
+            let fig = figures::ProfileState::of(self);
+            let title = match self.record.kind {
+                StateKind::Reference => "reference state".to_string(),
+                StateKind::Current => format!("V/V₀ = {:.3}", self.record.volume_ratio),
+            };
+            let base = out.join(&dir).join("profile");
+            figures::profile(&base, &[fig], container_radius, &title)?;
+            self.record.files.insert("profile", rel("profile.svg"));
+            if let Some(els) = &self.elements {
+                figures::tensions(&out.join(&dir).join("tensions"), &[(self.record.volume_ratio, els)])?;
+                self.record.files.insert("tensions", rel("tensions.svg"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn fractions(f: [f64; 4]) -> AreaFraction {
+    Regime::ALL.iter().zip(f).map(|(r, v)| (r.name(), v)).collect()
+}
+
+/// nodes.csv: curve, s0, r, z, r0, z0 (s0 the normalised reference arc
+/// length; for Γ3, whose nodes are not material, the reference meniscus node
+/// of the same index).
+pub fn nodes_csv(shape: &Shape, reference: &Shape) -> String {
+    let mut out = String::from("curve,s0,r,z,r0,z0\n");
+    for c in 0..3 {
+        let s0 = state::reference_arclength(&reference.curves[c]);
+        for (i, (p, p0)) in shape.curves[c].iter().zip(&reference.curves[c]).enumerate() {
+            out += &format!("{},{:.12},{:.12},{:.12},{:.12},{:.12}\n", CURVE_NAMES[c], s0[i], p.r, p.z, p0.r, p0.z);
+        }
+    }
+    out
+}
+
+/// elements.csv: curve, s0_mid, lambda_s, lambda_theta, tau_s, tau_theta, regime.
+pub fn elements_csv(elements: &[Vec<ElementState>; 2]) -> String {
+    let mut out = String::from("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime\n");
+    for (c, els) in elements.iter().enumerate() {
+        for e in els {
+            out += &format!(
+                "{},{:.12},{:.12},{:.12},{:.12e},{:.12e},{}\n",
+                CURVE_NAMES[c],
+                e.s0_mid,
+                e.lambda_s,
+                e.lambda_theta,
+                e.tau_s,
+                e.tau_theta,
+                e.regime.name()
+            );
+        }
+    }
+    out
+}
+
+/// The whole `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Program and version.
+    pub program: &'static str,
+    /// Version.
+    pub version: &'static str,
+    /// Configuration file (or "built-in example").
+    pub config: String,
+    /// Parameters.
+    pub parameters: ParametersRecord,
+    /// Solver settings used.
+    pub solver: crate::config::SolverSettings,
+    /// "complete", "running" or "failed".
+    pub status: &'static str,
+    /// Why the run stopped early.
+    pub error: Option<String>,
+    /// The states, reference first.
+    pub states: Vec<StateRecord>,
+}
+
+impl Summary {
+    /// An empty summary for `problem`.
+    pub fn new(problem: &Problem) -> Self {
+        Self {
+            program: "floatdrop",
+            version: env!("CARGO_PKG_VERSION"),
+            config: problem.source.clone(),
+            parameters: ParametersRecord::new(problem),
+            solver: problem.solver.clone(),
+            status: "running",
+            error: None,
+            states: Vec::new(),
+        }
+    }
+
+    /// Write `out/summary.json` atomically.
+    pub fn write(&self, out: &Path) -> Result<PathBuf, OutputError> {
+        let path = out.join("summary.json");
+        let json = serde_json::to_string_pretty(self).expect("summary serialises");
+        write_file(&path, json.as_bytes())?;
+        Ok(path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("floatdrop-atomic-{}", std::process::id()));
+        let path = dir.join("a.txt");
+        write_atomic(&path, b"one").unwrap();
+        write_atomic(&path, b"two").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "two");
+        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names.len(), 1, "temporary files left: {names:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

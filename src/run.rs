@@ -1,0 +1,230 @@
+//! The `solve` job: the reference state, then the evaporation path through
+//! every requested Ṽ, with the output files of SPEC §8 written as each state
+//! converges (so a run that stops keeps what it computed) and a short table
+//! of the states.
+
+use crate::config::Problem;
+use crate::evaporation::{self, EvaporationOptions};
+use crate::output::figures::{self, ProfileState};
+use crate::output::{OutputError, StateKind, StateOutput, Summary};
+use crate::reference::{self, ReferenceError, ReferenceOptions};
+use crate::solver::continuation::{ContinuationError, ContinuationSettings};
+use std::path::Path;
+
+/// Why a run stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// No reference state.
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
+    /// The evaporation path stopped; the states before it are written.
+    #[error("evaporation path stopped after {done} of {requested} states: {source}")]
+    Evaporation {
+        /// States written.
+        done: usize,
+        /// States requested.
+        requested: usize,
+        /// Why.
+        source: ContinuationError,
+    },
+    /// A file could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// A feature the configuration asks for is not available.
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+/// Continuation settings from the problem's `[solver]` table.
+pub fn continuation_settings(problem: &Problem) -> ContinuationSettings {
+    let s = &problem.solver;
+    ContinuationSettings {
+        newton: s.newton(),
+        initial_step: s.initial_volume_step,
+        max_step: s.max_volume_step,
+        path_smoothing: s.path_smoothing.max(s.relaxation_smoothing),
+        ..ContinuationSettings::default()
+    }
+}
+
+/// Reference-solve options of a problem.
+pub fn reference_options(problem: &Problem) -> ReferenceOptions {
+    let mut opts = ReferenceOptions::new(problem.elements);
+    opts.continuation.newton = problem.solver.newton();
+    opts
+}
+
+/// Evaporation options of a problem.
+pub fn evaporation_options(problem: &Problem) -> EvaporationOptions {
+    EvaporationOptions {
+        pinning: problem.solver.pinning,
+        smoothing: problem.solver.relaxation_smoothing,
+        continuation: continuation_settings(problem),
+    }
+}
+
+/// Solve `problem`, writing into `out`; `progress` shows a progress bar on
+/// a terminal. Returns the summary (also in `out/summary.json`).
+pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, RunError> {
+    if problem.contact && !problem.volume_ratios.is_empty() {
+        return Err(RunError::Unsupported(format!(
+            "{}: contact = true: non-penetration is not available yet; set contact = false for the source paper's model",
+            problem.source
+        )));
+    }
+    let mut summary = Summary::new(problem);
+    summary.write(out)?;
+    let fail = |summary: &mut Summary, msg: String| -> Result<(), OutputError> {
+        summary.status = "failed";
+        summary.error = Some(msg);
+        summary.write(out).map(|_| ())
+    };
+    let params = &problem.parameters;
+    let reference = match reference::solve(params, &reference_options(problem)) {
+        Ok(r) => r,
+        Err(e) => {
+            fail(&mut summary, e.to_string())?;
+            return Err(e.into());
+        }
+    };
+    let ref_shape = reference.shape();
+    let mut ref_out = StateOutput::new(
+        StateKind::Reference,
+        &reference.model,
+        &reference.x,
+        &ref_shape,
+        reference.stats.newton_iterations,
+    );
+    ref_out.write(out, problem.output.figures, params.container_radius)?;
+    summary.states.push(ref_out.record.clone());
+    summary.write(out)?;
+
+    let mut currents: Vec<StateOutput> = Vec::new();
+    if !problem.volume_ratios.is_empty() {
+        let bar = progress_bar(progress, problem.volume_ratios.len());
+        let laws = evaporation::laws(params);
+        let mut write_error = None;
+        let mut last_iterations = 0;
+        let result =
+            evaporation::evaporate(&reference, laws, &problem.volume_ratios, &evaporation_options(problem), |s| {
+                let mut st = StateOutput::new(
+                    StateKind::Current,
+                    s.model,
+                    s.x,
+                    &ref_shape,
+                    s.stats.newton_iterations - last_iterations,
+                );
+                last_iterations = s.stats.newton_iterations;
+                if write_error.is_none() {
+                    match st.write(out, problem.output.figures, params.container_radius) {
+                        Ok(()) => {
+                            summary.states.push(st.record.clone());
+                            if let Err(e) = summary.write(out) {
+                                write_error = Some(e);
+                            }
+                        }
+                        Err(e) => write_error = Some(e),
+                    }
+                }
+                bar.set_message(format!("Ṽ = {:.3}", st.record.volume_ratio));
+                bar.inc(1);
+                currents.push(st);
+            });
+        bar.finish_and_clear();
+        if let Some(e) = write_error {
+            return Err(e.into());
+        }
+        if let Err(source) = result {
+            let err = RunError::Evaporation { done: currents.len(), requested: problem.volume_ratios.len(), source };
+            overview(out, problem, &ref_out, &currents)?;
+            fail(&mut summary, err.to_string())?;
+            return Err(err);
+        }
+    }
+    overview(out, problem, &ref_out, &currents)?;
+    summary.status = "complete";
+    summary.write(out)?;
+    Ok(summary)
+}
+
+/// All states on one profile figure, and all tension profiles.
+fn overview(
+    out: &Path,
+    problem: &Problem,
+    reference: &StateOutput,
+    currents: &[StateOutput],
+) -> Result<(), OutputError> {
+    if !problem.output.figures {
+        return Ok(());
+    }
+    let mut panels = vec![ProfileState::of(reference)];
+    panels.extend(currents.iter().map(ProfileState::of));
+    if panels.len() > 1 {
+        // The reference is drawn under every current state; skip its own panel.
+        panels.remove(0);
+    }
+    figures::profile(&out.join("profiles"), &panels, problem.parameters.container_radius, "profiles")?;
+    let tensions: Vec<(f64, &[Vec<crate::state::ElementState>; 2])> =
+        currents.iter().filter_map(|s| s.elements.as_ref().map(|e| (s.record.volume_ratio, e))).collect();
+    if !tensions.is_empty() {
+        figures::tensions(&out.join("tensions"), &tensions)?;
+    }
+    Ok(())
+}
+
+fn progress_bar(show: bool, n: usize) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} evaporation [{bar:30}] {pos}/{len} states {msg} ({elapsed})",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+/// A short text table of the states (Ṽ, p, q, triple line, regimes per cap).
+pub fn table(summary: &Summary) -> String {
+    let mut out = format!(
+        "{:<10} {:>6} {:>10} {:>10} {:>8} {:>8}  {:<32} {:<32} {}\n",
+        "state", "Ṽ", "p", "q", "r_T", "z_T", "Γ1 regimes (s0)", "Γ2 regimes (s0)", "admissible"
+    );
+    for s in &summary.states {
+        let regimes = |cap: &str| -> String {
+            s.regimes[cap]
+                .iter()
+                .map(|iv| format!("{}[{:.2},{:.2}]", short(iv.regime.name()), iv.s0_start, iv.s0_end))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        out += &format!(
+            "{:<10} {:>6.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {:<32} {:<32} {}\n",
+            match s.kind {
+                StateKind::Reference => "reference",
+                StateKind::Current => "current",
+            },
+            s.volume_ratio,
+            s.p,
+            s.q,
+            s.triple_line.r,
+            s.triple_line.z,
+            regimes("gamma1"),
+            regimes("gamma2"),
+            if s.admissible { "yes" } else { "NO (curves cross)" }
+        );
+    }
+    out
+}
+
+fn short(name: &str) -> &'static str {
+    match name {
+        "taut" => "taut",
+        "crumpled" => "crumpled",
+        "circumferential_wrinkling" => "circ",
+        _ => "merid",
+    }
+}

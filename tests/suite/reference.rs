@@ -1,0 +1,179 @@
+//! The reference (membrane-free) state against analytic solutions and
+//! consistency conditions (SPEC §5).
+
+use crate::common::{orders, params, sci};
+use floatdrop::analytic::{Lens, planar_meniscus_rise};
+use floatdrop::energy::regularisation::Spacing;
+use floatdrop::reference::{ReferenceOptions, solve};
+use floatdrop::state::{summary, triple_line_balance, wall_slope};
+use std::f64::consts::PI;
+
+#[test]
+fn analytic_lens_converges_second_order() {
+    // Triple-line radius and pressure converge as h²; the apex heights carry
+    // an h² log(1/h) term from the axis, where the measure 2πr vanishes
+    // (e·N² grows by a constant per doubling), so their observed order tends
+    // to 2 from below: measured on N = 200 … 1600 and the log form checked.
+    for gamma2 in [1.8, 2.5, 2.7] {
+        let p = params(gamma2, 0.0, 0.0, 0.6);
+        let lens = Lens::new(p.gamma1, p.gamma2, 1.0, p.container_radius, p.oil_volume());
+        let meshes = [200, 400, 800, 1600];
+        let mut errors = vec![[0.0; 4]; 0];
+        for n in meshes {
+            let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap();
+            let sm = summary(&s.model, &s.x);
+            assert!(sm.q.abs() < 1e-9, "q = {} must vanish on a flat oil surface", sm.q);
+            errors.push([
+                (sm.triple_line.r - lens.radius).abs(),
+                (sm.p - lens.pressure).abs(),
+                (sm.apex_top - lens.apex_top()).abs(),
+                (sm.apex_bottom - lens.apex_bottom()).abs(),
+            ]);
+        }
+        for (k, name) in ["triple-line radius", "pressure p", "top apex", "bottom apex"].iter().enumerate() {
+            let e: Vec<f64> = errors.iter().map(|e| e[k]).collect();
+            let ord = orders(&e);
+            let scaled: Vec<f64> = e.iter().zip(meshes).map(|(e, n)| e * (n * n) as f64).collect();
+            println!("γ2 = {gamma2}: {name} errors {}, observed orders {ord:.3?}, e·N² {scaled:.4?}", sci(&e));
+            for o in &ord {
+                assert!(*o >= 1.8, "γ2 = {gamma2}: {name} converges at order {o:.3} < 1.8");
+            }
+            // e·N² = A + B log N: equal increments per doubling (B ≥ 0 small for r_T, p).
+            let inc: Vec<f64> = scaled.windows(2).map(|w| w[1] - w[0]).collect();
+            let spread = inc.iter().fold(0.0f64, |m, d| m.max((d - inc[0]).abs()));
+            assert!(spread <= 0.05 * scaled[0], "γ2 = {gamma2}: {name} error is not of the form h²(A + B log h)");
+        }
+    }
+}
+
+#[test]
+fn spacing_does_not_change_the_shape_beyond_discretisation_error() {
+    // Uniform against graded equidistribution weights (element lengths
+    // varying threefold along each curve): the shapes differ by less than the
+    // uniform mesh's own discretisation error (estimated from N and 2N), and
+    // the difference decays with it.
+    let p = params(1.8, 1.0, -PI / 25.0, 0.6);
+    let key = |n: usize, spacing: Option<[Spacing; 3]>| {
+        let mut opts = ReferenceOptions::new([n; 3]);
+        if let Some(s) = spacing {
+            opts.spacing = s;
+        }
+        let s = solve(&p, &opts).unwrap();
+        let sm = summary(&s.model, &s.x);
+        [sm.triple_line.r, sm.triple_line.z, sm.apex_top, sm.apex_bottom, sm.p, sm.q]
+    };
+    let dist = |a: &[f64; 6], b: &[f64; 6]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let graded = || Some([Spacing::Graded(0.5), Spacing::Graded(-0.4), Spacing::Graded(0.5)]);
+    let (mut influence, mut error) = (Vec::new(), Vec::new());
+    for n in [100, 200, 400] {
+        let (u, u2, g) = (key(n, None), key(2 * n, None), key(n, graded()));
+        influence.push(dist(&u, &g));
+        error.push(dist(&u, &u2) * 4.0 / 3.0);
+    }
+    println!("spacing influence {}, discretisation error {}", sci(&influence), sci(&error));
+    for (d, e) in influence.iter().zip(&error) {
+        assert!(d < e, "the spacing changes the shape by {d:.3e}, more than the discretisation error {e:.3e}");
+    }
+    for o in orders(&influence) {
+        assert!(o >= 1.7, "spacing influence decays at order {o:.3}");
+    }
+}
+
+#[test]
+fn multipliers_p_and_q_are_energy_derivatives_in_the_volumes() {
+    // Central differences of the minimum energy in the prescribed volumes,
+    // at Bo > 0 and θw ≠ 0.
+    let p = params(1.8, 1.5, 0.2, 0.7);
+    let n = 200;
+    let energy_at = |vd: f64, depth: f64| {
+        let mut pp = p.clone();
+        pp.oil_depth = depth;
+        let mut opts = ReferenceOptions::new([n; 3]);
+        opts.drop_volume = vd;
+        let s = solve(&pp, &opts).unwrap();
+        summary(&s.model, &s.x)
+    };
+    let base = energy_at(1.0, p.oil_depth);
+    let dv = 1e-4;
+    let dp = (energy_at(1.0 + dv, p.oil_depth).energy - energy_at(1.0 - dv, p.oil_depth).energy) / (2.0 * dv);
+    let area = PI * p.container_radius.powi(2);
+    let dh = dv / area;
+    let dq = (energy_at(1.0, p.oil_depth + dh).energy - energy_at(1.0, p.oil_depth - dh).energy) / (2.0 * dv);
+    println!("p = {:.10}, dE/dV_d = {dp:.10}; q = {:.10}, dE/dV_l = {dq:.10}", base.p, base.q);
+    assert!((dp - base.p).abs() < 1e-6 * base.p.abs(), "p = {} but dE/dV_d = {dp}", base.p);
+    assert!((dq - base.q).abs() < 1e-6 * base.q.abs(), "q = {} but dE/dV_l = {dq}", base.q);
+}
+
+#[test]
+fn global_vertical_force_balance_gives_q() {
+    for (bond, angle, d) in [(1.0, -PI / 25.0, 0.6), (2.5, PI / 6.0, 0.8), (0.5, 0.0, 1.5)] {
+        let p = params(1.8, bond, angle, d);
+        let s = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+        let sm = summary(&s.model, &s.x);
+        let area = PI * p.container_radius.powi(2);
+        let q = (bond * (sm.oil_volume + d * sm.drop_volume) - 2.0 * PI * p.container_radius * angle.sin()) / area;
+        assert!((sm.q - q).abs() < 1e-10, "q = {} vs force balance {q}", sm.q);
+    }
+}
+
+#[test]
+fn neumann_balance_and_wall_angle_residuals_fall_under_refinement() {
+    let p = params(1.8, 1.0, -PI / 25.0, 0.6);
+    let (mut neumann, mut wall) = (Vec::new(), Vec::new());
+    for n in [50, 100, 200, 400] {
+        let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap();
+        let shape = s.shape();
+        let r = triple_line_balance(&shape, [p.gamma1, p.gamma2]);
+        neumann.push(r[0].hypot(r[1]));
+        wall.push((wall_slope(&shape) - p.wall_angle).abs());
+    }
+    let (on, ow) = (orders(&neumann), orders(&wall));
+    println!("Neumann residual {} (orders {on:.3?}); wall-angle error {} (orders {ow:.3?})", sci(&neumann), sci(&wall));
+    for o in on.iter().chain(&ow) {
+        assert!(*o >= 1.5, "boundary residual converges at order {o:.3}");
+    }
+}
+
+#[test]
+fn planar_meniscus_limit_in_a_wide_container() {
+    // Rise of the wall contact point above the level halfway to the axis,
+    // against 2 sin(θw/2)/√Bo; the cylinder's hoop curvature adds a relative
+    // correction ~ 1/(2R√Bo), so the error must fall like 1/R.
+    let (bond, angle) = (4.0, PI / 6.0);
+    let exact = planar_meniscus_rise(angle, bond);
+    let mut errors = Vec::new();
+    for radius in [10.0, 20.0, 40.0] {
+        let mut p = params(1.8, bond, angle, 0.6);
+        p.container_radius = radius;
+        p.oil_depth = 2.0;
+        // Keep the meniscus resolved: about 100 elements per unit length on Γ3.
+        let n3 = (100.0 * radius) as usize;
+        let s = solve(&p, &ReferenceOptions::new([100, 100, n3])).unwrap();
+        let shape = s.shape();
+        let mid = shape.curves[2]
+            .iter()
+            .min_by(|a, b| (a.r - radius / 2.0).abs().total_cmp(&(b.r - radius / 2.0).abs()))
+            .unwrap();
+        let rise = shape.wall_height() - mid.z;
+        let rel = (rise - exact) / exact;
+        println!(
+            "R = {radius}: rise {rise:.6}, planar {exact:.6}, relative deviation {rel:.3e}, × 2R√Bo = {:.3}",
+            rel * 2.0 * radius * bond.sqrt()
+        );
+        errors.push(rel.abs());
+    }
+    let ord = orders(&errors);
+    println!("orders in R: {ord:.3?}");
+    for o in &ord {
+        assert!((o - 1.0).abs() < 0.15, "deviation from the planar meniscus should fall like 1/R, order {o:.3}");
+    }
+    assert!(
+        errors[1] < 0.015 && errors[2] < 0.007,
+        "rise within 1.5 % (R = 20) and 0.7 % (R = 40) of the planar value"
+    );
+    // Richardson extrapolation in 1/R recovers the planar limit.
+    let (r20, r40) = ((1.0 + errors[1]) * exact, (1.0 + errors[2]) * exact);
+    let limit = 2.0 * r40 - r20;
+    println!("extrapolated rise {limit:.6} vs planar {exact:.6}");
+    assert!((limit - exact).abs() < 1e-3 * exact);
+}
