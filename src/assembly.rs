@@ -281,6 +281,19 @@ pub struct Model {
     segments: [Vec<SegmentSlots>; 3],
     wall_slots: [usize; 3],
     multiplier_indices: [usize; 2],
+    /// Consistency load of a membrane model, see [`Model::set_consistency_load`].
+    consistency: Option<Consistency>,
+}
+
+/// The load g = −F(x0) that makes the reference state x0 an exact
+/// equilibrium of the membrane model, with per-unknown weights w ∈ [0, 1]
+/// (the meridional tension of the adjacent cap elements relative to γα,
+/// lagged: updated between solves): F += w∘g, Π += (w∘g)·(x − x0).
+#[derive(Clone, Debug)]
+struct Consistency {
+    g: Vec<f64>,
+    x0: Vec<f64>,
+    w: Vec<f64>,
 }
 
 impl Model {
@@ -334,7 +347,57 @@ impl Model {
         let wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
 
         let multiplier_indices = [layout.p_index(), layout.q_index()];
-        Self { layout, physics, caps, spacing, pattern, segments, wall_slots, multiplier_indices }
+        Self { layout, physics, caps, spacing, pattern, segments, wall_slots, multiplier_indices, consistency: None }
+    }
+
+    /// Make `x0` an exact equilibrium: add the load g = −F(x0) on the node
+    /// coordinates. Used when the membrane forms on the discrete reference
+    /// state: that state is in equilibrium with the reference's
+    /// equidistribution forces on the caps, which the current model (caps'
+    /// nodes material) does not have. The missing forces are the discrete
+    /// tangential residuals of the surface energy, O(h²): without this load
+    /// Ṽ = 1 relaxes them into λ − 1 = O(h²) instead of reproducing λ = 1.
+    /// The membrane carries them as it carries tension, so the load is
+    /// weighted by the meridional tension (see
+    /// [`Model::update_consistency_weights`]) and vanishes on a crumpled
+    /// patch, whose nodes it would otherwise push around.
+    pub fn set_consistency_load(&mut self, x0: &[f64]) {
+        self.consistency = None;
+        let mut f = vec![0.0; x0.len()];
+        self.evaluate(x0, &mut f, None).expect("the reference state evaluates");
+        let geo = self.layout.geometric_dim();
+        let g: Vec<f64> = f.iter().enumerate().map(|(i, v)| if i < geo { -v } else { 0.0 }).collect();
+        self.consistency = Some(Consistency { g, x0: x0.to_vec(), w: vec![1.0; x0.len()] });
+    }
+
+    /// Weights of the consistency load from the state `x`: on each cap node
+    /// the adjacent elements' mean meridional tension over γα, clamped to
+    /// [0, 1] (held fixed during a solve, so the load stays conservative).
+    pub fn update_consistency_weights(&mut self, x: &[f64]) {
+        let Caps::Membrane { laws, .. } = &self.caps else { return };
+        let Some(cl) = &self.consistency else { return };
+        let shape = self.layout.shape(x);
+        let mut w = cl.w.clone();
+        let mut triple = Vec::new();
+        for c in 0..2 {
+            let Some(st) = self.midpoint_stretches(&shape, c) else { return };
+            let ratio: Vec<f64> =
+                st.iter().map(|&(ls, lt)| (laws[c].tensions(ls, lt).0 / laws[c].gamma).clamp(0.0, 1.0)).collect();
+            let n = ratio.len();
+            for i in 0..n {
+                let wi = if i == 0 { ratio[0] } else { 0.5 * (ratio[i - 1] + ratio[i]) };
+                for k in self.layout.node_dofs(c, i).into_iter().flatten() {
+                    w[k] = wi;
+                }
+            }
+            triple.push(ratio[n - 1]);
+        }
+        for k in self.layout.node_dofs(0, self.layout.elements[0]).into_iter().flatten() {
+            w[k] = 0.5 * (triple[0] + triple[1]);
+        }
+        if let Some(cl) = &mut self.consistency {
+            cl.w = w;
+        }
     }
 
     /// Set the mean-length unknowns m of `x` to the mean weighted segment
@@ -526,6 +589,13 @@ impl Model {
         f[pi] = -(ev.drop_volume - ph.drop_volume);
         f[qi] = -(ev.oil_volume - ph.oil_volume);
         ev.potential += ev.energy;
+        if let Some(cl) = &self.consistency {
+            for i in 0..self.layout.geometric_dim() {
+                let load = cl.w[i] * cl.g[i];
+                f[i] += load;
+                ev.potential += load * (x[i] - cl.x0[i]);
+            }
+        }
         Ok(ev)
     }
 

@@ -18,7 +18,7 @@ use crate::assembly::{Caps, Layout, Model, Parameter};
 use crate::config::Parameters;
 use crate::energy::membrane::Membrane;
 use crate::energy::regularisation::Spacing;
-use crate::geometry::{EXPOSED, SUBMERGED};
+use crate::geometry::{EXPOSED, MENISCUS, SUBMERGED};
 use crate::reference::ReferenceState;
 use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats};
 
@@ -62,12 +62,23 @@ pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f
         eta: pinning,
     };
     let spacing = [Spacing::Uniform, Spacing::Uniform, rm.spacing[2].clone()];
-    let model = Model::new(layout, rm.physics.clone(), caps, spacing);
+    let mut model = Model::new(layout, rm.physics.clone(), caps, spacing);
     let mut x = vec![0.0; model.layout.dim()];
     model.layout.set_shape(&shape, &mut x);
-    model.init_means(&mut x);
     x[model.layout.p_index()] = reference.x[rm.layout.p_index()];
     x[model.layout.q_index()] = reference.x[rm.layout.q_index()];
+    if let Some(m) = rm.layout.mean_index(MENISCUS) {
+        x[model.layout.mean_index(MENISCUS).expect("Γ3 equidistributed")] = reference.x[m];
+    }
+    // The reference is the state at Ṽ = 1 exactly, up to the pinning's
+    // tension: the consistency load is taken without it.
+    if let Caps::Membrane { eta, .. } = &mut model.caps {
+        *eta = 0.0;
+    }
+    model.set_consistency_load(&x);
+    if let Caps::Membrane { eta, .. } = &mut model.caps {
+        *eta = pinning;
+    }
     (model, x)
 }
 
@@ -95,8 +106,8 @@ pub fn evaporate(
     let (mut model, mut x) = current_model(reference, laws, opts.pinning);
     model.physics.smoothing = opts.smoothing;
     let mut cont = Continuation::new(&model, opts.continuation.clone());
-    // Ṽ = 1: the reference is the solution up to the pinning and
-    // equidistribution forces it carried; converge it in the current model.
+    // Ṽ = 1: the reference is the solution up to the pinning's tension;
+    // converge it in the current model.
     cont.solve(&model, &mut x).map_err(|source| ContinuationError::Failed {
         parameter: Parameter::DropVolume,
         reached: 1.0,

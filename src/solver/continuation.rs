@@ -48,6 +48,10 @@ pub struct ContinuationSettings {
     /// Relaxation smoothing ε of a membrane path between its stops; at
     /// each stop the state is sharpened to the model's ε.
     pub path_smoothing: f64,
+    /// Step below which a failed step is retried by a long gradient flow.
+    pub rescue_step: f64,
+    /// Iteration limit of that gradient flow.
+    pub rescue_iterations: usize,
 }
 
 impl Default for ContinuationSettings {
@@ -60,6 +64,8 @@ impl Default for ContinuationSettings {
             max_step: 0.1,
             fold_tolerance: 1e-6,
             path_smoothing: 1e-6,
+            rescue_step: 1e-3,
+            rescue_iterations: 400,
         }
     }
 }
@@ -315,6 +321,15 @@ impl Continuation {
         Self { bordered, base, aug, settings, stats: Stats::default() }
     }
 
+    /// ‖F(x)‖₂ of `model` (infinity where it cannot be evaluated).
+    fn residual_l2(&self, model: &Model, x: &[f64]) -> f64 {
+        let mut f = vec![0.0; x.len()];
+        match model.evaluate(x, &mut f, None) {
+            Ok(_) => f.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            Err(_) => f64::INFINITY,
+        }
+    }
+
     /// One Newton solve of `model` from `x` (in place).
     pub fn solve(&mut self, model: &Model, x: &mut [f64]) -> Result<Report, NewtonError> {
         let r = self.base.solve(model, x, &self.settings.newton);
@@ -554,11 +569,25 @@ impl Continuation {
                         x.iter().zip(&ft).map(|(x, d)| x + (t_new - t) * d).collect()
                     }
                 };
-                let mut xt = xt;
                 model.physics.set(param, t_new);
-                match self.solve(model, &mut xt) {
+                // Keep the predictor only if it beats the previous state itself.
+                let mut xt = if self.residual_l2(model, &xt) <= self.residual_l2(model, x) { xt } else { x.clone() };
+                let mut result = self.solve(model, &mut xt);
+                if result.is_err() && step <= settings.rescue_step {
+                    // Small steps still failing: the robust, slow route of the
+                    // source paper, a long H¹ gradient flow from the last state.
+                    let mut rescue = settings.newton.clone();
+                    rescue.initial_time_step = rescue.fallback_time_step;
+                    rescue.max_iterations = settings.rescue_iterations;
+                    xt.copy_from_slice(x);
+                    let r = self.base.solve(&*model, &mut xt, &rescue);
+                    self.stats.count(&r);
+                    result = r;
+                }
+                match result {
                     Ok(rep) => {
                         self.stats.steps += 1;
+                        model.update_consistency_weights(&xt);
                         previous = Some((std::mem::replace(x, xt), t));
                         // Aim at about eight Newton iterations per step.
                         let factor = (8.0 / rep.iterations.max(1) as f64).sqrt().clamp(0.5, 2.0);

@@ -1,4 +1,6 @@
 //! Verification and interface tests of floatdrop (SPEC §5), one module per theme.
 
+mod cli;
 mod common;
+mod membrane;
 mod reference;

@@ -177,3 +177,51 @@ fn planar_meniscus_limit_in_a_wide_container() {
     println!("extrapolated rise {limit:.6} vs planar {exact:.6}");
     assert!((limit - exact).abs() < 1e-3 * exact);
 }
+
+#[test]
+fn heavy_drop_sinks_past_a_fold_located_to_1e_3() {
+    // D = 2, γ2 = 1.8: the drop hangs on a shrinking triple line and the
+    // branch of floating states folds back. Bo* must not depend on the
+    // continuation's step or fold tolerance, must converge with the mesh, and
+    // solves just below it must float while just above they must not.
+    use floatdrop::reference::ReferenceError;
+    let p = params(1.8, 1.0, 0.0, 2.0);
+    let critical = |n: usize, tol: f64, target: f64| {
+        let mut pp = p.clone();
+        pp.bond = target;
+        let mut opts = ReferenceOptions::new([n; 3]);
+        opts.continuation.fold_tolerance = tol;
+        match solve(&pp, &opts) {
+            Err(ReferenceError::NoFloatingEquilibrium { critical }) => critical,
+            other => panic!("expected a fold, got {:?}", other.map(|s| s.shape().triple())),
+        }
+    };
+    let base = critical(100, 1e-6, 1.0);
+    let tight = critical(100, 1e-9, 1.0);
+    let far = critical(100, 1e-6, 5.0);
+    let meshes: Vec<f64> = [50, 100, 200].iter().map(|&n| critical(n, 1e-6, 1.0)).collect();
+    println!("Bo*: {base:.6} (tol 1e-9: {tight:.6}, target Bo 5: {far:.6}); N = 50, 100, 200: {meshes:.6?}");
+    assert!((base - tight).abs() < 1e-4 && (base - far).abs() < 1e-4, "fold location depends on the continuation");
+    assert!((meshes[1] - meshes[2]).abs() < 1e-3 && (meshes[1] - meshes[2]).abs() < (meshes[0] - meshes[1]).abs());
+    let mut below = p.clone();
+    below.bond = base - 1e-3;
+    assert!(solve(&below, &ReferenceOptions::new([100; 3])).is_ok(), "no floating state just below Bo*");
+}
+
+#[test]
+fn n200_is_within_1e_4_of_the_converged_limit() {
+    // Worked example (Bo ≈ 2.48, θw = −π/25) and a D > 1 case: N = 200
+    // against N = 1600 (≈ the limit: its own error is 64× smaller).
+    for (gamma2, bond, angle, d) in [(1.8, 2.4773075737522574, -PI / 25.0, 0.5263157894736842), (2.5, 0.5, 0.0, 1.5)] {
+        let p = params(gamma2, bond, angle, d);
+        let key = |n: usize| {
+            let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap();
+            let sm = summary(&s.model, &s.x);
+            [sm.triple_line.r, sm.triple_line.z, sm.apex_top, sm.apex_bottom, sm.p, sm.q]
+        };
+        let (coarse, fine) = (key(200), key(1600));
+        let rel: Vec<f64> = coarse.iter().zip(&fine).map(|(a, b)| ((a - b) / b).abs()).collect();
+        println!("γ2 = {gamma2}, Bo = {bond:.3}: relative N = 200 errors (r_T, z_T, top, bottom, p, q) {}", sci(&rel));
+        assert!(rel.iter().all(|e| *e < 1e-4));
+    }
+}

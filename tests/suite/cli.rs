@@ -1,0 +1,150 @@
+//! The `floatdrop` binary: configuration errors, solver outcomes and output files.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A fresh, empty directory for one test.
+macro_rules! tempdir {
+    () => {{
+        let dir = std::env::temp_dir().join(format!("floatdrop-test-{}-{}", std::process::id(), line!()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }};
+}
+
+fn floatdrop(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_floatdrop")).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+/// The worked example with `replace` applied (pairs of old, new text).
+fn config(dir: &Path, name: &str, replace: &[(&str, &str)]) -> PathBuf {
+    let mut text = floatdrop::config::WORKED_EXAMPLE.to_string();
+    for (old, new) in replace {
+        assert!(text.contains(old), "{old} not in the worked example");
+        text = text.replace(old, new);
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Run `solve` on a config that must be rejected; return stderr.
+fn rejected(path: &Path) -> String {
+    let out = path.parent().unwrap().join("out");
+    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0, "{} was accepted", path.display());
+    assert_eq!(err.lines().count(), 1, "one error line expected, got:\n{err}");
+    assert!(err.contains(path.file_name().unwrap().to_str().unwrap()), "the error must name the file: {err}");
+    err
+}
+
+#[test]
+fn paper_table_tensions_violate_neumann() {
+    let dir = tempdir!();
+    let path = dir.join("paper.toml");
+    std::fs::write(
+        &path,
+        "volume_ratios = [0.84]\n[dimensional]\ntension_drop_air = 55.0\ntension_drop_oil = 32.0\ntension_oil_air = 22.0\n\
+         young = 400.0\npoisson = 0.5\ndensity_drop = 1000.0\ndensity_oil = 1900.0\nvolume = 5.0\n\
+         container_radius = 5.13\noil_depth = 3.42\nwall_angle = -0.1257\n",
+    )
+    .unwrap();
+    let err = rejected(&path);
+    assert!(err.contains("Neumann") && err.contains("55") && err.contains("32"), "{err}");
+}
+
+#[test]
+fn bad_values_and_keys_are_named() {
+    let dir = tempdir!();
+    type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], &'a str);
+    let cases: &[Case] = &[
+        ("radius.toml", &[("container_radius = 3.0", "container_radius = -3.0")], "container_radius"),
+        ("nan.toml", &[("bond = 2.4773075737522574", "bond = nan")], "bond"),
+        ("missing.toml", &[("gamma2 = 1.8\n", "")], "gamma2"),
+        ("unknown.toml", &[("poisson = 0.5", "poisson = 0.5\nyoung_modulus = 3.0")], "young_modulus"),
+        ("convexity.toml", &[("young = 18.181818181818183", "young = 3.0")], "convexity"),
+        ("poisson.toml", &[("poisson = 0.5", "poisson = 1.0")], "poisson"),
+        ("zero.toml", &[("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.0]")], "volume_ratios"),
+        ("inflate.toml", &[("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [1.1]")], "allow_inflation"),
+    ];
+    for (name, replace, key) in cases {
+        let err = rejected(&config(&dir, name, replace));
+        assert!(err.contains(key), "{name}: error does not name `{key}`: {err}");
+    }
+}
+
+#[test]
+fn heavy_drop_past_its_fold_reports_the_critical_bond_number_and_no_shape() {
+    let dir = tempdir!();
+    let path = config(
+        &dir,
+        "heavy.toml",
+        &[
+            ("density_ratio = 0.5263157894736842", "density_ratio = 2.0"),
+            ("bond = 2.4773075737522574", "bond = 1.0"),
+            ("elements = [200, 200, 200]", "elements = 100"),
+        ],
+    );
+    let out = dir.join("out");
+    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("no floating equilibrium beyond Bo* = 0.6"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "failed");
+    assert!(summary["states"].as_array().unwrap().is_empty(), "a failed reference solve must not report a shape");
+}
+
+#[test]
+fn solve_writes_summary_nodes_elements_and_figures() {
+    let dir = tempdir!();
+    let path = config(
+        &dir,
+        "coarse.toml",
+        &[
+            ("elements = [200, 200, 200]", "elements = 60"),
+            ("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.8]"),
+        ],
+    );
+    let out = dir.join("out");
+    let (code, stdout, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("reference") && stdout.contains("0.800"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "complete");
+    let states = summary["states"].as_array().unwrap();
+    assert_eq!(states.len(), 2);
+    for key in
+        ["p", "q", "triple_line", "apex_top", "apex_bottom", "wall_height", "regimes", "area_fraction", "admissible"]
+    {
+        assert!(states[1].get(key).is_some(), "state lacks `{key}`");
+    }
+    let fractions = &states[1]["area_fraction"]["gamma2"];
+    let total: f64 = ["taut", "circumferential_wrinkling", "meridional_wrinkling", "crumpled"]
+        .iter()
+        .map(|k| fractions[k].as_f64().unwrap())
+        .sum();
+    assert!((total - 1.0).abs() < 1e-12);
+    for file in [
+        "reference/nodes.csv",
+        "reference/profile.svg",
+        "reference/profile.png",
+        "v0.8000/nodes.csv",
+        "v0.8000/elements.csv",
+        "v0.8000/tensions.png",
+        "profiles.png",
+        "tensions.svg",
+    ] {
+        assert!(out.join(file).is_file(), "{file} not written");
+    }
+    let elements = std::fs::read_to_string(out.join("v0.8000/elements.csv")).unwrap();
+    assert!(elements.starts_with("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime\n"));
+    assert_eq!(elements.lines().count(), 1 + 2 * 60);
+}

@@ -1,0 +1,228 @@
+//! The encapsulated (current) state: relaxed membrane, evaporation path,
+//! crumpled patches and their regularisation (issue #3).
+
+use crate::common::{orders, params, sci};
+use floatdrop::assembly::Model;
+use floatdrop::energy::membrane::Regime;
+use floatdrop::evaporation::{EvaporationOptions, evaporate, laws};
+use floatdrop::geometry::{EXPOSED, SUBMERGED};
+use floatdrop::reference::{ReferenceOptions, solve};
+use floatdrop::state::{self, ElementState, cap_elements, curvatures, regime_intervals, triple_line_balance};
+use std::f64::consts::PI;
+
+/// A converged current state: model, unknowns and the caps' element states.
+struct Current {
+    model: Model,
+    x: Vec<f64>,
+    elements: [Vec<ElementState>; 2],
+}
+
+/// Evaporate `p` at `n` elements per curve through `ratios`, keeping every state.
+fn path(p: &floatdrop::config::Parameters, n: usize, ratios: &[f64], opts: &EvaporationOptions) -> Vec<Current> {
+    let reference = solve(p, &ReferenceOptions::new([n; 3])).unwrap();
+    let mut out = Vec::new();
+    evaporate(&reference, laws(p), ratios, opts, |s| {
+        let mut model = floatdrop::evaporation::current_model(&reference, laws(p), opts.pinning).0;
+        model.physics = s.model.physics.clone();
+        let elements = std::array::from_fn(|c| cap_elements(s.model, s.x, c).unwrap());
+        out.push(Current { model, x: s.x.to_vec(), elements });
+    })
+    .unwrap();
+    out
+}
+
+fn worked() -> floatdrop::config::Parameters {
+    floatdrop::config::Problem::worked_example().parameters
+}
+
+#[test]
+fn identity_at_full_volume_is_the_reference_state() {
+    // At Ṽ = 1 the membrane is stress-free: λ = 1, τ = γα, all taut. The
+    // only departure is the tensile pinning's tension ~ η: it must scale
+    // with η and not depend on the mesh.
+    let p = worked();
+    let mut deviations = Vec::new();
+    for (eta, n) in [(1e-6, 100), (1e-7, 100), (1e-6, 50), (1e-6, 200)] {
+        let opts = EvaporationOptions { pinning: eta, ..Default::default() };
+        let states = path(&p, n, &[1.0], &opts);
+        let els = &states[0].elements;
+        let mut dev: f64 = 0.0;
+        for (c, gamma) in [(0, p.gamma1), (1, p.gamma2)] {
+            for e in &els[c] {
+                assert_eq!(e.regime, Regime::Taut);
+                dev = dev
+                    .max((e.lambda_s - 1.0).abs())
+                    .max((e.lambda_theta - 1.0).abs())
+                    .max((e.tau_s - gamma).abs() / gamma)
+                    .max((e.tau_theta - gamma).abs() / gamma);
+            }
+        }
+        println!("η = {eta:e}, N = {n}: max |λ − 1|, |τ/γ − 1| = {dev:.3e}");
+        deviations.push(dev);
+    }
+    assert!(deviations[0] < 1e-6, "identity violated beyond the pinning's effect");
+    let ratio = deviations[0] / deviations[1];
+    assert!((ratio - 10.0).abs() < 0.5, "deviation from the reference must scale with η (ratio {ratio:.2})");
+    assert!((deviations[2] / deviations[3] - 1.0).abs() < 0.1, "deviation must not depend on the mesh");
+}
+
+/// Tension at the triple line: linear extrapolation from the last two elements.
+fn end_tension(els: &[ElementState]) -> f64 {
+    let (a, b) = (els[els.len() - 2], els[els.len() - 1]);
+    b.tau_s + (1.0 - b.s0_mid) * (b.tau_s - a.tau_s) / (b.s0_mid - a.s0_mid)
+}
+
+#[test]
+fn taut_state_satisfies_strong_form_equilibrium_under_refinement() {
+    // Ṽ = 0.9 of the worked example is taut everywhere: the triple-line
+    // balance τ1s t1 + τ2s t2 + t3 = 0, the Laplace law τs κs + τθ κθ = Δp
+    // and the in-plane balance (r τs)' = r' τθ hold to discretisation error.
+    let p = worked();
+    let (mut neumann, mut laplace, mut inplane) = (Vec::new(), Vec::new(), Vec::new());
+    for n in [50, 100, 200] {
+        let s = &path(&p, n, &[0.9], &EvaporationOptions::default())[0];
+        let shape = s.model.layout.shape(&s.x);
+        for c in 0..2 {
+            assert!(s.elements[c].iter().all(|e| e.regime == Regime::Taut));
+        }
+        let r = triple_line_balance(&shape, [end_tension(&s.elements[0]), end_tension(&s.elements[1])]);
+        neumann.push(r[0].hypot(r[1]));
+        let (mut lap, mut inp): (f64, f64) = (0.0, 0.0);
+        for c in [EXPOSED, SUBMERGED] {
+            let els = &s.elements[c];
+            let pts = &shape.curves[c];
+            // Interior nodes away from the axis and the triple line.
+            for i in n / 10..n - n / 10 {
+                let (a, b) = (els[i - 1], els[i]);
+                let tension = (0.5 * (a.tau_s + b.tau_s), 0.5 * (a.tau_theta + b.tau_theta));
+                lap = lap.max(state::laplace_residual(&s.model, &s.x, c, i, tension).abs());
+                // (r τs)' − r' τθ between the midpoints of elements i−1 and i.
+                let mid = |e: usize| {
+                    floatdrop::geometry::Point::new(0.5 * (pts[e].r + pts[e + 1].r), 0.5 * (pts[e].z + pts[e + 1].z))
+                };
+                let (ma, mb) = (mid(i - 1), mid(i));
+                let ds = ma.distance(mb);
+                let d_rts = (mb.r * b.tau_s - ma.r * a.tau_s) / ds;
+                let dr = (mb.r - ma.r) / ds;
+                inp = inp.max((d_rts - dr * tension.1).abs());
+            }
+            let _ = curvatures(&shape, c, n / 2);
+        }
+        laplace.push(lap);
+        inplane.push(inp);
+    }
+    let (on, ol, oi) = (orders(&neumann), orders(&laplace), orders(&inplane));
+    println!(
+        "Neumann {} {on:.2?}; Laplace {} {ol:.2?}; in-plane {} {oi:.2?}",
+        sci(&neumann),
+        sci(&laplace),
+        sci(&inplane)
+    );
+    for o in on.iter().chain(&ol).chain(&oi) {
+        assert!(*o >= 1.5, "strong-form residual converges at order {o:.2}");
+    }
+}
+
+#[test]
+fn worked_example_crumples_a_flat_tension_free_bottom_patch() {
+    let p = worked();
+    let s = &path(&p, 200, &[0.75], &EvaporationOptions::default())[0];
+    let shape = s.model.layout.shape(&s.x);
+    let els = &s.elements[1];
+    let iv = regime_intervals(&laws(&p)[1], els);
+    println!("Γ2 regimes at Ṽ = 0.75: {iv:?}");
+    assert_eq!(iv[0].regime, Regime::Crumpled, "the bottom of Γ2 must crumple");
+    let edge = iv[0].s0_end;
+    assert!(edge > 0.2, "crumpled patch too small: s0 ∈ [0, {edge:.3}]");
+    // Zero tensions and a horizontal, flat patch (elements well inside it).
+    let inside: Vec<usize> = (0..els.len()).filter(|&e| els[e].s0_mid < 0.9 * edge).collect();
+    let pts = &shape.curves[SUBMERGED];
+    let z: Vec<f64> = inside.iter().map(|&e| pts[e].z).collect();
+    let zmean = z.iter().sum::<f64>() / z.len() as f64;
+    let flatness = z.iter().map(|v| (v - zmean).abs()).fold(0.0, f64::max);
+    let tension = inside.iter().map(|&e| els[e].tau_s.abs().max(els[e].tau_theta.abs())).fold(0.0, f64::max);
+    println!(
+        "patch s0 < {edge:.3}: max tension {tension:.2e}, height spread {flatness:.2e} (patch radius {:.3})",
+        pts[inside.len()].r
+    );
+    assert!(tension < 1e-12, "crumpled patch carries tension {tension:e}");
+    assert!(flatness < 1e-5, "crumpled patch is not flat: height spread {flatness:e}");
+    // The patch sits where the pressure jump vanishes: p − q − Bo(D − 1) z = 0.
+    let (pp, q) = (s.x[s.model.layout.p_index()], s.x[s.model.layout.q_index()]);
+    let z_star = (pp - q) / (p.bond * (p.density_ratio - 1.0));
+    println!("patch height {zmean:.6}, zero-jump height {z_star:.6}");
+    assert!((zmean - z_star).abs() < 1e-4);
+}
+
+/// Crumpled-patch edge on Γ2, Γ2 regime intervals, Γ1 tension at mid-cap, triple line (r, z).
+type Signature = (f64, Vec<(Regime, f64, f64)>, f64, f64, f64);
+
+/// The [`Signature`] of a state.
+fn signature(s: &Current, p: &floatdrop::config::Parameters) -> Signature {
+    let iv = regime_intervals(&laws(p)[1], &s.elements[1]);
+    let edge = if iv[0].regime == Regime::Crumpled { iv[0].s0_end } else { 0.0 };
+    let t = s.model.layout.shape(&s.x).triple();
+    let mid = &s.elements[0][s.elements[0].len() / 2];
+    (edge, iv.iter().map(|i| (i.regime, i.s0_start, i.s0_end)).collect(), mid.tau_s, t.r, t.z)
+}
+
+#[test]
+fn crumpled_patch_regularisation_changes_results_below_discretisation_error() {
+    // Pinning η and relaxation smoothing ε changed tenfold against the
+    // difference between N = 200 and N = 400.
+    let p = worked();
+    let base = EvaporationOptions::default();
+    let run = |n: usize, o: &EvaporationOptions| signature(&path(&p, n, &[0.75], o)[0], &p);
+    let reference = run(200, &base);
+    let fine = run(400, &base);
+    let eta = run(200, &EvaporationOptions { pinning: base.pinning * 0.1, ..base.clone() });
+    let eps = run(200, &EvaporationOptions { smoothing: base.smoothing * 0.1, ..base.clone() });
+    let diff =
+        |a: &Signature, b: &Signature| [(a.0 - b.0).abs(), (a.2 - b.2).abs(), (a.3 - b.3).abs().max((a.4 - b.4).abs())];
+    let (dn, de, dp) = (diff(&reference, &fine), diff(&reference, &eta), diff(&reference, &eps));
+    println!("N 200→400: patch edge {:.2e}, Γ1 τs {:.2e}, triple line {:.2e}", dn[0], dn[1], dn[2]);
+    println!("η ÷10:     patch edge {:.2e}, Γ1 τs {:.2e}, triple line {:.2e}", de[0], de[1], de[2]);
+    println!("ε ÷10:     patch edge {:.2e}, Γ1 τs {:.2e}, triple line {:.2e}", dp[0], dp[1], dp[2]);
+    for k in 0..3 {
+        assert!(
+            de[k] <= dn[k].max(1e-9),
+            "pinning changes quantity {k} by {:.2e}, more than the mesh ({:.2e})",
+            de[k],
+            dn[k]
+        );
+        assert!(
+            dp[k] <= dn[k].max(1e-9),
+            "smoothing changes quantity {k} by {:.2e}, more than the mesh ({:.2e})",
+            dp[k],
+            dn[k]
+        );
+    }
+}
+
+#[test]
+fn crumpled_patch_boundary_converges_under_refinement() {
+    // The patch edge in s0 at N = 100, 200, 400, 800; N = 200 within 0.01 of N = 800.
+    let p = worked();
+    let edges: Vec<f64> = [100, 200, 400, 800]
+        .iter()
+        .map(|&n| signature(&path(&p, n, &[0.75], &EvaporationOptions::default())[0], &p).0)
+        .collect();
+    println!("crumpled-patch edge s0 at N = 100, 200, 400, 800: {edges:.5?}");
+    assert!((edges[1] - edges[3]).abs() < 0.01);
+    assert!((edges[2] - edges[3]).abs() < (edges[0] - edges[3]).abs());
+}
+
+#[test]
+fn source_paper_model_folds_the_submerged_cap_through_the_interfaces() {
+    // Benchmark case of issue #3 without contact: at Ṽ = 0.4 the slack
+    // submerged cap crosses itself or the other curves near the triple line,
+    // and the state is flagged.
+    let mut p = params(1.8, 1.0, -PI / 25.0, 0.6);
+    p.young = Some([18.0, 18.0]);
+    let states = path(&p, 200, &[0.4], &EvaporationOptions::default());
+    let shape = states[0].model.layout.shape(&states[0].x);
+    let crossings = state::crossings(&shape);
+    println!("crossings at Ṽ = 0.4: {crossings:?}");
+    assert!(!crossings.is_empty());
+    assert!(crossings.iter().all(|c| c.curve_a == "gamma2" || c.curve_b == "gamma2"));
+}
