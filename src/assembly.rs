@@ -430,10 +430,8 @@ impl Model {
     /// i ± 1), everything from the triple-line node on is the dense border.
     pub fn structure(&self) -> Structure {
         let l = &self.layout;
-        Structure {
-            chains: (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect(),
-            bandwidth: 3,
-        }
+        let ranges: Vec<_> = (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect();
+        Structure::from_ranges(l.dim(), &ranges, 3)
     }
 
     /// Max-norm of a residual: nodal forces (the energy's gradient per

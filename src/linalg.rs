@@ -112,7 +112,10 @@ pub enum LinearError {
     Backend(String),
 }
 
-/// Sparse LU with a reusable symbolic analysis.
+/// Sparse LU with a reusable symbolic analysis, on the row-equilibrated
+/// matrix (each row scaled to unit max-norm): the KKT rows of auxiliary
+/// unknowns carry entries as large as the stiffest node rows, and without
+/// equilibration partial pivoting picks them and fills the factor.
 pub struct SparseLu {
     symbolic_mat: SymbolicSparseColMat<usize>,
     symbolic: SymbolicLu<usize>,
@@ -120,6 +123,9 @@ pub struct SparseLu {
     factor_buf: MemBuffer,
     solve_buf: MemBuffer,
     factored: bool,
+    row_idx: Vec<usize>,
+    row_scale: Vec<f64>,
+    scaled: Vec<f64>,
 }
 
 impl SparseLu {
@@ -136,7 +142,17 @@ impl SparseLu {
             .map_err(|e| LinearError::Backend(format!("{e:?}")))?;
         let factor_buf = MemBuffer::new(symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()));
         let solve_buf = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
-        Ok(Self { symbolic_mat, symbolic, numeric: NumericLu::new(), factor_buf, solve_buf, factored: false })
+        Ok(Self {
+            symbolic_mat,
+            symbolic,
+            numeric: NumericLu::new(),
+            factor_buf,
+            solve_buf,
+            factored: false,
+            row_idx: pattern.row_idx.clone(),
+            row_scale: vec![1.0; pattern.n],
+            scaled: vec![0.0; pattern.nnz()],
+        })
     }
 
     /// Numeric factorisation of the matrix with values `vals` in the pattern.
@@ -145,7 +161,17 @@ impl SparseLu {
         if vals.iter().any(|v| !v.is_finite()) {
             return Err(LinearError::Backend("non-finite matrix entry".into()));
         }
-        let mat = SparseColMatRef::new(self.symbolic_mat.as_ref(), vals);
+        self.row_scale.fill(0.0);
+        for (&i, v) in self.row_idx.iter().zip(vals) {
+            self.row_scale[i] = self.row_scale[i].max(v.abs());
+        }
+        for s in &mut self.row_scale {
+            *s = if *s > 0.0 { 1.0 / *s } else { 1.0 };
+        }
+        for ((out, &i), v) in self.scaled.iter_mut().zip(&self.row_idx).zip(vals) {
+            *out = v * self.row_scale[i];
+        }
+        let mat = SparseColMatRef::new(self.symbolic_mat.as_ref(), &self.scaled);
         self.symbolic
             .factorize_numeric_lu(
                 &mut self.numeric,
@@ -167,6 +193,9 @@ impl SparseLu {
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
         assert!(self.factored, "solve before a successful factorisation");
         let n = rhs.len();
+        for (r, s) in rhs.iter_mut().zip(&self.row_scale) {
+            *r *= s;
+        }
         let lu = LuRef::new_unchecked(&self.symbolic, &self.numeric);
         let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
         lu.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.solve_buf));
@@ -174,16 +203,45 @@ impl SparseLu {
     }
 }
 
-/// Block structure of a KKT matrix: independent contiguous chains of
-/// unknowns (the curves), each banded with half-bandwidth `bandwidth`, and a
-/// dense tail (triple-line node, auxiliary unknowns, multipliers, the
-/// continuation parameter) coupled to all of them.
+/// Block structure of a KKT matrix: independent chains of unknowns (the
+/// curves), each banded with half-bandwidth `bandwidth` in its own order, and
+/// a dense border (triple-line node, auxiliary unknowns, multipliers, the
+/// continuation parameter, nodes in contact) coupled to all of them. Every
+/// index belongs to exactly one chain or to the border.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Structure {
-    /// Index ranges of the chains, in order, starting at 0 and contiguous.
-    pub chains: Vec<std::ops::Range<usize>>,
+    /// Global indices of each chain, in band order.
+    pub chains: Vec<Vec<usize>>,
+    /// Global indices of the border.
+    pub border: Vec<usize>,
     /// Half-bandwidth of every chain block.
     pub bandwidth: usize,
+}
+
+impl Structure {
+    /// Chains from contiguous index ranges, everything else the border.
+    pub fn from_ranges(n: usize, ranges: &[std::ops::Range<usize>], bandwidth: usize) -> Self {
+        let chains: Vec<Vec<usize>> = ranges.iter().map(|r| r.clone().collect()).collect();
+        let mut in_chain = vec![false; n];
+        chains.iter().flatten().for_each(|&i| in_chain[i] = true);
+        Self { chains, border: (0..n).filter(|&i| !in_chain[i]).collect(), bandwidth }
+    }
+
+    /// The same structure with `indices` moved from their chains to the border.
+    pub fn with_border(&self, indices: &[usize]) -> Self {
+        let mut out = self.clone();
+        let mut moved = std::collections::BTreeSet::new();
+        for &i in indices {
+            for c in &mut out.chains {
+                if let Some(k) = c.iter().position(|&j| j == i) {
+                    c.remove(k);
+                    moved.insert(i);
+                }
+            }
+        }
+        out.border.extend(moved);
+        out
+    }
 }
 
 /// LU with partial pivoting of a band matrix (LAPACK `dgbtf2`/`dgbtrs`),
@@ -211,12 +269,13 @@ impl BandLu {
         self.kl + self.ku + i - j + j * self.ldab()
     }
 
-    /// Factor in place; returns the smallest |pivot| relative to the largest.
-    fn factor(&mut self) -> Result<f64, LinearError> {
+    /// Factor in place; returns the smallest |pivot| relative to the
+    /// largest, and where it is.
+    fn factor(&mut self) -> Result<(f64, usize), LinearError> {
         let (n, kl, ku, ld) = (self.n, self.kl, self.ku, self.ldab());
         let kv = kl + ku;
         let mut ju = 0;
-        let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
+        let (mut pmin, mut pmax, mut at) = (f64::INFINITY, 0.0f64, 0);
         for j in 0..n {
             let km = kl.min(n - 1 - j);
             let col = j * ld;
@@ -233,7 +292,10 @@ impl BandLu {
             if best == 0.0 {
                 return Err(LinearError::Singular(j));
             }
-            pmin = pmin.min(best);
+            if best < pmin {
+                pmin = best;
+                at = j;
+            }
             pmax = pmax.max(best);
             ju = ju.max((j + ku + jp).min(n - 1));
             if jp != 0 {
@@ -258,7 +320,7 @@ impl BandLu {
                 }
             }
         }
-        Ok(pmin / pmax)
+        Ok((pmin / pmax, at))
     }
 
     /// Solve in place with the factors.
@@ -314,8 +376,8 @@ type Scatter = Vec<(usize, usize)>;
 /// of the border, S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB.
 #[derive(Clone, Debug)]
 struct ChainSolver {
-    chains: Vec<std::ops::Range<usize>>,
-    border: std::ops::Range<usize>,
+    chains: Vec<Vec<usize>>,
+    border: Vec<usize>,
     /// Per chain: entries of its band, of A_cB and of A_Bc.
     to_band: Vec<Scatter>,
     to_cb: Vec<Scatter>,
@@ -331,26 +393,39 @@ struct ChainSolver {
     cols: Vec<Vec<usize>>,
     schur: Vec<f64>,
     schur_piv: Vec<usize>,
+    /// Smallest relative pivot of each chain's last factorisation, and where.
+    pivots: Vec<(f64, usize)>,
+}
+
+#[derive(Clone, Copy)]
+enum Pos {
+    Chain(usize, usize),
+    Border(usize),
 }
 
 impl ChainSolver {
     /// `None` when `pattern` does not have `structure`.
     fn new(pattern: &Pattern, structure: &Structure) -> Option<Self> {
         let n = pattern.dim();
-        let start = structure.chains.last()?.end;
-        let border = start..n;
-        let nb = n - start;
-        let mut chain_of = vec![usize::MAX; start];
-        for (c, r) in structure.chains.iter().enumerate() {
-            chain_of[r.clone()].iter_mut().for_each(|v| *v = c);
+        let mut pos = vec![None; n];
+        for (c, chain) in structure.chains.iter().enumerate() {
+            for (l, &i) in chain.iter().enumerate() {
+                pos[i] = Some(Pos::Chain(c, l));
+            }
         }
+        for (k, &i) in structure.border.iter().enumerate() {
+            pos[i] = Some(Pos::Border(k));
+        }
+        let pos: Vec<Pos> = pos.into_iter().collect::<Option<_>>()?;
+        let nb = structure.border.len();
         let kb = structure.bandwidth;
-        let lu: Vec<BandLu> = structure.chains.iter().map(|r| BandLu::new(r.len(), kb, kb)).collect();
+        let nchains = structure.chains.len();
+        let lu: Vec<BandLu> = structure.chains.iter().map(|c| BandLu::new(c.len(), kb, kb)).collect();
         // Which border columns touch each chain, and their local index.
-        let mut touches = vec![vec![false; nb]; structure.chains.len()];
+        let mut touches = vec![vec![false; nb]; nchains];
         for (i, j, _) in pattern.entries() {
-            if i < start && j >= start {
-                touches[chain_of[i]][j - start] = true;
+            if let (Pos::Chain(c, _), Pos::Border(k)) = (pos[i], pos[j]) {
+                touches[c][k] = true;
             }
         }
         let cols: Vec<Vec<usize>> = touches.iter().map(|t| (0..nb).filter(|&j| t[j]).collect()).collect();
@@ -362,41 +437,27 @@ impl ChainSolver {
                 m
             })
             .collect();
-        let nchains = structure.chains.len();
         let (mut to_band, mut to_cb, mut to_bc) =
             (vec![Vec::new(); nchains], vec![Vec::new(); nchains], vec![Vec::new(); nchains]);
         let mut to_schur = Vec::new();
         for (i, j, slot) in pattern.entries() {
-            match (i < start, j < start) {
-                (true, true) => {
-                    let (ci, cj) = (chain_of[i], chain_of[j]);
-                    if ci != cj {
-                        return None;
-                    }
-                    let r0 = structure.chains[ci].start;
-                    let (li, lj) = (i - r0, j - r0);
-                    if li.abs_diff(lj) > kb {
+            match (pos[i], pos[j]) {
+                (Pos::Chain(ci, li), Pos::Chain(cj, lj)) => {
+                    if ci != cj || li.abs_diff(lj) > kb {
                         return None;
                     }
                     to_band[ci].push((slot, lu[ci].at(li, lj)));
                 }
-                (true, false) => {
-                    let c = chain_of[i];
-                    let k = cols[c].len();
-                    to_cb[c].push((slot, (i - structure.chains[c].start) * k + local[c][j - start]));
-                }
-                (false, true) => {
-                    let c = chain_of[j];
-                    to_bc[c].push((slot, i - start + (j - structure.chains[c].start) * nb));
-                }
-                (false, false) => to_schur.push((slot, i - start + (j - start) * nb)),
+                (Pos::Chain(c, l), Pos::Border(k)) => to_cb[c].push((slot, l * cols[c].len() + local[c][k])),
+                (Pos::Border(k), Pos::Chain(c, l)) => to_bc[c].push((slot, k + l * nb)),
+                (Pos::Border(a), Pos::Border(b)) => to_schur.push((slot, a + b * nb)),
             }
         }
-        let cb = structure.chains.iter().zip(&cols).map(|(r, c)| vec![0.0; r.len() * c.len()]).collect();
-        let bc = structure.chains.iter().map(|r| vec![0.0; r.len() * nb]).collect();
+        let cb = structure.chains.iter().zip(&cols).map(|(ch, c)| vec![0.0; ch.len() * c.len()]).collect();
+        let bc = structure.chains.iter().map(|ch| vec![0.0; ch.len() * nb]).collect();
         Some(Self {
             chains: structure.chains.clone(),
-            border,
+            border: structure.border.clone(),
             to_band,
             to_cb,
             to_bc,
@@ -407,6 +468,7 @@ impl ChainSolver {
             cols,
             schur: vec![0.0; nb * nb],
             schur_piv: vec![0; nb],
+            pivots: vec![(1.0, 0); nchains],
         })
     }
 
@@ -426,7 +488,7 @@ impl ChainSolver {
         self.to_schur.iter().for_each(|&(k, p)| self.schur[p] = vals[k]);
         for c in 0..self.chains.len() {
             let k = self.cols[c].len();
-            self.lu[c].factor()?;
+            self.pivots[c] = self.lu[c].factor()?;
             if k == 0 {
                 continue;
             }
@@ -449,10 +511,11 @@ impl ChainSolver {
 
     fn solve(&self, b: &mut [f64]) {
         let nb = self.border.len();
-        let mut g: Vec<f64> = b[self.border.clone()].to_vec();
-        for (c, r) in self.chains.iter().enumerate() {
-            let y = &mut b[r.clone()];
-            self.lu[c].solve(y);
+        let mut g: Vec<f64> = self.border.iter().map(|&i| b[i]).collect();
+        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(self.chains.len());
+        for (c, chain) in self.chains.iter().enumerate() {
+            let mut y: Vec<f64> = chain.iter().map(|&i| b[i]).collect();
+            self.lu[c].solve(&mut y);
             for (l, yl) in y.iter().enumerate() {
                 if *yl != 0.0 {
                     for (gi, ai) in g.iter_mut().zip(&self.bc[c][l * nb..(l + 1) * nb]) {
@@ -460,19 +523,36 @@ impl ChainSolver {
                     }
                 }
             }
+            ys.push(y);
         }
         dense_solve(&self.schur, &self.schur_piv, nb, &mut g);
-        for (c, r) in self.chains.iter().enumerate() {
+        for (c, chain) in self.chains.iter().enumerate() {
             let k = self.cols[c].len();
-            if k == 0 {
-                continue;
+            let y = &mut ys[c];
+            if k > 0 {
+                let xb: Vec<f64> = self.cols[c].iter().map(|&j| g[j]).collect();
+                for (yl, x) in y.iter_mut().zip(self.cb[c].chunks_exact(k)) {
+                    *yl -= x.iter().zip(&xb).map(|(a, b)| a * b).sum::<f64>();
+                }
             }
-            let xb: Vec<f64> = self.cols[c].iter().map(|&j| g[j]).collect();
-            for (yl, x) in b[r.clone()].iter_mut().zip(self.cb[c].chunks_exact(k)) {
-                *yl -= x.iter().zip(&xb).map(|(a, b)| a * b).sum::<f64>();
+            for (&i, v) in chain.iter().zip(y.iter()) {
+                b[i] = *v;
             }
         }
-        b[self.border.clone()].copy_from_slice(&g);
+        for (&i, v) in self.border.iter().zip(&g) {
+            b[i] = *v;
+        }
+    }
+
+    /// Global indices around the worst pivot of the worst chain: moving
+    /// them to the border deflates a (nearly) singular chain block.
+    fn worst_pivot_neighbourhood(&self, width: usize) -> Vec<usize> {
+        let (c, &(_, at)) =
+            self.pivots.iter().enumerate().min_by(|a, b| a.1.0.total_cmp(&b.1.0)).expect("at least one chain");
+        let chain = &self.chains[c];
+        let lo = at.saturating_sub(width);
+        let hi = (at + width + 1).min(chain.len());
+        chain[lo..hi].to_vec()
     }
 }
 
@@ -526,13 +606,15 @@ fn dense_solve(a: &[f64], piv: &[usize], n: usize, b: &mut [f64]) {
 
 /// Solver of the KKT systems: the block (chains + border) elimination when
 /// the pattern has that structure, checked a posteriori by its backward
-/// error, with faer's sparse LU as the fallback (built on first need) when
-/// the structure is absent or a chain block is near-singular (a cap at its
-/// conjugate point, e.g. exactly hemispherical under fixed pressure, where the
-/// elimination loses accuracy although the whole KKT matrix is regular).
+/// error. When a chain block is (nearly) singular — a cap at its conjugate
+/// point, e.g. exactly hemispherical under fixed pressure, where the block
+/// elimination loses accuracy although the whole KKT matrix is regular — the
+/// unknowns around its worst pivot move to the border and the factorisation
+/// is repeated (deflation, still O(N)); faer's sparse LU is the last resort.
 pub struct KktSolver {
     pattern: Pattern,
     row_of: Vec<usize>,
+    structure: Option<Structure>,
     chain: Option<ChainSolver>,
     general: Option<SparseLu>,
     vals: Vec<f64>,
@@ -550,6 +632,7 @@ impl KktSolver {
         Self {
             pattern: pattern.clone(),
             row_of: pattern.row_idx.clone(),
+            structure: structure.cloned(),
             chain,
             general: None,
             vals: vec![0.0; pattern.nnz()],
@@ -594,9 +677,13 @@ impl KktSolver {
 
     /// Solve A x = rhs in place.
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
-        if !self.use_general {
+        let b = rhs.to_vec();
+        for _deflation in 0..4 {
+            if self.use_general {
+                break;
+            }
             let chain = self.chain.as_ref().unwrap();
-            let b = rhs.to_vec();
+            rhs.copy_from_slice(&b);
             chain.solve(rhs);
             // Backward-error check, with one step of iterative refinement
             // when the first solve misses it.
@@ -610,7 +697,20 @@ impl KktSolver {
             if self.backward_error(&b, rhs, &r) <= BACKWARD_TOLERANCE {
                 return Ok(());
             }
-            rhs.copy_from_slice(&b);
+            // Deflate the worst chain block and try again.
+            let moved = chain.worst_pivot_neighbourhood(2);
+            let structure = self.structure.as_ref().unwrap().with_border(&moved);
+            let mut deflated = ChainSolver::new(&self.pattern, &structure);
+            match deflated.as_mut().map(|c| c.factor(&self.vals)) {
+                Some(Ok(())) => {
+                    self.chain = deflated;
+                    self.structure = Some(structure);
+                }
+                _ => self.use_general = true,
+            }
+        }
+        rhs.copy_from_slice(&b);
+        if !self.use_general {
             self.factor_general()?;
         }
         self.general.as_mut().unwrap().solve(rhs)
@@ -718,7 +818,7 @@ pub(crate) mod tests {
                 next()
             };
         }
-        (pattern, vals, Structure { chains: ranges, bandwidth: 3 })
+        (pattern, vals, Structure::from_ranges(n, &ranges, 3))
     }
 
     #[test]
@@ -802,7 +902,10 @@ pub(crate) mod tests {
         let mut b = vec![0.0; x.len()];
         pattern.mul_add(&vals, &x, &mut b);
         kkt.solve(&mut b).unwrap();
-        assert!(kkt.use_general);
+        assert!(
+            kkt.use_general || kkt.structure.as_ref().unwrap().border.len() > 3,
+            "singular block neither deflated nor replaced"
+        );
         for i in 0..x.len() {
             assert!((b[i] - x[i]).abs() < 1e-9, "x[{i}] = {} vs {}", b[i], x[i]);
         }

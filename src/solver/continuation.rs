@@ -239,7 +239,9 @@ impl System for ArcLength<'_> {
     }
 
     fn structure(&self) -> Option<Structure> {
-        Some(self.model.structure())
+        let mut s = self.model.structure();
+        s.border.push(self.model.layout.dim());
+        Some(s)
     }
 
     fn evaluate(&self, y: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
