@@ -18,13 +18,21 @@
 //! equidistribution) are scattered through slot tables computed once with
 //! the pattern.
 
+use crate::contact::Pair;
+use crate::energy::contact::Barrier;
 use crate::energy::membrane::{Membrane, Regime};
-use crate::energy::regularisation::{Spacing, equidistribution_with_length, pinning};
+use crate::energy::regularisation::{Spacing, compression_floor, equidistribution_with_length, pinning};
 use crate::energy::{gravity, surface, volume, wall};
 use crate::geometry::{CURVE_NAMES, MENISCUS, Point, SegmentJet, Shape, length};
 use crate::linalg::{Pattern, Structure};
 
 const FIXED: usize = usize::MAX;
+
+/// Weight of the pseudo-time relaxation of the volume constraints.
+pub const MULTIPLIER_METRIC: f64 = 1.0;
+
+/// κ_λ of the caps' compression floor (see [`crate::energy::regularisation`]).
+const COMPRESSION_FLOOR_WEIGHT: f64 = 1e-3;
 
 /// Degrees of freedom of a three-curve state.
 #[derive(Clone, Debug, PartialEq)]
@@ -252,6 +260,29 @@ pub enum InvalidState {
     /// NaN or infinity in the unknowns.
     #[error("non-finite unknowns")]
     NonFinite,
+    /// A cap element was compressed to a quarter of its reference length.
+    #[error("element {element} of {curve} collapsed (λs ≤ 0.25)")]
+    Collapsed {
+        /// Curve name.
+        curve: &'static str,
+        /// Element index.
+        element: usize,
+    },
+    /// A fold brought a watched pair within the barrier distance: the
+    /// contact candidates must be refreshed.
+    #[error("{curve} folded onto itself beyond the contact candidates")]
+    StaleContacts {
+        /// Curve name.
+        curve: &'static str,
+    },
+    /// A node reached a segment of the curves (contact barrier infinite).
+    #[error("node {node} of {curve} reached another interface")]
+    Penetration {
+        /// Curve name.
+        curve: &'static str,
+        /// Node index.
+        node: usize,
+    },
 }
 
 /// Slots of one segment: its four unknowns and where its Hessian and its
@@ -283,6 +314,40 @@ pub struct Model {
     multiplier_indices: [usize; 2],
     /// Consistency load of a membrane model, see [`Model::set_consistency_load`].
     consistency: Option<Consistency>,
+    /// Non-penetration barrier and its candidate pairs.
+    contact: Option<ContactModel>,
+    pattern_version: u64,
+}
+
+/// Non-penetration state of a model (see [`crate::energy::contact`]).
+#[derive(Clone, Debug)]
+pub struct ContactModel {
+    /// The barrier.
+    pub barrier: Barrier,
+    /// Extra search distance for candidates, and twice the travel allowed before a refresh.
+    pub margin: f64,
+    /// Distance within which pairs along one curve join the barrier
+    /// candidates even without a fold (d̂ + near).
+    pub near: f64,
+    /// Node areas w_p per curve.
+    pub weights: [Vec<f64>; 3],
+    /// Candidate node–segment pairs (barrier terms in the pattern).
+    pub candidates: Vec<Pair>,
+    /// Close pairs along one curve, only watched: by the collision check
+    /// and, should one come within d̂, by a stale-candidates error.
+    pub watched: Vec<Pair>,
+    /// Watched pairs a step wanted to bring within d̂ (promoted at the next refresh).
+    approaching: std::cell::RefCell<std::collections::BTreeSet<Pair>>,
+    /// The state the candidates were found at.
+    anchor: Vec<f64>,
+    slots: Vec<PairSlots>,
+}
+
+/// Slots of one contact pair.
+#[derive(Clone, Debug)]
+struct PairSlots {
+    dofs: [usize; 6],
+    hess: [usize; 36],
 }
 
 /// The load g = −F(x0) that makes the reference state x0 an exact
@@ -299,17 +364,47 @@ struct Consistency {
 impl Model {
     /// Model of `layout` with `physics` and `caps`; builds the pattern.
     pub fn new(layout: Layout, physics: Physics, caps: Caps, spacing: [Spacing; 3]) -> Self {
+        let mut model = Self {
+            layout,
+            physics,
+            caps,
+            spacing,
+            pattern: Pattern::new(0, []),
+            segments: [Vec::new(), Vec::new(), Vec::new()],
+            wall_slots: [FIXED; 3],
+            multiplier_indices: [0, 0],
+            consistency: None,
+            contact: None,
+            pattern_version: 0,
+        };
+        model.build_pattern();
+        model
+    }
+
+    /// Unknowns (local order r_a, z_a, r_b, z_b) of segment `e` of `curve`.
+    fn seg_dofs(&self, c: usize, e: usize) -> [usize; 4] {
+        let [ra, za] = self.layout.node_dofs(c, e);
+        let [rb, zb] = self.layout.node_dofs(c, e + 1);
+        [ra.unwrap_or(FIXED), za.unwrap(), rb.unwrap_or(FIXED), zb.unwrap()]
+    }
+
+    /// Unknowns of a contact pair: the node's (r, z), then the segment's.
+    fn pair_dofs(&self, pair: &Pair) -> [usize; 6] {
+        let [nr, nz] = self.layout.node_dofs(pair.node.0, pair.node.1);
+        let s = self.seg_dofs(pair.segment.0, pair.segment.1);
+        [nr.unwrap_or(FIXED), nz.unwrap(), s[0], s[1], s[2], s[3]]
+    }
+
+    /// (Re)build the sparsity pattern and every slot table: segments, the
+    /// wall, and the candidate contact pairs.
+    fn build_pattern(&mut self) {
+        let layout = &self.layout;
         let n = layout.dim();
         let (p, q) = (layout.p_index(), layout.q_index());
-        let seg_dofs = |c: usize, e: usize| -> [usize; 4] {
-            let [ra, za] = layout.node_dofs(c, e);
-            let [rb, zb] = layout.node_dofs(c, e + 1);
-            [ra.unwrap_or(FIXED), za.unwrap(), rb.unwrap_or(FIXED), zb.unwrap()]
-        };
         let mut entries = Vec::new();
         for c in 0..3 {
             for e in 0..layout.elements[c] {
-                let d = seg_dofs(c, e);
+                let d = self.seg_dofs(c, e);
                 for &i in d.iter().filter(|&&i| i != FIXED) {
                     for &j in d.iter().filter(|&&j| j != FIXED) {
                         entries.push((i, j));
@@ -324,14 +419,23 @@ impl Model {
         }
         let zw = layout.wall_index();
         entries.extend([(zw, q), (q, zw)]);
+        if let Some(cm) = &self.contact {
+            for pair in &cm.candidates {
+                let d = self.pair_dofs(pair);
+                for &i in d.iter().filter(|&&i| i != FIXED) {
+                    for &j in d.iter().filter(|&&j| j != FIXED) {
+                        entries.push((i, j));
+                    }
+                }
+            }
+        }
         let pattern = Pattern::new(n, entries);
-
         let slot = |i: usize, j: usize| if i == FIXED || j == FIXED { FIXED } else { pattern.slot(i, j) };
-        let segments = std::array::from_fn(|c| {
-            (0..layout.elements[c])
+        self.segments = std::array::from_fn(|c| {
+            (0..self.layout.elements[c])
                 .map(|e| {
-                    let dofs = seg_dofs(c, e);
-                    let m = layout.mean_index(c).unwrap_or(FIXED);
+                    let dofs = self.seg_dofs(c, e);
+                    let m = self.layout.mean_index(c).unwrap_or(FIXED);
                     SegmentSlots {
                         dofs,
                         hess: std::array::from_fn(|k| slot(dofs[k / 4], dofs[k % 4])),
@@ -344,10 +448,190 @@ impl Model {
                 })
                 .collect()
         });
-        let wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
+        if let Some(cm) = &self.contact {
+            let slots = cm
+                .candidates
+                .iter()
+                .map(|pair| {
+                    let dofs = self.pair_dofs(pair);
+                    PairSlots { dofs, hess: std::array::from_fn(|k| slot(dofs[k / 6], dofs[k % 6])) }
+                })
+                .collect();
+            self.contact.as_mut().unwrap().slots = slots;
+        }
+        self.wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
+        self.multiplier_indices = [self.layout.p_index(), self.layout.q_index()];
+        self.pattern = pattern;
+        self.pattern_version += 1;
+    }
 
-        let multiplier_indices = [layout.p_index(), layout.q_index()];
-        Self { layout, physics, caps, spacing, pattern, segments, wall_slots, multiplier_indices, consistency: None }
+    /// Switch on non-penetration with `barrier`; candidate pairs are those
+    /// within d̂ + `margin` (see [`Model::refresh_contact`]).
+    pub fn enable_contact(&mut self, barrier: Barrier, margin: f64, near: f64, x: &[f64]) {
+        let shape = self.layout.shape(x);
+        let reference = match &self.caps {
+            Caps::Membrane { reference, .. } => {
+                [reference[0].clone(), reference[1].clone(), shape.curves[MENISCUS].clone()]
+            }
+            Caps::Liquid => shape.curves.clone(),
+        };
+        // Node areas 2π (r⁰ + d̂) ℓ⁰ (ℓ⁰: half the adjacent reference segments).
+        let weights = std::array::from_fn(|c| {
+            let pts = &reference[c];
+            (0..pts.len())
+                .map(|i| {
+                    let left = if i > 0 { pts[i].distance(pts[i - 1]) } else { 0.0 };
+                    let right = if i + 1 < pts.len() { pts[i].distance(pts[i + 1]) } else { 0.0 };
+                    2.0 * std::f64::consts::PI * (pts[i].r + barrier.d_hat) * 0.5 * (left + right)
+                })
+                .collect()
+        });
+        self.contact = Some(ContactModel {
+            barrier,
+            margin,
+            near,
+            weights,
+            candidates: Vec::new(),
+            watched: Vec::new(),
+            approaching: Default::default(),
+            anchor: x.to_vec(),
+            slots: Vec::new(),
+        });
+        self.refresh_contact(x);
+    }
+
+    /// Recompute the candidate pairs at `x` (pairs within d̂ + margin) and
+    /// rebuild the pattern if they changed; returns whether it did.
+    pub fn refresh_contact(&mut self, x: &[f64]) -> bool {
+        let Some(cm) = &mut self.contact else { return false };
+        let shape = self.layout.shape(x);
+        let near = cm.barrier.d_hat + cm.near;
+        let (mut candidates, mut watched) = crate::contact::candidates(&shape, cm.barrier.d_hat + cm.margin, near);
+        let approaching = std::mem::take(&mut *cm.approaching.borrow_mut());
+        watched.retain(|p| {
+            let promote = approaching.contains(p);
+            if promote {
+                candidates.push(*p);
+            }
+            !promote
+        });
+        candidates.sort();
+        cm.anchor = x.to_vec();
+        cm.watched = watched;
+        if candidates == cm.candidates {
+            return false;
+        }
+        cm.candidates = candidates;
+        self.build_pattern();
+        true
+    }
+
+    /// What unknown `i` is, for messages: "r of node 7 of gamma2", "p", ….
+    pub fn describe_unknown(&self, i: usize) -> String {
+        let l = &self.layout;
+        if i == l.p_index() {
+            return "p".into();
+        }
+        if i == l.q_index() {
+            return "q".into();
+        }
+        for c in 0..3 {
+            for n in 0..=l.elements[c] {
+                let [r, z] = l.node_dofs(c, n);
+                if r == Some(i) {
+                    return format!("r of node {n} of {}", CURVE_NAMES[c]);
+                }
+                if z == Some(i) {
+                    return format!("z of node {n} of {}", CURVE_NAMES[c]);
+                }
+            }
+        }
+        format!("auxiliary unknown {i}")
+    }
+
+    /// The largest residual entry at `x` and what it is.
+    pub fn worst_residual(&self, x: &[f64]) -> String {
+        let mut f = vec![0.0; x.len()];
+        match self.evaluate(x, &mut f, None) {
+            Err(e) => e.to_string(),
+            Ok(_) => {
+                let (k, v) =
+                    f.iter().enumerate().fold((0, 0.0f64), |b, (i, v)| if v.abs() > b.1.abs() { (i, *v) } else { b });
+                let mut msg = format!("largest residual {v:.3e} at {}", self.describe_unknown(k));
+                if let Some(cm) = &self.contact {
+                    let shape = self.layout.shape(x);
+                    let closest = cm
+                        .candidates
+                        .iter()
+                        .map(|p| {
+                            let (c, i) = p.segment;
+                            let q = shape.curves[p.node.0][p.node.1];
+                            (crate::energy::contact::point_segment(q, shape.curves[c][i], shape.curves[c][i + 1]).0, p)
+                        })
+                        .min_by(|a, b| a.0.total_cmp(&b.0));
+                    if let Some((d, p)) = closest {
+                        msg += &format!("; closest pair {p:?} at d = {d:.3e} (d̂ = {:.3e})", cm.barrier.d_hat);
+                    }
+                }
+                msg
+            }
+        }
+    }
+
+    /// Counter bumped whenever the pattern is rebuilt.
+    pub fn pattern_version(&self) -> u64 {
+        self.pattern_version
+    }
+
+    /// The barrier and candidate pairs, when contact is on.
+    pub fn contact(&self) -> Option<&ContactModel> {
+        self.contact.as_ref()
+    }
+
+    /// Largest step fraction along `dx` from `x` that keeps the curves
+    /// apart (0.8 of the first time of impact of a candidate pair), cap nodes
+    /// off the axis, and every node within margin/2 of where the candidates
+    /// were found (so no other pair can come within d̂).
+    pub fn contact_step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
+        let Some(cm) = &self.contact else { return 1.0 };
+        let geo = self.layout.geometric_dim();
+        let mut zero = vec![0.0; x.len()];
+        zero[..geo].copy_from_slice(&dx[..geo]);
+        let (from, step) = (self.layout.shape(x), self.displacement_shape(&zero));
+        let mut alpha = crate::contact::max_step(&from, &step, &cm.candidates);
+        let (watched, limiting) = crate::contact::watched_step(&from, &step, &cm.watched, cm.barrier.d_hat);
+        alpha = alpha.min(watched);
+        // Pairs that a step wanted to bring within d̂ join the barrier at the next refresh.
+        cm.approaching.borrow_mut().extend(limiting);
+        for c in 0..2 {
+            for (p, d) in from.curves[c].iter().zip(&step.curves[c]).skip(1) {
+                if d.r < 0.0 {
+                    alpha = alpha.min(0.8 * p.r / -d.r);
+                }
+            }
+        }
+        let travel = 0.5 * cm.margin;
+        for i in 0..geo {
+            let moved = (x[i] + alpha * dx[i] - cm.anchor[i]).abs();
+            if moved > travel && dx[i] != 0.0 {
+                let limit = ((travel - (x[i] - cm.anchor[i]).abs()).max(0.0) / dx[i].abs()).max(0.0);
+                alpha = alpha.min(limit);
+            }
+        }
+        alpha
+    }
+
+    /// The node displacements of an unknown increment, as a Shape.
+    fn displacement_shape(&self, dx: &[f64]) -> Shape {
+        let curve = |c: usize| -> Vec<Point> {
+            (0..=self.layout.elements[c])
+                .map(|i| {
+                    let [r, z] = self.layout.node_dofs(c, i);
+                    Point::new(r.map_or(0.0, |k| dx[k]), dx[z.unwrap()])
+                })
+                .collect()
+        };
+        Shape { curves: [curve(0), curve(1), curve(2)] }
     }
 
     /// Make `x0` an exact equilibrium: add the load g = −F(x0) on the node
@@ -427,11 +711,20 @@ impl Model {
 
     /// Block structure of the KKT matrix: the three curves' unknowns are
     /// independent chains of half-bandwidth 3 (node i couples to nodes
-    /// i ± 1), everything from the triple-line node on is the dense border.
+    /// i ± 1); the triple-line node, the auxiliary unknowns, the multipliers
+    /// and the nodes of candidate contact pairs are the dense border.
     pub fn structure(&self) -> Structure {
         let l = &self.layout;
         let ranges: Vec<_> = (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect();
-        Structure::from_ranges(l.dim(), &ranges, 3)
+        let base = Structure::from_ranges(l.dim(), &ranges, 3);
+        match &self.contact {
+            Some(cm) if !cm.candidates.is_empty() => {
+                let dofs: Vec<usize> =
+                    cm.candidates.iter().flat_map(|p| self.pair_dofs(p)).filter(|&d| d != FIXED).collect();
+                base.with_border(&dofs)
+            }
+            _ => base,
+        }
     }
 
     /// Max-norm of a residual: nodal forces (the energy's gradient per
@@ -514,6 +807,13 @@ impl Model {
                         let pin = pinning(*eta, n, a, b);
                         ev.potential += pin.value;
                         lag.add_scaled(&pin, 1.0);
+                        if let Some(floor) = compression_floor(COMPRESSION_FLOOR_WEIGHT, a, b, a0, b0) {
+                            if !floor.value.is_finite() {
+                                return Err(InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e });
+                            }
+                            ev.potential += floor.value;
+                            lag.add_scaled(&floor, 1.0);
+                        }
                     }
                     _ => {
                         let gamma = if c < 2 { ph.gamma[c] } else { 1.0 };
@@ -570,6 +870,9 @@ impl Model {
                 }
             }
         }
+        if let Some(cm) = &self.contact {
+            self.add_contact(cm, &shape, f, jac.as_deref_mut(), &mut ev)?;
+        }
         // Wall: wetting energy, the oil column's moment and volume.
         let zw_i = self.layout.wall_index();
         let zw = x[zw_i];
@@ -595,6 +898,65 @@ impl Model {
             }
         }
         Ok(ev)
+    }
+
+    /// Barrier terms of the candidate pairs and of cap nodes near the axis.
+    fn add_contact(
+        &self,
+        cm: &ContactModel,
+        shape: &Shape,
+        f: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+        ev: &mut Evaluation,
+    ) -> Result<(), InvalidState> {
+        for (pair, ps) in cm.candidates.iter().zip(&cm.slots) {
+            let p = shape.curves[pair.node.0][pair.node.1];
+            let (c, i) = pair.segment;
+            let (a, b) = (shape.curves[c][i], shape.curves[c][i + 1]);
+            let w = cm.weights[pair.node.0][pair.node.1];
+            let (d, _) = crate::energy::contact::point_segment(p, a, b);
+            if d <= 0.0 {
+                return Err(InvalidState::Penetration { curve: CURVE_NAMES[pair.node.0], node: pair.node.1 });
+            }
+            let Some(jet) = cm.barrier.pair(w, p, a, b) else { continue };
+            ev.potential += jet.value;
+            // Round-off of a barrier force: its terms are ~|∇| |x|/d.
+            let gmax = jet.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+            let size = p.r.abs().max(p.z.abs()) + a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
+            ev.round_off = ev.round_off.max(f64::EPSILON * gmax * size / d);
+            for k in 0..6 {
+                if ps.dofs[k] != FIXED {
+                    f[ps.dofs[k]] += jet.grad[k];
+                }
+            }
+            if let Some(j) = jac.as_deref_mut() {
+                for k in 0..36 {
+                    if ps.hess[k] != FIXED {
+                        j[ps.hess[k]] += jet.hess[k / 6][k % 6];
+                    }
+                }
+            }
+        }
+        for pair in &cm.watched {
+            let p = shape.curves[pair.node.0][pair.node.1];
+            let (c, i) = pair.segment;
+            let (d, _) = crate::energy::contact::point_segment(p, shape.curves[c][i], shape.curves[c][i + 1]);
+            if d < cm.barrier.d_hat {
+                return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[c] });
+            }
+        }
+        for c in 0..2 {
+            for (i, p) in shape.curves[c].iter().enumerate().skip(1) {
+                let Some([v, d, d2]) = cm.barrier.axis(cm.weights[c][i], p.r) else { continue };
+                let [Some(k), _] = self.layout.node_dofs(c, i) else { continue };
+                ev.potential += v;
+                f[k] += d;
+                if let Some(j) = jac.as_deref_mut() {
+                    j[self.pattern.slot(k, k)] += d2;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// ∂F/∂(parameter) at `x` with parameters `ph`, exact.
@@ -625,8 +987,15 @@ impl Model {
     }
 
     /// Add `scale` × the H¹(0,1) metric of each curve, ∫ (σ·δσ + σ'·δσ') ds
-    /// on the uniform parameter mesh, to the geometric block of `jac`.
+    /// on the uniform parameter mesh, to the geometric block of `jac`, and
+    /// −`scale` × [`MULTIPLIER_METRIC`] to the diagonal of p, q.
     pub fn add_metric(&self, jac: &mut [f64], scale: f64) {
+        // Volume constraints relaxed by the same pseudo-time: −(1/Δt) on the
+        // multipliers' diagonal, so a short step corrects a volume defect only
+        // partly instead of with a multiplier jump ∝ 1/Δt.
+        for &k in &self.multiplier_indices {
+            jac[self.pattern.slot(k, k)] -= scale * MULTIPLIER_METRIC;
+        }
         for c in 0..3 {
             let n = self.layout.elements[c] as f64;
             let ds = 1.0 / n;
@@ -771,6 +1140,32 @@ mod tests {
         let spacing = [Spacing::Uniform, Spacing::Graded(0.3), Spacing::Uniform];
         let model = Model::new(layout, ph, Caps::Liquid, spacing);
         let x = perturbed(&model, &lens);
+        check_jacobian(&model, &x);
+    }
+
+    #[test]
+    fn contact_jacobian_matches_finite_differences() {
+        // A large barrier distance makes many node–segment pairs active,
+        // across curves (near the triple line) and along one curve.
+        let ph = physics();
+        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
+        let layout = Layout::new([12, 10, 14], [true; 3], 3.0);
+        let mut model = Model::new(layout, ph, Caps::Liquid, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
+        let x = perturbed(&model, &lens);
+        model.enable_contact(Barrier::new(0.12, 1.0), 0.2, 0.12, &x);
+        let cm = model.contact().unwrap();
+        let shape = model.layout.shape(&x);
+        let active = cm
+            .candidates
+            .iter()
+            .filter(|p| {
+                let (c, i) = p.segment;
+                let q = shape.curves[p.node.0][p.node.1];
+                crate::energy::contact::point_segment(q, shape.curves[c][i], shape.curves[c][i + 1]).0 < 0.12
+            })
+            .count();
+        println!("{} candidates, {active} active", cm.candidates.len());
+        assert!(active >= 4);
         check_jacobian(&model, &x);
     }
 

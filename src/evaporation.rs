@@ -16,6 +16,7 @@
 
 use crate::assembly::{Caps, Layout, Model, Parameter};
 use crate::config::Parameters;
+use crate::energy::contact::Barrier;
 use crate::energy::membrane::Membrane;
 use crate::energy::regularisation::Spacing;
 use crate::geometry::{EXPOSED, MENISCUS, SUBMERGED};
@@ -31,6 +32,26 @@ pub struct EvaporationOptions {
     pub smoothing: f64,
     /// Continuation settings (initial and largest step in Ṽ, Newton settings).
     pub continuation: ContinuationSettings,
+    /// Non-penetration, when on (`None`, the default here, is the source
+    /// paper's model; configurations default to `contact = true`).
+    pub contact: Option<ContactOptions>,
+}
+
+/// Non-penetration settings of an evaporation path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContactOptions {
+    /// Barrier activation distance d̂ in units of the caps' mean reference segment length.
+    pub distance: f64,
+    /// Pressure scale κ₀ of the barrier (κ = κ₀/d̂).
+    pub stiffness: f64,
+    /// Candidate search margin in units of the caps' mean reference segment length.
+    pub margin: f64,
+}
+
+impl Default for ContactOptions {
+    fn default() -> Self {
+        Self { distance: 0.1, stiffness: 1.0, margin: 3.0 }
+    }
 }
 
 impl Default for EvaporationOptions {
@@ -39,6 +60,7 @@ impl Default for EvaporationOptions {
             pinning: 1e-6,
             smoothing: 1e-9,
             continuation: ContinuationSettings { initial_step: 0.02, max_step: 0.05, ..Default::default() },
+            contact: None,
         }
     }
 }
@@ -82,10 +104,23 @@ pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f
     (model, x)
 }
 
+/// Mean reference segment length of the caps.
+pub fn mean_cap_segment(shape: &crate::geometry::Shape) -> f64 {
+    let (mut total, mut count) = (0.0, 0);
+    for pts in &shape.curves[..2] {
+        for w in pts.windows(2) {
+            total += w[0].distance(w[1]);
+            count += 1;
+        }
+    }
+    total / count as f64
+}
+
 /// A converged current state handed to the caller.
 pub struct CurrentState<'a> {
-    /// Index of the requested Ṽ.
-    pub index: usize,
+    /// Index of the requested Ṽ; `None` for the last converged state of a
+    /// path that stopped short (handed over for diagnosis, at its own Ṽ).
+    pub index: Option<usize>,
     /// The model (its physics holds this Ṽ).
     pub model: &'a Model,
     /// Converged unknowns.
@@ -105,6 +140,10 @@ pub fn evaporate(
 ) -> Result<Stats, ContinuationError> {
     let (mut model, mut x) = current_model(reference, laws, opts.pinning);
     model.physics.smoothing = opts.smoothing;
+    if let Some(c) = &opts.contact {
+        let h = mean_cap_segment(&reference.shape());
+        model.enable_contact(Barrier::new(c.distance * h, c.stiffness), c.margin * h, 0.5 * h, &x);
+    }
     let mut cont = Continuation::new(&model, opts.continuation.clone());
     // Ṽ = 1: the reference is the solution up to the pinning's tension;
     // converge it in the current model.
@@ -126,10 +165,15 @@ pub fn evaporate(
             x = start.clone();
             model.physics.set(Parameter::DropVolume, 1.0);
         }
-        let index_of = |v: f64| volume_ratios.iter().position(|w| *w == v).unwrap();
-        cont.natural_path(&mut model, Parameter::DropVolume, &stops, &mut x, |k, m, x, stats| {
+        let index_of = |v: f64| volume_ratios.iter().position(|w| *w == v);
+        let result = cont.natural_path(&mut model, Parameter::DropVolume, &stops, &mut x, |k, m, x, stats| {
             on_state(CurrentState { index: index_of(stops[k]), model: m, x, stats })
-        })?;
+        });
+        if let Err(e) = result {
+            let stats = cont.stats.clone();
+            on_state(CurrentState { index: None, model: &model, x: &x, stats: &stats });
+            return Err(e);
+        }
     }
     Ok(cont.stats.clone())
 }

@@ -10,6 +10,7 @@ pub mod analytic;
 pub mod assembly;
 pub mod bench;
 pub mod config;
+pub mod contact;
 pub mod energy;
 pub mod evaporation;
 pub mod geometry;

@@ -13,6 +13,9 @@ use std::process::ExitCode;
     about = "Shapes of bare and encapsulated droplets floating at an oil–air interface"
 )]
 struct Cli {
+    /// Log every continuation step to stderr.
+    #[arg(long, global = true)]
+    verbose: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -37,6 +40,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    floatdrop::solver::continuation::set_verbose(cli.verbose);
     match run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -46,9 +50,9 @@ fn main() -> ExitCode {
     }
 }
 
-/// The error and its causes on one line.
+/// The error on one line (library errors already name their causes).
 fn one_line(e: &anyhow::Error) -> String {
-    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+    e.to_string()
 }
 
 fn run(command: Command) -> anyhow::Result<()> {

@@ -60,18 +60,17 @@ pub fn evaporation_options(problem: &Problem) -> EvaporationOptions {
         pinning: problem.solver.pinning,
         smoothing: problem.solver.relaxation_smoothing,
         continuation: continuation_settings(problem),
+        contact: problem.contact.then(|| evaporation::ContactOptions {
+            distance: problem.solver.contact_distance,
+            stiffness: problem.solver.contact_stiffness,
+            ..Default::default()
+        }),
     }
 }
 
 /// Solve `problem`, writing into `out`; `progress` shows a progress bar on
 /// a terminal. Returns the summary (also in `out/summary.json`).
 pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, RunError> {
-    if problem.contact && !problem.volume_ratios.is_empty() {
-        return Err(RunError::Unsupported(format!(
-            "{}: contact = true: non-penetration is not available yet; set contact = false for the source paper's model",
-            problem.source
-        )));
-    }
     let mut summary = Summary::new(problem);
     summary.write(out)?;
     let fail = |summary: &mut Summary, msg: String| -> Result<(), OutputError> {
@@ -105,6 +104,7 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
         let laws = evaporation::laws(params);
         let mut write_error = None;
         let mut last_iterations = 0;
+        let mut last_converged = None;
         let result =
             evaporation::evaporate(&reference, laws, &problem.volume_ratios, &evaporation_options(problem), |s| {
                 let mut st = StateOutput::new(
@@ -115,6 +115,15 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
                     s.stats.newton_iterations - last_iterations,
                 );
                 last_iterations = s.stats.newton_iterations;
+                if s.index.is_none() {
+                    // Where a stopped path got to: written aside, for diagnosis.
+                    if let Err(e) = st.write_as(out, "last_converged", problem.output.figures, params.container_radius)
+                    {
+                        write_error = Some(e);
+                    }
+                    last_converged = Some(st.record);
+                    return;
+                }
                 if write_error.is_none() {
                     match st.write(out, problem.output.figures, params.container_radius) {
                         Ok(()) => {
@@ -137,6 +146,7 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
         if let Err(source) = result {
             let err = RunError::Evaporation { done: currents.len(), requested: problem.volume_ratios.len(), source };
             overview(out, problem, &ref_out, &currents)?;
+            summary.last_converged = last_converged;
             fail(&mut summary, err.to_string())?;
             return Err(err);
         }

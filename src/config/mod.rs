@@ -89,6 +89,10 @@ pub struct SolverSettings {
     pub relaxation_smoothing: f64,
     /// Smoothing ε along the evaporation path between reported states.
     pub path_smoothing: f64,
+    /// Contact barrier distance d̂ in units of the caps' mean segment length.
+    pub contact_distance: f64,
+    /// Contact barrier pressure scale κ₀.
+    pub contact_stiffness: f64,
     /// First step in Ṽ of the evaporation path.
     pub initial_volume_step: f64,
     /// Largest step in Ṽ.
@@ -104,6 +108,8 @@ impl Default for SolverSettings {
             pinning: 1e-6,
             relaxation_smoothing: 1e-9,
             path_smoothing: 1e-6,
+            contact_distance: 0.1,
+            contact_stiffness: 1.0,
             initial_volume_step: 0.02,
             max_volume_step: 0.05,
         }

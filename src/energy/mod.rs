@@ -9,6 +9,7 @@
 //! subject to V_d = V̄_d and V_ℓ = V̄_ℓ (multipliers p, q) and the
 //! parametrisation constraints of [`regularisation`].
 
+pub mod contact;
 pub mod gravity;
 pub mod membrane;
 pub mod regularisation;

@@ -36,6 +36,15 @@
 //!   Newton crawls. With η = 1e-6 its tension is ~1e-6 γ: the Ṽ = 1 state
 //!   differs from the reference by that much (tests measure it).
 //!
+//! - **Compression floor of the membrane caps** (current state): W* lets a
+//!   crumpled or meridionally slack element shorten without limit, and the
+//!   tensile pinning then bunches the slack material of a fold into elements
+//!   of vanishing length (λs → 0), where ∇²L ~ 1/L wrecks the Newton system.
+//!   A barrier on λs = L/L0 below λ̂ = 0.5, κ_λ A0 b(λs − 0.25) with the
+//!   contact barrier's b and A0 = 2π r̄0 L0, keeps λs > 0.25: a fold stores at
+//!   most a fourfold meridional compression per element. It is inactive
+//!   (exactly zero) wherever λs > 0.5, i.e. everywhere but in such folds.
+//!
 //! Reference: SPEC §4 (reference-state parametrisation, crumpled patches).
 
 use crate::geometry::{Point, SegmentJet, length};
@@ -80,6 +89,35 @@ pub fn pinning(eta: f64, elements: usize, a: Point, b: Point) -> SegmentJet {
         grad: [-2.0 * c * dr, -2.0 * c * dz, 2.0 * c * dr, 2.0 * c * dz],
         hess,
     }
+}
+
+/// Compression floor of one cap element (see the module docs): `None`
+/// where λs ≥ 0.5.
+pub fn compression_floor(weight: f64, a: Point, b: Point, a0: Point, b0: Point) -> Option<SegmentJet> {
+    const FLOOR: f64 = 0.25;
+    const ONSET: f64 = 0.5;
+    let len = length(a, b);
+    let l0 = a0.distance(b0);
+    let ls = len.value / l0;
+    if ls >= ONSET {
+        return None;
+    }
+    let (s, sh) = (ls - FLOOR, ONSET - FLOOR);
+    if s <= 0.0 {
+        return Some(SegmentJet { value: f64::INFINITY, ..Default::default() });
+    }
+    let c = weight * std::f64::consts::PI * (a0.r + b0.r) * l0;
+    let (g, lg) = (s - sh, (s / sh).ln());
+    let (v, d1, d2) = (-(g * g) * lg, -2.0 * g * lg - g * g / s, -2.0 * lg - 4.0 * g / s + g * g / (s * s));
+    // Chain rule through λs = L/L0.
+    let mut out = SegmentJet { value: c * v, ..Default::default() };
+    for i in 0..4 {
+        out.grad[i] = c * d1 * len.grad[i] / l0;
+        for j in 0..4 {
+            out.hess[i][j] = c * (d2 * len.grad[i] * len.grad[j] / (l0 * l0) + d1 * len.hess[i][j] / l0);
+        }
+    }
+    Some(out)
 }
 
 /// Uniform or graded equidistribution weights of a curve.
@@ -128,6 +166,18 @@ mod tests {
         // Zero value and gradient when the weighted length equals m.
         let (v, g, _) = equidistribution(40.0, 2.0, 0.25, Point::new(0.0, 0.0), Point::new(0.3, 0.4));
         assert!(v.abs() < 1e-30 && g.iter().all(|x| x.abs() < 1e-12));
+    }
+
+    #[test]
+    fn compression_floor_is_inactive_above_onset_and_smooth_below() {
+        let (a0, b0) = (Point::new(0.3, 1.0), Point::new(0.4, 0.9));
+        let l0 = a0.distance(b0);
+        let at = |ls: f64| (Point::new(0.3, 1.0), Point::new(0.3 + ls * l0 * 0.6, 1.0 - ls * l0 * 0.8));
+        let (a, b) = at(0.6);
+        assert!(compression_floor(1e-3, a, b, a0, b0).is_none());
+        let (a, b) = at(0.35);
+        assert!(compression_floor(1e-3, a, b, a0, b0).unwrap().value > 0.0);
+        check_jet(|p, q| compression_floor(1e-3, p, q, a0, b0).unwrap(), a, b, 1e-6);
     }
 
     #[test]

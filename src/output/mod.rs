@@ -250,6 +250,12 @@ impl StateOutput {
     /// `out/<dir_name>/`, recording the paths in the record.
     pub fn write(&mut self, out: &Path, figures: bool, container_radius: f64) -> Result<(), OutputError> {
         let dir = self.dir_name();
+        self.write_as(out, &dir, figures, container_radius)
+    }
+
+    /// [`StateOutput::write`] into `out/<dir>/`.
+    pub fn write_as(&mut self, out: &Path, dir: &str, figures: bool, container_radius: f64) -> Result<(), OutputError> {
+        let dir = dir.to_string();
         let rel = |name: &str| format!("{dir}/{name}");
         write_file(&out.join(rel("nodes.csv")), nodes_csv(&self.shape, &self.reference).as_bytes())?;
         self.record.files.insert("nodes", rel("nodes.csv"));
@@ -332,6 +338,10 @@ pub struct Summary {
     pub error: Option<String>,
     /// The states, reference first.
     pub states: Vec<StateRecord>,
+    /// Where a stopped evaporation path got to (not a requested state;
+    /// files under `last_converged/`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_converged: Option<StateRecord>,
 }
 
 impl Summary {
@@ -346,6 +356,7 @@ impl Summary {
             status: "running",
             error: None,
             states: Vec::new(),
+            last_converged: None,
         }
     }
 

@@ -30,6 +30,19 @@ use crate::assembly::{Caps, InvalidState, Model, Parameter, Physics};
 use crate::linalg::{Pattern, Structure};
 use std::cell::RefCell;
 
+static VERBOSE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Log every continuation step to stderr (`floatdrop --verbose`).
+pub fn set_verbose(on: bool) {
+    VERBOSE.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn log(msg: impl FnOnce() -> String) {
+    if VERBOSE.load(std::sync::atomic::Ordering::Relaxed) {
+        eprintln!("{}", msg());
+    }
+}
+
 /// Settings of a continuation run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContinuationSettings {
@@ -138,6 +151,9 @@ impl System for Model {
     fn pattern(&self) -> &Pattern {
         Model::pattern(self)
     }
+    fn step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
+        self.contact_step_limit(x, dx)
+    }
     fn structure(&self) -> Option<Structure> {
         Some(Model::structure(self))
     }
@@ -146,6 +162,9 @@ impl System for Model {
     }
     fn multipliers(&self) -> &[usize] {
         Model::multipliers(self)
+    }
+    fn multiplier_metric(&self) -> f64 {
+        crate::assembly::MULTIPLIER_METRIC
     }
     fn residual_norm(&self, f: &[f64]) -> f64 {
         Model::residual_norm(self, f)
@@ -176,11 +195,17 @@ impl System for WithPhysics<'_> {
     fn multipliers(&self) -> &[usize] {
         self.model.multipliers()
     }
+    fn multiplier_metric(&self) -> f64 {
+        crate::assembly::MULTIPLIER_METRIC
+    }
     fn residual_norm(&self, f: &[f64]) -> f64 {
         self.model.residual_norm(f)
     }
     fn add_metric(&self, jac: &mut [f64], scale: f64) {
         self.model.add_metric(jac, scale)
+    }
+    fn step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
+        self.model.contact_step_limit(x, dx)
     }
 }
 
@@ -308,6 +333,8 @@ pub struct Continuation {
     bordered: Bordered,
     base: Newton,
     aug: Newton,
+    /// Pattern version of the model the solvers were built for.
+    version: u64,
     /// Settings.
     pub settings: ContinuationSettings,
     /// Effort spent so far.
@@ -320,7 +347,23 @@ impl Continuation {
         let bordered = Bordered::new(model);
         let aug = Newton::new(&ArcLength::probe(model, Parameter::Bond, &bordered));
         let base = Newton::new(model);
-        Self { bordered, base, aug, settings, stats: Stats::default() }
+        Self { bordered, base, aug, version: model.pattern_version(), settings, stats: Stats::default() }
+    }
+
+    /// Rebuild the solvers when the model's pattern changed (contact candidates).
+    fn sync(&mut self, model: &Model) {
+        if model.pattern_version() != self.version {
+            let settings = self.settings.clone();
+            let stats = std::mem::take(&mut self.stats);
+            *self = Self::new(model, settings);
+            self.stats = stats;
+        }
+    }
+
+    /// Refresh the contact candidates of `model` at `x` and the solvers with them.
+    fn prepare(&mut self, model: &mut Model, x: &[f64]) {
+        model.refresh_contact(x);
+        self.sync(model);
     }
 
     /// ‖F(x)‖₂ of `model` (infinity where it cannot be evaluated).
@@ -572,8 +615,16 @@ impl Continuation {
                     }
                 };
                 model.physics.set(param, t_new);
+                // The predictor must not run into contacts: cut it where the
+                // collision check of the last state's pairs says so.
+                self.prepare(model, x);
+                let dxp: Vec<f64> = xt.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
+                let alpha = model.contact_step_limit(x, &dxp);
+                let xt: Vec<f64> = x.iter().zip(&dxp).map(|(b, d)| b + alpha * d).collect();
                 // Keep the predictor only if it beats the previous state itself.
                 let mut xt = if self.residual_l2(model, &xt) <= self.residual_l2(model, x) { xt } else { x.clone() };
+                self.prepare(model, &xt);
+                log(|| format!("  start: {}", model.worst_residual(&xt)));
                 let mut result = self.solve(model, &mut xt);
                 if result.is_err() && step <= settings.rescue_step {
                     // Small steps still failing: the robust, slow route of the
@@ -582,10 +633,21 @@ impl Continuation {
                     rescue.initial_time_step = rescue.fallback_time_step;
                     rescue.max_iterations = settings.rescue_iterations;
                     xt.copy_from_slice(x);
+                    self.prepare(model, &xt);
+                    log(|| format!("  rescue start: {}", model.worst_residual(&xt)));
                     let r = self.base.solve(&*model, &mut xt, &rescue);
                     self.stats.count(&r);
                     result = r;
                 }
+                log(|| match &result {
+                    Ok(r) => format!(
+                        "{param:?} {t:.6} → {t_new:.6}: {} Newton iterations, residual {:.1e}",
+                        r.iterations, r.residual
+                    ),
+                    Err(e) => {
+                        format!("{param:?} {t:.6} → {t_new:.6}: failed ({e}); end: {}", model.worst_residual(&xt))
+                    }
+                });
                 match result {
                     Ok(rep) => {
                         self.stats.steps += 1;
@@ -634,16 +696,19 @@ impl Continuation {
 
     /// Continuation in the relaxation smoothing, from `from` down tenfold per
     /// stage to `to`, each stage a Newton solve from the last.
-    fn sharpen(&mut self, model: &Model, x: &mut [f64], from: f64, to: f64) -> Result<Report, NewtonError> {
+    fn sharpen(&mut self, model: &mut Model, x: &mut [f64], from: f64, to: f64) -> Result<Report, NewtonError> {
         let mut total = Report::default();
         let stages = (from / to).log10().ceil().max(1.0) as i32;
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
         for k in 1..=stages {
             let eps = if k == stages { to } else { from * 10f64.powi(-k) };
+            self.prepare(model, x);
             let mut physics = model.physics.clone();
             physics.smoothing = eps;
-            let r = self.base.solve(&WithPhysics { model, physics }, x, &settings)?;
+            let r = self.base.solve(&WithPhysics { model, physics }, x, &settings);
+            log(|| format!("  sharpen to ε = {eps:.0e}: {:?}", r.as_ref().map(|r| r.iterations)));
+            let r = r?;
             total.iterations += r.iterations;
             total.residual = r.residual;
             total.history.extend(r.history);

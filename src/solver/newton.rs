@@ -58,6 +58,11 @@ pub trait System {
     fn multipliers(&self) -> &[usize] {
         &[]
     }
+    /// Weight of the pseudo-time relaxation [`System::add_metric`] puts on
+    /// the multipliers' diagonal (as −weight·scale).
+    fn multiplier_metric(&self) -> f64 {
+        0.0
+    }
     /// Norm used for convergence and the line search.
     fn residual_norm(&self, f: &[f64]) -> f64;
     /// Add `scale` × the pseudo-time metric to Jacobian values.
@@ -298,18 +303,18 @@ impl Newton {
             let mu = 2.0 * cons.iter().map(|&k| (x[k] + self.dx[k]).abs()).fold(0.0, f64::max) + 1.0;
             let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
             let mut slope: f64 = self.f.iter().zip(&self.dx).map(|(f, d)| f * d).sum();
+            // The linearised constraint rows: ∇c_k·δx = F_k − (w/Δt) δ_k
+            // (the pseudo-time relaxation of the multipliers, zero for Newton).
+            let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
             for &k in cons {
+                let dc = self.f[k] - relax * self.dx[k];
                 slope -= self.f[k] * self.dx[k];
-                slope += x[k] * self.f[k];
+                slope += x[k] * dc;
+                // d|c_k|/dα with c_k = −F_k.
+                slope += mu * (-self.f[k]).signum() * dc + mu * self.f[k].abs();
             }
             (mu, pot + mu * violation, slope - mu * violation)
         });
-        if let Some((_, _, slope)) = merit
-            && slope >= 0.0
-        {
-            *reason = format!("no descent direction of the merit (slope {slope:.3e})");
-            return None;
-        }
         let norm = l2(&self.f);
         let mut alpha = sys.step_limit(x, &self.dx).min(1.0);
         for _ in 0..=settings.max_backtracks {
@@ -324,7 +329,7 @@ impl Newton {
                         (Some((mu, phi, slope)), Some(pot)) => {
                             let phi_new = pot + mu * cons.iter().map(|&k| self.f_trial[k].abs()).sum::<f64>();
                             *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
-                            phi_new <= phi + 1e-4 * alpha * slope || norm_new <= 0.99 * norm
+                            (slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope) || norm_new <= 0.99 * norm
                         }
                         _ => {
                             *reason = format!("residual norm {norm_new:.3e} not below {norm:.3e}");

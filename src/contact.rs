@@ -1,0 +1,260 @@
+//! Contact bookkeeping for the non-penetration barrier of
+//! [`crate::energy::contact`]: candidate node–segment pairs (a sorted sweep
+//! over the segments' bounding boxes, O(N log N), not all pairs), the step
+//! limit of the line search (continuous collision detection over the
+//! candidates plus a bound on how far nodes may travel from where the
+//! candidates were found), and the contact report of a converged state.
+
+use crate::energy::contact::{Barrier, time_of_impact};
+use crate::geometry::{CURVE_NAMES, Point, Shape};
+
+/// A node (curve, index) facing a segment (curve, index of its first node).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Pair {
+    /// The node.
+    pub node: (usize, usize),
+    /// The segment.
+    pub segment: (usize, usize),
+}
+
+/// Whether node `(c, i)` is the triple-line point (the last node of any curve).
+fn is_triple(shape: &Shape, (c, i): (usize, usize)) -> bool {
+    i + 1 == shape.curves[c].len()
+}
+
+/// Whether the node is an end point of the segment (shared nodes, the
+/// triple line included).
+fn shares_node(shape: &Shape, node: (usize, usize), seg: (usize, usize)) -> bool {
+    let last = |c: usize| shape.curves[c].len() - 2;
+    if node.0 == seg.0 && (node.1 == seg.1 || node.1 == seg.1 + 1) {
+        return true;
+    }
+    // The triple line ends the last segment of every curve.
+    is_triple(shape, node) && seg.1 == last(seg.0)
+}
+
+/// Pairs whose node lies within `radius` of the segment's bounding box (the
+/// triple-line point taken once, as the last node of Γ1), split in two:
+/// barrier candidates, and pairs on one curve that are close only through
+/// the curve's own arc — the node no closer to the segment than 0.9 × the
+/// arc length between them and than `near` (neighbours along a smooth
+/// curve) — which only a fold can bring into contact; those are watched
+/// (collision check and step bound) but kept out of the barrier and the
+/// pattern until a fold brings them closer.
+pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair>) {
+    struct Seg {
+        id: (usize, usize),
+        lo: Point,
+        hi: Point,
+    }
+    let mut segs: Vec<Seg> = Vec::new();
+    for (c, pts) in shape.curves.iter().enumerate() {
+        for (i, w) in pts.windows(2).enumerate() {
+            segs.push(Seg {
+                id: (c, i),
+                lo: Point::new(w[0].r.min(w[1].r) - radius, w[0].z.min(w[1].z) - radius),
+                hi: Point::new(w[0].r.max(w[1].r) + radius, w[0].z.max(w[1].z) + radius),
+            });
+        }
+    }
+    segs.sort_by(|a, b| a.lo.z.total_cmp(&b.lo.z));
+    let mut nodes: Vec<((usize, usize), Point)> = Vec::new();
+    for (c, pts) in shape.curves.iter().enumerate() {
+        for (i, p) in pts.iter().enumerate() {
+            if c > 0 && is_triple(shape, (c, i)) {
+                continue;
+            }
+            nodes.push(((c, i), *p));
+        }
+    }
+    nodes.sort_by(|a, b| a.1.z.total_cmp(&b.1.z));
+    let arc: Vec<Vec<f64>> = shape
+        .curves
+        .iter()
+        .map(|pts| {
+            let mut s = vec![0.0];
+            for w in pts.windows(2) {
+                s.push(s.last().unwrap() + w[0].distance(w[1]));
+            }
+            s
+        })
+        .collect();
+    let folded = |node: (usize, usize), seg: (usize, usize), p: Point| {
+        let c = node.0;
+        let (a, b) = (shape.curves[c][seg.1], shape.curves[c][seg.1 + 1]);
+        let (d, _) = crate::energy::contact::point_segment(p, a, b);
+        let along = (arc[c][node.1] - arc[c][seg.1]).abs().min((arc[c][node.1] - arc[c][seg.1 + 1]).abs());
+        d < 0.9 * along || d < near
+    };
+    // Sweep in z: segments whose box starts below the node and ends above it.
+    let (mut out, mut watched) = (Vec::new(), Vec::new());
+    let mut active: Vec<usize> = Vec::new();
+    let mut next = 0;
+    for &(id, p) in &nodes {
+        while next < segs.len() && segs[next].lo.z <= p.z {
+            active.push(next);
+            next += 1;
+        }
+        active.retain(|&k| segs[k].hi.z >= p.z);
+        for &k in &active {
+            let s = &segs[k];
+            if p.r >= s.lo.r && p.r <= s.hi.r && !shares_node(shape, id, s.id) {
+                let pair = Pair { node: id, segment: s.id };
+                if id.0 != s.id.0 || folded(id, s.id, p) { out.push(pair) } else { watched.push(pair) }
+            }
+        }
+    }
+    out.sort();
+    watched.sort();
+    (out, watched)
+}
+
+/// Largest step fraction α ≤ 1 along `dx` (per-node displacements of the
+/// shape `from`) keeping every candidate pair apart: 0.8 of the first time of
+/// impact.
+pub fn max_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
+    let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
+    let mut alpha: f64 = 1.0;
+    for pr in pairs {
+        let (p, dp) = (at(from, pr.node), at(dx, pr.node));
+        let (c, i) = pr.segment;
+        let (a, b) = (from.curves[c][i], from.curves[c][i + 1]);
+        let (da, db) = (dx.curves[c][i], dx.curves[c][i + 1]);
+        if let Some(t) = time_of_impact(p, dp, a, da, b, db) {
+            alpha = alpha.min(0.8 * t);
+        }
+    }
+    alpha
+}
+
+/// Largest step fraction along `dx` keeping every watched pair at least
+/// `d_hat` apart, from the bound d(α) ≥ d(0) − α (|δp| + max(|δa|, |δb|)),
+/// and the pairs that limited it.
+pub fn watched_step(from: &Shape, dx: &Shape, pairs: &[Pair], d_hat: f64) -> (f64, Vec<Pair>) {
+    let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
+    let len = |p: Point| p.r.hypot(p.z);
+    let mut alpha: f64 = 1.0;
+    let mut limiting = Vec::new();
+    for pr in pairs {
+        let (c, i) = pr.segment;
+        let (d, _) = crate::energy::contact::point_segment(at(from, pr.node), from.curves[c][i], from.curves[c][i + 1]);
+        let speed = len(at(dx, pr.node)) + len(dx.curves[c][i]).max(len(dx.curves[c][i + 1]));
+        if speed > 0.0 && d - speed < d_hat {
+            alpha = alpha.min(((d - d_hat) / speed).max(0.0));
+            limiting.push(*pr);
+        }
+    }
+    (alpha, limiting)
+}
+
+/// Contact of one cap element with another curve.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ContactInterval {
+    /// Start (s0).
+    pub s0_start: f64,
+    /// End (s0).
+    pub s0_end: f64,
+    /// The curves it touches ("self" for the cap itself).
+    pub with: Vec<&'static str>,
+}
+
+/// Per node of each curve: barrier pressure (force per unit area) and the
+/// curves it is pushed by.
+pub fn node_pressures(
+    shape: &Shape,
+    pairs: &[Pair],
+    barrier: &Barrier,
+    weights: &[Vec<f64>; 3],
+) -> [Vec<(f64, Vec<usize>)>; 3] {
+    let mut out: [Vec<(f64, Vec<usize>)>; 3] = std::array::from_fn(|c| vec![(0.0, Vec::new()); shape.curves[c].len()]);
+    for pr in pairs {
+        let (c, i) = pr.segment;
+        let p = shape.curves[pr.node.0][pr.node.1];
+        let (a, b) = (shape.curves[c][i], shape.curves[c][i + 1]);
+        let (d, _) = crate::energy::contact::point_segment(p, a, b);
+        if d >= barrier.d_hat {
+            continue;
+        }
+        // Repulsion per unit area of the node: κ |b'(d)|.
+        let pressure = barrier.kappa * barrier.repulsion(d);
+        let _ = weights;
+        for (curve, idx, other) in [(pr.node.0, pr.node.1, c), (c, i, pr.node.0), (c, i + 1, pr.node.0)] {
+            let e = &mut out[curve][idx];
+            e.0 = e.0.max(pressure);
+            if !e.1.contains(&other) {
+                e.1.push(other);
+            }
+        }
+    }
+    out
+}
+
+/// Contact intervals of cap `cap` in s0 (node s0 values `s0`), from the
+/// node pressures: maximal runs of elements with a node in contact.
+pub fn cap_intervals(cap: usize, s0: &[f64], pressures: &[(f64, Vec<usize>)]) -> Vec<ContactInterval> {
+    let mut out: Vec<ContactInterval> = Vec::new();
+    for e in 0..s0.len() - 1 {
+        let (pa, pb) = (&pressures[e], &pressures[e + 1]);
+        if pa.0 <= 0.0 && pb.0 <= 0.0 {
+            continue;
+        }
+        let mut with: Vec<&'static str> =
+            pa.1.iter().chain(&pb.1).map(|&c| if c == cap { "self" } else { CURVE_NAMES[c] }).collect();
+        with.sort();
+        with.dedup();
+        match out.last_mut() {
+            Some(last) if (last.s0_end - s0[e]).abs() < 1e-15 => {
+                last.s0_end = s0[e + 1];
+                for w in with {
+                    if !last.with.contains(&w) {
+                        last.with.push(w);
+                    }
+                }
+            }
+            _ => out.push(ContactInterval { s0_start: s0[e], s0_end: s0[e + 1], with }),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(n: usize, z: f64, r0: f64, r1: f64) -> Vec<Point> {
+        (0..=n).map(|i| Point::new(r0 + (r1 - r0) * i as f64 / n as f64, z)).collect()
+    }
+
+    #[test]
+    fn broad_phase_finds_exactly_the_close_pairs() {
+        // Three horizontal curves meeting at (1, ·) is not needed: use two
+        // parallel lines 0.05 apart and a far one; compare with brute force.
+        let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 2.0, 1.0)] };
+        let radius = 0.06;
+        let (found, watched) = candidates(&shape, radius, 0.0);
+        assert!(watched.iter().all(|p| p.node.0 == p.segment.0));
+        let mut brute = Vec::new();
+        for (nc, pts) in shape.curves.iter().enumerate() {
+            for (ni, p) in pts.iter().enumerate() {
+                if nc > 0 && ni + 1 == pts.len() {
+                    continue;
+                }
+                for (sc, spts) in shape.curves.iter().enumerate() {
+                    for (si, w) in spts.windows(2).enumerate() {
+                        let inside = p.r >= w[0].r.min(w[1].r) - radius
+                            && p.r <= w[0].r.max(w[1].r) + radius
+                            && p.z >= w[0].z.min(w[1].z) - radius
+                            && p.z <= w[0].z.max(w[1].z) + radius;
+                        if inside && !shares_node(&shape, (nc, ni), (sc, si)) && nc != sc {
+                            brute.push(Pair { node: (nc, ni), segment: (sc, si) });
+                        }
+                    }
+                }
+            }
+        }
+        brute.sort();
+        assert_eq!(found, brute);
+        assert!(found.iter().any(|p| p.node.0 == 0 && p.segment.0 == 1));
+        assert!(!found.iter().any(|p| p.node.0 == 2 || p.segment.0 == 2));
+    }
+}
