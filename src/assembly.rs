@@ -299,6 +299,7 @@ struct SegmentSlots {
 }
 
 /// The discrete Lagrangian of one state kind with its sparsity pattern.
+#[derive(Clone)]
 pub struct Model {
     /// Unknown layout.
     pub layout: Layout,

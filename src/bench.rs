@@ -7,8 +7,9 @@
 //!   example at N = 100, 200, 400, 800 per curve: total time, Newton
 //!   iterations, time per iteration (O(N) per iteration shows as a ratio
 //!   ≈ 8 between N = 800 and 100).
-//! - Evaporation path to Ṽ = 0.4 of the benchmark case (D = 0.6, γ1 = 2.5,
-//!   γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5) at N = 200 and 800.
+//! - Evaporation path of the benchmark case (D = 0.6, γ1 = 2.5, γ2 = 1.8,
+//!   Bo = 1, θw = −π/25, E = 18, ν = 0.5) with and without contact: to
+//!   Ṽ = 0.69 at N = 100 and to Ṽ = 0.4 at N = 200 (and 800 without contact).
 
 use crate::config::{Parameters, Problem};
 use crate::evaporation::{self, EvaporationOptions};
@@ -73,32 +74,45 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
         per_iter[3].as_secs_f64() / per_iter[0].as_secs_f64()
     )?;
 
-    writeln!(w, "\nevaporation path to Ṽ = 0.4 (D = 0.6, γ1 = 2.5, γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5):")?;
-    writeln!(w, "{:>6} {:>12} {:>8} {:>10} {:>14}", "N", "total", "steps", "Newton its", "its per step")?;
+    writeln!(w, "\nevaporation path (D = 0.6, γ1 = 2.5, γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5):")?;
+    writeln!(
+        w,
+        "{:>6} {:>6} {:>8} {:>12} {:>8} {:>10} {:>14}",
+        "N", "to Ṽ", "contact", "total", "steps", "Newton its", "its per step"
+    )?;
     let case = evaporation_case();
-    let sizes: &[usize] = if quick { &[200] } else { &[200, 800] };
-    for &n in sizes {
+    let mut runs: Vec<(usize, f64, bool)> =
+        vec![(100, 0.69, false), (100, 0.69, true), (200, 0.4, false), (200, 0.4, true)];
+    if !quick {
+        runs.push((800, 0.4, false));
+    }
+    for (n, target, contact) in runs {
         let reference = reference::solve(&case, &ReferenceOptions::new([n; 3])).map_err(io::Error::other)?;
         let laws = evaporation::laws(&case);
+        let opts = EvaporationOptions {
+            contact: contact.then(evaporation::ContactOptions::default),
+            ..EvaporationOptions::default()
+        };
         let reps = if quick || n > 200 { 1 } else { 3 };
         let mut times = Vec::new();
         let mut result = None;
         for _ in 0..reps {
             let t = Instant::now();
-            let r = evaporation::evaporate(&reference, laws, &[0.4], &EvaporationOptions::default(), |_| {});
+            let r = evaporation::evaporate(&reference, laws, &[target], &opts, |_| {});
             times.push(t.elapsed());
             result = Some(r);
         }
+        let on = if contact { "on" } else { "off" };
         match result.unwrap() {
             Ok(stats) => writeln!(
                 w,
-                "{n:>6} {:>12.3?} {:>8} {:>10} {:>14.1}",
+                "{n:>6} {target:>6} {on:>8} {:>12.3?} {:>8} {:>10} {:>14.1}",
                 median(times),
                 stats.steps,
                 stats.newton_iterations,
                 stats.newton_iterations as f64 / stats.steps.max(1) as f64
             )?,
-            Err(e) => writeln!(w, "{n:>6} failed after {:.3?}: {e}", median(times))?,
+            Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} failed after {:.3?}: {e}", median(times))?,
         }
     }
     Ok(())

@@ -160,12 +160,7 @@ pub struct ContactInterval {
 
 /// Per node of each curve: barrier pressure (force per unit area) and the
 /// curves it is pushed by.
-pub fn node_pressures(
-    shape: &Shape,
-    pairs: &[Pair],
-    barrier: &Barrier,
-    weights: &[Vec<f64>; 3],
-) -> [Vec<(f64, Vec<usize>)>; 3] {
+pub fn node_pressures(shape: &Shape, pairs: &[Pair], barrier: &Barrier) -> [Vec<(f64, Vec<usize>)>; 3] {
     let mut out: [Vec<(f64, Vec<usize>)>; 3] = std::array::from_fn(|c| vec![(0.0, Vec::new()); shape.curves[c].len()]);
     for pr in pairs {
         let (c, i) = pr.segment;
@@ -177,7 +172,6 @@ pub fn node_pressures(
         }
         // Repulsion per unit area of the node: κ |b'(d)|.
         let pressure = barrier.kappa * barrier.repulsion(d);
-        let _ = weights;
         for (curve, idx, other) in [(pr.node.0, pr.node.1, c), (c, i, pr.node.0), (c, i + 1, pr.node.0)] {
             let e = &mut out[curve][idx];
             e.0 = e.0.max(pressure);

@@ -152,6 +152,9 @@ pub struct ElementState {
     pub tau_theta: f64,
     /// Regime at the midpoint.
     pub regime: Regime,
+    /// Contact pressure: the barrier's normal force per unit reference area,
+    /// mean of the element's two nodes (0 without contact).
+    pub contact_pressure: f64,
 }
 
 /// A maximal run of one regime along a cap, in normalised reference arc length.
@@ -195,6 +198,7 @@ pub fn cap_elements(model: &Model, x: &[f64], cap: usize) -> Option<Vec<ElementS
                     tau_s: ts,
                     tau_theta: tt,
                     regime,
+                    contact_pressure: 0.0,
                 }
             })
             .collect(),
@@ -264,6 +268,66 @@ pub struct Crossing {
     pub r: f64,
     /// Height of the crossing point.
     pub z: f64,
+}
+
+/// Contact of a converged state: the barrier's parameters, the pairs closer
+/// than d̂ (recomputed from the state by the broad phase, not taken from the
+/// solver's candidate set), and per cap the s0 intervals in contact with
+/// the curves they touch ("self" for the cap itself).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ContactReport {
+    /// Barrier activation distance d̂.
+    pub d_hat: f64,
+    /// Barrier stiffness κ = κ₀/d̂.
+    pub kappa: f64,
+    /// Node–segment pairs closer than d̂.
+    pub active_pairs: usize,
+    /// Smallest node–segment distance among them.
+    pub min_distance: Option<f64>,
+    /// Contact intervals per cap.
+    pub intervals: std::collections::BTreeMap<&'static str, Vec<crate::contact::ContactInterval>>,
+    /// Largest barrier pressure.
+    pub max_pressure: f64,
+}
+
+/// The contact report of `x` and the node pressures of the three curves
+/// (None when the model has no contact).
+pub fn contact_report(model: &Model, x: &[f64]) -> Option<(ContactReport, [Vec<f64>; 3])> {
+    let cm = model.contact()?;
+    let shape = model.layout.shape(x);
+    let d_hat = cm.barrier.d_hat;
+    let (mut pairs, watched) = crate::contact::candidates(&shape, d_hat, 0.0);
+    pairs.extend(watched);
+    let distance = |p: &crate::contact::Pair| {
+        let (c, i) = p.segment;
+        crate::energy::contact::point_segment(
+            shape.curves[p.node.0][p.node.1],
+            shape.curves[c][i],
+            shape.curves[c][i + 1],
+        )
+        .0
+    };
+    pairs.retain(|p| distance(p) < d_hat);
+    let min_distance = pairs.iter().map(distance).reduce(f64::min);
+    let nodes = crate::contact::node_pressures(&shape, &pairs, &cm.barrier);
+    let mut intervals = std::collections::BTreeMap::new();
+    if let Caps::Membrane { reference, .. } = &model.caps {
+        for c in 0..2 {
+            let s0 = reference_arclength(&reference[c]);
+            intervals.insert(CURVE_NAMES[c], crate::contact::cap_intervals(c, &s0, &nodes[c]));
+        }
+    }
+    let pressures: [Vec<f64>; 3] = std::array::from_fn(|c| nodes[c].iter().map(|n| n.0).collect());
+    let max_pressure = pressures.iter().flatten().copied().fold(0.0, f64::max);
+    let report = ContactReport {
+        d_hat,
+        kappa: cm.barrier.kappa,
+        active_pairs: pairs.len(),
+        min_distance,
+        intervals,
+        max_pressure,
+    };
+    Some((report, pressures))
 }
 
 /// Every crossing between non-adjacent segments of Γ1, Γ2, Γ3 (one curve

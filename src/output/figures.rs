@@ -40,6 +40,7 @@ pub fn regime_colour(r: Regime) -> RGBColor {
 pub const REFERENCE: RGBColor = RGBColor(30, 60, 220);
 const MENISCUS_COLOUR: RGBColor = RGBColor(110, 110, 110);
 const CONTAINER: RGBColor = RGBColor(160, 160, 160);
+const CONTACT: RGBColor = RGBColor(140, 20, 190);
 
 /// What one profile panel shows.
 #[derive(Clone, Debug)]
@@ -52,6 +53,8 @@ pub struct ProfileState {
     pub regimes: Option<[Vec<Regime>; 2]>,
     /// Crossing points to mark.
     pub crossings: Vec<Point>,
+    /// Cap nodes pressed by the contact barrier.
+    pub contacts: Vec<Point>,
 }
 
 impl ProfileState {
@@ -62,6 +65,20 @@ impl ProfileState {
             reference: s.elements.as_ref().map(|_| s.reference.clone()),
             regimes: s.elements.as_ref().map(|e| std::array::from_fn(|c| e[c].iter().map(|x| x.regime).collect())),
             crossings: s.record.crossings.iter().map(|c| Point::new(c.r, c.z)).collect(),
+            contacts: s
+                .elements
+                .as_ref()
+                .map(|els| {
+                    (0..2)
+                        .flat_map(|c| {
+                            els[c].iter().enumerate().filter(|(_, e)| e.contact_pressure > 0.0).map(move |(i, _)| {
+                                let (a, b) = (s.shape.curves[c][i], s.shape.curves[c][i + 1]);
+                                Point::new(0.5 * (a.r + b.r), 0.5 * (a.z + b.z))
+                            })
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
         }
     }
 }
@@ -182,6 +199,18 @@ pub fn draw_profiles<DB: DrawingBackend>(
                     }
                 }
             }
+        }
+        for p in &s.contacts {
+            for sign in [1.0, -1.0] {
+                chart.draw_series([Circle::new((sign * p.r, p.z), 3, CONTACT.filled())]).map_err(|x| e(&x))?;
+            }
+        }
+        if legend && !s.contacts.is_empty() && labelled.insert("contact") {
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+                .map_err(|x| e(&x))?
+                .label("in contact")
+                .legend(|(x, y)| Circle::new((x + 9, y), 3, CONTACT.filled()));
         }
         for p in &s.crossings {
             for sign in [1.0, -1.0] {

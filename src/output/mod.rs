@@ -162,6 +162,8 @@ pub struct StateRecord {
     pub admissible: bool,
     /// Where curves cross (empty when admissible).
     pub crossings: Vec<Crossing>,
+    /// Contact report (null when the run has no non-penetration).
+    pub contact: Option<crate::state::ContactReport>,
     /// Regime intervals per cap (in s0).
     pub regimes: BTreeMap<&'static str, Vec<RegimeInterval>>,
     /// Area fraction of each regime per cap.
@@ -191,11 +193,19 @@ impl StateOutput {
         let mut f = vec![0.0; x.len()];
         let residual = model.evaluate(x, &mut f, None).map(|_| model.residual_norm(&f)).unwrap_or(f64::NAN);
         let crossings = state::crossings(&shape);
+        let contact = state::contact_report(model, x);
         let (mut regimes, mut area_fraction) = (BTreeMap::new(), BTreeMap::new());
         let elements = match &model.caps {
             crate::assembly::Caps::Membrane { laws, reference: refc, .. } => {
-                let els: [Vec<ElementState>; 2] =
+                let mut els: [Vec<ElementState>; 2] =
                     std::array::from_fn(|c| state::cap_elements(model, x, c).expect("membrane cap"));
+                if let Some((_, pressures)) = &contact {
+                    for (c, cap) in els.iter_mut().enumerate() {
+                        for (e, el) in cap.iter_mut().enumerate() {
+                            el.contact_pressure = 0.5 * (pressures[c][e] + pressures[c][e + 1]);
+                        }
+                    }
+                }
                 for c in 0..2 {
                     let iv = state::regime_intervals(&laws[c], &els[c]);
                     let fr = state::area_fractions(&refc[c], &iv);
@@ -231,6 +241,7 @@ impl StateOutput {
             oil_volume: sm.oil_volume,
             admissible: crossings.is_empty(),
             crossings,
+            contact: contact.map(|c| c.0),
             regimes,
             area_fraction,
             files: BTreeMap::new(),
@@ -265,9 +276,12 @@ impl StateOutput {
         }
         if figures {
             let fig = figures::ProfileState::of(self);
-            let title = match self.record.kind {
-                StateKind::Reference => "reference state".to_string(),
-                StateKind::Current => format!("V/V₀ = {:.3}", self.record.volume_ratio),
+            let title = match (self.record.kind, &self.record.contact) {
+                (StateKind::Reference, _) => "reference state".to_string(),
+                (StateKind::Current, Some(_)) => format!("V/V₀ = {:.3}, contact on", self.record.volume_ratio),
+                (StateKind::Current, None) => {
+                    format!("V/V₀ = {:.3}, contact off (paper model)", self.record.volume_ratio)
+                }
             };
             let base = out.join(&dir).join("profile");
             figures::profile(&base, &[fig], container_radius, &title)?;
@@ -299,20 +313,22 @@ pub fn nodes_csv(shape: &Shape, reference: &Shape) -> String {
     out
 }
 
-/// elements.csv: curve, s0_mid, lambda_s, lambda_theta, tau_s, tau_theta, regime.
+/// elements.csv: curve, s0_mid, lambda_s, lambda_theta, tau_s, tau_theta,
+/// regime, contact_pressure.
 pub fn elements_csv(elements: &[Vec<ElementState>; 2]) -> String {
-    let mut out = String::from("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime\n");
+    let mut out = String::from("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime,contact_pressure\n");
     for (c, els) in elements.iter().enumerate() {
         for e in els {
             out += &format!(
-                "{},{:.12},{:.12},{:.12},{:.12e},{:.12e},{}\n",
+                "{},{:.12},{:.12},{:.12},{:.12e},{:.12e},{},{:.6e}\n",
                 CURVE_NAMES[c],
                 e.s0_mid,
                 e.lambda_s,
                 e.lambda_theta,
                 e.tau_s,
                 e.tau_theta,
-                e.regime.name()
+                e.regime.name(),
+                e.contact_pressure
             );
         }
     }

@@ -145,6 +145,28 @@ fn solve_writes_summary_nodes_elements_and_figures() {
         assert!(out.join(file).is_file(), "{file} not written");
     }
     let elements = std::fs::read_to_string(out.join("v0.8000/elements.csv")).unwrap();
-    assert!(elements.starts_with("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime\n"));
+    assert!(elements.starts_with("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime,contact_pressure\n"));
     assert_eq!(elements.lines().count(), 1 + 2 * 60);
+    // Contact is on by default; the summary says so and reports it per state.
+    assert_eq!(summary["parameters"]["contact"], true);
+    assert!(states[0]["contact"].is_null(), "the reference state has no membrane to press");
+    let contact = &states[1]["contact"];
+    for key in ["d_hat", "kappa", "active_pairs", "intervals", "max_pressure"] {
+        assert!(contact.get(key).is_some(), "contact report lacks `{key}`");
+    }
+}
+
+#[test]
+fn examples_are_valid_configurations() {
+    // Every file in examples/ loads (the worked example is also built in).
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            floatdrop::config::Problem::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            count += 1;
+        }
+    }
+    assert!(count >= 2);
 }

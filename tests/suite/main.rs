@@ -2,5 +2,6 @@
 
 mod cli;
 mod common;
+mod contact;
 mod membrane;
 mod reference;

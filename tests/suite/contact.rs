@@ -1,0 +1,150 @@
+//! Non-penetration (issue #4): the contact barrier's states against the
+//! source paper's model on the benchmark case (D = 0.6, γ2 = 1.8, Bo = 1,
+//! θw = −π/25, E = 18, ν = 0.5), at N = 100 elements per curve.
+
+use crate::common::{orders, params, sci};
+use floatdrop::assembly::Model;
+use floatdrop::evaporation::{ContactOptions, EvaporationOptions, evaporate, laws};
+use floatdrop::geometry::{Point, Shape};
+use floatdrop::reference::{ReferenceOptions, solve};
+use floatdrop::state;
+use std::f64::consts::PI;
+
+/// The converged states of a path, with their models.
+struct Current {
+    model: Model,
+    x: Vec<f64>,
+}
+
+impl Current {
+    fn shape(&self) -> Shape {
+        self.model.layout.shape(&self.x)
+    }
+}
+
+fn path(p: &floatdrop::config::Parameters, n: usize, ratios: &[f64], opts: &EvaporationOptions) -> Vec<Current> {
+    let reference = solve(p, &ReferenceOptions::new([n; 3])).unwrap();
+    let mut out = Vec::new();
+    evaporate(&reference, laws(p), ratios, opts, |s| {
+        if s.index.is_some() {
+            out.push(Current { model: s.model.clone(), x: s.x.to_vec() });
+        }
+    })
+    .unwrap();
+    out
+}
+
+fn benchmark() -> floatdrop::config::Parameters {
+    params(1.8, 1.0, -PI / 25.0, 0.6)
+}
+
+fn with_contact(distance: f64) -> EvaporationOptions {
+    EvaporationOptions { contact: Some(ContactOptions { distance, ..Default::default() }), ..Default::default() }
+}
+
+/// Brute-force check, independent of the library's sweep: every pair of
+/// segments of the three curves not sharing a node, by orientation tests.
+fn brute_force_crossings(shape: &Shape) -> usize {
+    let orient = |a: Point, b: Point, c: Point| (b.r - a.r) * (c.z - a.z) - (b.z - a.z) * (c.r - a.r);
+    let cross = |a: Point, b: Point, c: Point, d: Point| {
+        orient(a, b, c) * orient(a, b, d) <= 0.0 && orient(c, d, a) * orient(c, d, b) <= 0.0
+    };
+    let mut segs = Vec::new();
+    for (c, pts) in shape.curves.iter().enumerate() {
+        for i in 0..pts.len() - 1 {
+            segs.push((c, i, pts[i], pts[i + 1]));
+        }
+    }
+    let last = |c: usize| shape.curves[c].len() - 2;
+    let mut count = 0;
+    for (k, &(c1, i1, a, b)) in segs.iter().enumerate() {
+        for &(c2, i2, p, q) in &segs[k + 1..] {
+            let adjacent = if c1 == c2 { i1.abs_diff(i2) <= 1 } else { i1 == last(c1) && i2 == last(c2) };
+            if !adjacent && cross(a, b, p, q) {
+                count += 1;
+            }
+        }
+    }
+    count
+}
+
+#[test]
+fn contact_removes_the_crossings_of_the_paper_model() {
+    // Ṽ = 0.69: without contact Γ2 folds through Γ1/Γ3 near the triple line.
+    let p = benchmark();
+    let free = path(&p, 100, &[0.69], &EvaporationOptions::default());
+    let constrained = path(&p, 100, &[0.69], &with_contact(0.1));
+    let (fs, cs) = (free[0].shape(), constrained[0].shape());
+    let (nf, nc) = (brute_force_crossings(&fs), brute_force_crossings(&cs));
+    println!("crossing segment pairs: contact off {nf}, contact on {nc}");
+    assert!(nf > 0, "the paper model must cross at Ṽ = 0.69 (the case exercises contact)");
+    assert_eq!(nc, 0, "contact = true must give an intersection-free state");
+    assert_eq!(state::crossings(&cs).len(), 0);
+    let (report, _) = state::contact_report(&constrained[0].model, &constrained[0].x).unwrap();
+    println!("contact: {report:?}");
+    assert!(report.active_pairs > 0, "the admissible state must press somewhere");
+    assert!(!report.intervals["gamma2"].is_empty());
+    // Energy: the constrained minimum is not below the unconstrained one.
+    let (ef, ec) = (
+        state::summary(&free[0].model, &free[0].x).energy,
+        state::summary(&constrained[0].model, &constrained[0].x).energy,
+    );
+    println!("E* contact off {ef:.10}, on {ec:.10}, difference {:.3e}", ec - ef);
+    assert!(ec >= ef - 1e-9, "constrained energy {ec} below the unconstrained {ef}");
+}
+
+#[test]
+fn inactive_contact_changes_nothing() {
+    // The worked example never brings curves within d̂ down to Ṽ = 0.75:
+    // contact on and off must agree to solver tolerance.
+    let p = floatdrop::config::Problem::worked_example().parameters;
+    let ratios = [0.84, 0.75];
+    let free = path(&p, 100, &ratios, &EvaporationOptions::default());
+    let constrained = path(&p, 100, &ratios, &with_contact(0.1));
+    for (f, c) in free.iter().zip(&constrained) {
+        let (report, _) = state::contact_report(&c.model, &c.x).unwrap();
+        assert_eq!(report.active_pairs, 0);
+        let (fs, cs) = (f.shape(), c.shape());
+        let mut diff: f64 = 0.0;
+        for (a, b) in fs.curves.iter().flatten().zip(cs.curves.iter().flatten()) {
+            diff = diff.max(a.distance(*b));
+        }
+        let (ef, ec) = (state::summary(&f.model, &f.x), state::summary(&c.model, &c.x));
+        println!("Ṽ = {}: max node distance {diff:.3e}, |Δp| {:.3e}", f.model.physics.drop_volume, (ef.p - ec.p).abs());
+        assert!(diff < 1e-7 && (ef.p - ec.p).abs() < 1e-8);
+    }
+}
+
+#[test]
+fn shapes_converge_as_the_barrier_distance_vanishes() {
+    // At fixed mesh the barrier keeps pressed surfaces ~d̂ apart, so the
+    // state converges to the contact-constrained one at first order in d̂.
+    let p = benchmark();
+    // Ṽ = 0.72: Γ2 folds onto itself and onto Γ1 near the triple line.
+    let distances = [0.4, 0.2, 0.1, 0.05, 0.025];
+    let states: Vec<Current> = distances.iter().map(|&d| path(&p, 100, &[0.72], &with_contact(d)).remove(0)).collect();
+    let shapes: Vec<Shape> = states.iter().map(Current::shape).collect();
+    let mut node_diffs = Vec::new();
+    let mut pressure_diffs = Vec::new();
+    for k in 0..shapes.len() - 1 {
+        let mut d: f64 = 0.0;
+        for (a, b) in shapes[k].curves.iter().flatten().zip(shapes[k + 1].curves.iter().flatten()) {
+            d = d.max(a.distance(*b));
+        }
+        node_diffs.push(d);
+        let (s0, s1) =
+            (state::summary(&states[k].model, &states[k].x), state::summary(&states[k + 1].model, &states[k + 1].x));
+        pressure_diffs.push((s0.p - s1.p).abs());
+    }
+    for s in &shapes {
+        assert_eq!(brute_force_crossings(s), 0);
+    }
+    let (on, op) = (orders(&node_diffs), orders(&pressure_diffs));
+    println!(
+        "d̂/h = {distances:?}: successive max node differences {} (orders {on:.2?}), |Δp| {} (orders {op:.2?})",
+        sci(&node_diffs),
+        sci(&pressure_diffs)
+    );
+    assert!(on.iter().all(|o| *o > 0.7), "node differences must shrink at about first order: {on:?}");
+    assert!(op.iter().all(|o| *o > 0.7), "pressure differences must shrink at about first order: {op:?}");
+}
