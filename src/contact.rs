@@ -128,17 +128,20 @@ pub fn max_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
 }
 
 /// Largest step fraction along `dx` keeping every watched pair at least
-/// `d_hat` apart, from the bound d(α) ≥ d(0) − α (|δp| + max(|δa|, |δb|)),
-/// and the pairs that limited it.
+/// `d_hat` apart, and the pairs that limited it. Bound: every point of the
+/// moved segment is a convex combination of its moved ends, so
+/// d(α) ≥ d(0) − α max(|δp − δa|, |δp − δb|) (relative motion only: a
+/// curve moving as a whole does not approach itself).
 pub fn watched_step(from: &Shape, dx: &Shape, pairs: &[Pair], d_hat: f64) -> (f64, Vec<Pair>) {
     let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
-    let len = |p: Point| p.r.hypot(p.z);
+    let len = |p: Point, q: Point| (p.r - q.r).hypot(p.z - q.z);
     let mut alpha: f64 = 1.0;
     let mut limiting = Vec::new();
     for pr in pairs {
         let (c, i) = pr.segment;
         let (d, _) = crate::energy::contact::point_segment(at(from, pr.node), from.curves[c][i], from.curves[c][i + 1]);
-        let speed = len(at(dx, pr.node)) + len(dx.curves[c][i]).max(len(dx.curves[c][i + 1]));
+        let dp = at(dx, pr.node);
+        let speed = len(dp, dx.curves[c][i]).max(len(dp, dx.curves[c][i + 1]));
         if speed > 0.0 && d - speed < d_hat {
             alpha = alpha.min(((d - d_hat) / speed).max(0.0));
             limiting.push(*pr);

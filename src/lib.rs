@@ -20,3 +20,4 @@ pub mod reference;
 pub mod run;
 pub mod solver;
 pub mod state;
+pub mod sweep;

@@ -129,31 +129,44 @@ fn z_range(states: &[ProfileState]) -> (f64, f64) {
     (0.0, zmax * 1.08 + 0.05)
 }
 
+/// A window of the meridian plane: |r| ≤ r_max, z0 ≤ z ≤ z1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// Half-width.
+    pub r_max: f64,
+    /// Height range.
+    pub z: (f64, f64),
+}
+
 /// Draw profiles into `area` (used by the single-state figure and by the
-/// sweep panels).
+/// sweep panels). Without a `view`: the whole container, with its wall and
+/// floor; a view narrower than the container omits them (a zoom on the drop).
 pub fn draw_profiles<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     states: &[ProfileState],
     container_radius: f64,
     title: &str,
     legend: bool,
-    z_extent: Option<(f64, f64)>,
+    view: Option<View>,
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
-    let (z0, z1) = z_extent.unwrap_or_else(|| z_range(states));
+    let view = view.unwrap_or_else(|| View { r_max: container_radius * 1.02, z: z_range(states) });
+    let (z0, z1) = view.z;
     let r = container_radius;
     let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 22))
+        .caption(title, ("sans-serif", if legend { 22 } else { 16 }))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(48)
-        .build_cartesian_2d(-r * 1.02..r * 1.02, z0..z1)
+        .build_cartesian_2d(-view.r_max..view.r_max, z0..z1)
         .map_err(|x| e(&x))?;
     chart.configure_mesh().x_desc("r").y_desc("z").label_style(("sans-serif", 14)).draw().map_err(|x| e(&x))?;
-    // Container: floor and wall.
-    let wall = ShapeStyle::from(&CONTAINER).stroke_width(2);
-    chart.draw_series(LineSeries::new([(-r, z1), (-r, 0.0), (r, 0.0), (r, z1)], wall)).map_err(|x| e(&x))?;
+    if view.r_max >= r && z0 <= 0.0 {
+        // Container: floor and wall.
+        let wall = ShapeStyle::from(&CONTAINER).stroke_width(2);
+        chart.draw_series(LineSeries::new([(-r, z1), (-r, 0.0), (r, 0.0), (r, z1)], wall)).map_err(|x| e(&x))?;
+    }
     let mirrored = |pts: &[Point]| -> [Vec<(f64, f64)>; 2] {
         [pts.iter().map(|p| (p.r, p.z)).collect(), pts.iter().map(|p| (-p.r, p.z)).collect()]
     };
@@ -173,7 +186,7 @@ pub fn draw_profiles<DB: DrawingBackend>(
                 }
             }
         }
-        for side in mirrored(&s.shape.curves[MENISCUS]) {
+        for side in mirrored(&clip_to(&s.shape.curves[MENISCUS], view.r_max)) {
             chart
                 .draw_series(LineSeries::new(side, ShapeStyle::from(&MENISCUS_COLOUR).stroke_width(2)))
                 .map_err(|x| e(&x))?;
@@ -236,6 +249,26 @@ pub fn draw_profiles<DB: DrawingBackend>(
             .map_err(|x| e(&x))?;
     }
     Ok(())
+}
+
+/// The part of a curve with r ≤ r_max (the meniscus runs from the wall
+/// inwards: cut where it enters the window).
+fn clip_to(pts: &[Point], r_max: f64) -> Vec<Point> {
+    let mut out = Vec::new();
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if a.r > r_max && b.r <= r_max {
+            let t = (a.r - r_max) / (a.r - b.r);
+            out.push(Point::new(r_max, a.z + t * (b.z - a.z)));
+        }
+        if a.r <= r_max && out.is_empty() {
+            out.push(a);
+        }
+        if b.r <= r_max {
+            out.push(b);
+        }
+    }
+    out
 }
 
 /// Pixel size for equal axes: width 1200, height from the data's aspect.

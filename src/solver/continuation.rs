@@ -623,7 +623,6 @@ impl Continuation {
                 let xt: Vec<f64> = x.iter().zip(&dxp).map(|(b, d)| b + alpha * d).collect();
                 // Keep the predictor only if it beats the previous state itself.
                 let mut xt = if self.residual_l2(model, &xt) <= self.residual_l2(model, x) { xt } else { x.clone() };
-                self.prepare(model, &xt);
                 log(|| format!("  start: {}", model.worst_residual(&xt)));
                 let mut result = self.solve(model, &mut xt);
                 if result.is_err() && step <= settings.rescue_step {

@@ -47,7 +47,15 @@ fn with_contact(distance: f64) -> EvaporationOptions {
 fn brute_force_crossings(shape: &Shape) -> usize {
     let orient = |a: Point, b: Point, c: Point| (b.r - a.r) * (c.z - a.z) - (b.z - a.z) * (c.r - a.r);
     let cross = |a: Point, b: Point, c: Point, d: Point| {
-        orient(a, b, c) * orient(a, b, d) <= 0.0 && orient(c, d, a) * orient(c, d, b) <= 0.0
+        let (o1, o2, o3, o4) = (orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b));
+        if o1 == 0.0 && o2 == 0.0 {
+            // Collinear (a flat crumpled patch): they cross only if they overlap.
+            let key = |p: Point| if (b.r - a.r).abs() >= (b.z - a.z).abs() { p.r } else { p.z };
+            let (lo1, hi1) = (key(a).min(key(b)), key(a).max(key(b)));
+            let (lo2, hi2) = (key(c).min(key(d)), key(c).max(key(d)));
+            return lo1.max(lo2) <= hi1.min(hi2);
+        }
+        o1 * o2 <= 0.0 && o3 * o4 <= 0.0
     };
     let mut segs = Vec::new();
     for (c, pts) in shape.curves.iter().enumerate() {
@@ -121,7 +129,7 @@ fn shapes_converge_as_the_barrier_distance_vanishes() {
     // state converges to the contact-constrained one at first order in d̂.
     let p = benchmark();
     // Ṽ = 0.72: Γ2 folds onto itself and onto Γ1 near the triple line.
-    let distances = [0.4, 0.2, 0.1, 0.05, 0.025];
+    let distances = [0.2, 0.1, 0.05, 0.025, 0.0125];
     let states: Vec<Current> = distances.iter().map(|&d| path(&p, 100, &[0.72], &with_contact(d)).remove(0)).collect();
     let shapes: Vec<Shape> = states.iter().map(Current::shape).collect();
     let mut node_diffs = Vec::new();

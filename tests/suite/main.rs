@@ -5,3 +5,4 @@ mod common;
 mod contact;
 mod membrane;
 mod reference;
+mod sweep;

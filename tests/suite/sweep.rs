@@ -1,0 +1,201 @@
+//! `floatdrop sweep` (issue #5): grids, presets, resumption, sharding over
+//! separate processes, failed points.
+
+use floatdrop::sweep::spec::{Sweep, paper_c_wall_angles};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn tempdir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("floatdrop-sweep-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn floatdrop(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_floatdrop")).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+/// A small sweep (paper-a base at N = 60, the paper's model) over 3 × 2 points.
+const SMALL: &str = r#"
+target = 0.6
+columns = "bond"
+rows = "gamma2"
+
+[config]
+gamma1 = 2.5
+density_ratio = 0.6
+wall_angle = -0.12566370614359174
+container_radius = 3.0
+oil_depth = 2.0
+young = 18.0
+poisson = 0.5
+elements = 60
+contact = false
+
+[axes]
+bond = [0.5, 1.0, 2.0]
+gamma2 = [2.7, 2.5]
+"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run_sweep(file: &Path, out: &Path, extra: &[&str]) -> String {
+    let mut args = vec!["sweep", file.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend(extra);
+    let (code, stdout, err) = floatdrop(&args);
+    assert_eq!(code, 0, "sweep failed: {err}");
+    stdout
+}
+
+fn table(out: &Path) -> String {
+    std::fs::read_to_string(out.join("table.csv")).unwrap()
+}
+
+#[test]
+fn grid_ranges_presets_and_definition_errors() {
+    let dir = Path::new(".");
+    let s = Sweep::from_toml(
+        "target = 0.5\n[axes]\nbond = { from = 0.5, to = 2.0, count = 4 }\ngamma2 = [2.5, 1.8]\n",
+        "s.toml",
+        dir,
+    )
+    .unwrap();
+    let pts = s.points();
+    assert_eq!(pts.len(), 8);
+    // Last axis fastest; range ends included.
+    assert_eq!(pts[1].values[0].1.as_float(), Some(0.5));
+    assert_eq!(pts[1].values[1].1.as_float(), Some(1.8));
+    assert_eq!(pts[7].values[0].1.as_float(), Some(2.0));
+    assert_eq!((s.columns.as_str(), s.rows.as_deref()), ("bond", Some("gamma2")));
+    for (text, names) in [
+        ("target = 0.5\n[axes]\nbondd = [1.0]\n", "bondd"),
+        ("target = 0.5\n[config]\nvolume_ratios = [0.5]\n[axes]\nbond = [1.0]\n", "volume_ratios"),
+        ("target = 0.5\nrows = \"gamma1\"\n[axes]\nbond = [1.0]\n", "gamma1"),
+        ("target = 0.5\n[axes]\nbond = { from = 1.0, to = 2.0, count = 1 }\n", "count"),
+        ("target = -1\n[axes]\nbond = [1.0]\n", "target"),
+    ] {
+        let e = Sweep::from_toml(text, "bad.toml", dir).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains(names), "{e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+    let a = Sweep::preset("paper-a").unwrap();
+    let b = Sweep::preset("paper-b").unwrap();
+    let c = Sweep::preset("paper-c").unwrap();
+    assert_eq!((a.points().len(), b.points().len(), c.points().len()), (9, 9, 12));
+    assert_eq!(a.config["density_ratio"].as_float(), Some(0.6));
+    assert_eq!(b.config["density_ratio"].as_float(), Some(2.0));
+    let angles: Vec<f64> = c.values("wall_angle").iter().map(|v| v.as_float().unwrap()).collect();
+    assert_eq!(angles, paper_c_wall_angles());
+    assert_eq!(c.target, 0.69);
+    assert!(Sweep::preset("paper-d").is_none());
+}
+
+#[test]
+fn shards_in_separate_processes_merge_to_the_unsharded_table() {
+    let dir = tempdir("shards");
+    let file = write(&dir, "small.toml", SMALL);
+    let (whole, sharded) = (dir.join("whole"), dir.join("sharded"));
+    run_sweep(&file, &whole, &[]);
+    // Two shards at once, as a job array would run them, into one directory.
+    let spawn = |k: &str| {
+        Command::new(env!("CARGO_BIN_EXE_floatdrop"))
+            .args(["sweep", file.to_str().unwrap(), "--out", sharded.to_str().unwrap(), "--shard", k, "--jobs", "1"])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let children = [spawn("1/2"), spawn("2/2")];
+    for child in children {
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("3 points in shard"), "{text}");
+    }
+    assert!(!sharded.join("table.csv").exists(), "a shard must not assemble");
+    let (code, _, err) = floatdrop(&["sweep", "--merge", "--out", sharded.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(table(&sharded), table(&whole));
+    assert_eq!(table(&whole).lines().count(), 1 + 6);
+    for f in ["diagram.svg", "diagram.png", "regime_map.png"] {
+        assert!(sharded.join(f).is_file(), "{f}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn reruns_skip_finished_points_resume_a_killed_run_and_refuse_another_sweep() {
+    let dir = tempdir("resume");
+    let file = write(&dir, "small.toml", SMALL);
+    let reference = dir.join("reference");
+    run_sweep(&file, &reference, &[]);
+    let out = dir.join("out");
+    // Kill a run once it has finished a point; the rerun computes only the rest.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_floatdrop"))
+        .args(["sweep", file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--jobs", "1"])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let points = out.join("points");
+    let count = || {
+        std::fs::read_dir(&points)
+            .map(|d| d.filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "json")).count())
+            .unwrap_or(0)
+    };
+    while count() == 0 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    let done = count();
+    let text = run_sweep(&file, &out, &[]);
+    assert!(
+        text.contains(&format!("{} computed", 6 - done)) && text.contains(&format!("{done} already done")),
+        "{text}"
+    );
+    assert_eq!(table(&out), table(&reference));
+    // A second rerun does nothing.
+    let text = run_sweep(&file, &out, &[]);
+    assert!(text.contains("0 computed") && text.contains("6 already done"), "{text}");
+    // A changed definition in the same directory is refused, naming what differs.
+    let changed = write(&dir, "changed.toml", &SMALL.replace("target = 0.6", "target = 0.5"));
+    let (code, _, err) = floatdrop(&["sweep", changed.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("sweep.json") && err.contains("target") && err.lines().count() == 1, "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn failed_points_are_recorded_with_their_reason_and_the_sweep_goes_on() {
+    let dir = tempdir("failed");
+    // D = 2 at Bo = 2 sinks (Bo* ≈ 0.6); γ2 = 4 violates Neumann's rule (γ2 < γ1 + 1).
+    let text = SMALL
+        .replace("density_ratio = 0.6\n", "")
+        .replace("bond = [0.5, 1.0, 2.0]\ngamma2 = [2.7, 2.5]", "density_ratio = [0.6, 2.0]\ngamma2 = [1.8, 4.0]")
+        .replace("columns = \"bond\"\nrows = \"gamma2\"", "columns = \"density_ratio\"\nrows = \"gamma2\"")
+        .replace("[config]\n", "[config]\nbond = 2.0\n");
+    let file = write(&dir, "failing.toml", &text);
+    let out = dir.join("out");
+    run_sweep(&file, &out, &[]);
+    let t = table(&out);
+    let rows: Vec<&str> = t.lines().skip(1).collect();
+    assert_eq!(rows.len(), 4);
+    let status = |i: usize| rows[i].split(',').nth(3).unwrap().to_string();
+    assert_eq!(status(0), "complete");
+    assert_eq!(status(1), "invalid");
+    assert_eq!(status(2), "no_floating_state");
+    assert_eq!(status(3), "invalid");
+    assert!(rows[2].contains("Bo*"), "{}", rows[2]);
+    assert!(rows[1].contains("gamma2"), "{}", rows[1]);
+    assert!(out.join("diagram.png").is_file() && out.join("regime_map.png").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
