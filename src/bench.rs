@@ -10,6 +10,8 @@
 //! - Evaporation path of the benchmark case (D = 0.6, γ1 = 2.5, γ2 = 1.8,
 //!   Bo = 1, θw = −π/25, E = 18, ν = 0.5) with and without contact: to
 //!   Ṽ = 0.69 at N = 100 and to Ṽ = 0.4 at N = 200 (and 800 without contact).
+//! - Sweep `paper-a` (9 points to Ṽ = 0.4, N = 200): wall time on 1 and on all
+//!   cores, without contact and (not with --quick) with the preset's contact.
 
 use crate::config::{Parameters, Problem};
 use crate::evaporation::{self, EvaporationOptions};
@@ -114,6 +116,50 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             )?,
             Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} failed after {:.3?}: {e}", median(times))?,
         }
+    }
+    sweep_rows(w, quick)?;
+    Ok(())
+}
+
+/// Wall time of the paper-a sweep into a fresh temporary directory.
+fn time_sweep(sweep: &crate::sweep::spec::Sweep, jobs: usize) -> io::Result<(Duration, usize)> {
+    let dir = std::env::temp_dir().join(format!("floatdrop-bench-sweep-{}-{jobs}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let t = Instant::now();
+    let opts = crate::sweep::RunOptions { jobs: Some(jobs), shard: None, progress: false };
+    let r = crate::sweep::run(sweep, &dir, &opts).map_err(io::Error::other)?;
+    let elapsed = t.elapsed();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok((elapsed, r.failed))
+}
+
+fn sweep_rows(w: &mut impl Write, quick: bool) -> io::Result<()> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    writeln!(w, "\nsweep paper-a (9 points to Ṽ = 0.4, N = 200), wall time:")?;
+    writeln!(
+        w,
+        "{:>8} {:>10} {:>10} {:>10} {:>14}",
+        "contact",
+        "1 core",
+        format!("{cores} cores"),
+        "speed-up",
+        "not complete"
+    )?;
+    let mut sweep = crate::sweep::spec::Sweep::preset("paper-a").expect("preset");
+    let cases: &[bool] = if quick { &[false] } else { &[false, true] };
+    for &contact in cases {
+        sweep.config.insert("contact".into(), toml::Value::Boolean(contact));
+        let (t1, _) = time_sweep(&sweep, 1)?;
+        let (tn, failed) = time_sweep(&sweep, cores)?;
+        writeln!(
+            w,
+            "{:>8} {:>10.3?} {:>10.3?} {:>10.2} {:>14}",
+            if contact { "on" } else { "off" },
+            t1,
+            tn,
+            t1.as_secs_f64() / tn.as_secs_f64(),
+            failed
+        )?;
     }
     Ok(())
 }

@@ -18,6 +18,7 @@ pub mod linalg;
 pub mod output;
 pub mod reference;
 pub mod run;
+pub mod sideview;
 pub mod solver;
 pub mod state;
 pub mod sweep;

@@ -65,6 +65,53 @@ enum Command {
         #[arg(long)]
         merge: bool,
     },
+    /// A synthetic side-view image of a computed state (and IMAGE.json with what it shows).
+    Render {
+        /// Configuration file (TOML); none: the worked example.
+        config: Option<PathBuf>,
+        /// Output image (.png, or .jpg for JPEG artefacts).
+        #[arg(long)]
+        out: PathBuf,
+        /// Pixels per unit length ℓ = V0^(1/3).
+        #[arg(long, default_value_t = 300.0)]
+        scale: f64,
+        /// Image size WIDTHxHEIGHT in px.
+        #[arg(long, default_value = "1280x1024")]
+        size: String,
+        /// Gaussian blur σ, px.
+        #[arg(long, default_value_t = 0.0)]
+        blur: f64,
+        /// Gaussian noise σ, grey levels.
+        #[arg(long, default_value_t = 0.0)]
+        noise: f64,
+        /// Noise seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Which state (one of the configuration's volume_ratios; default the last, or the reference).
+        #[arg(long)]
+        volume_ratio: Option<f64>,
+    },
+    /// Profiles and measures from side-view images (a sequence in parallel).
+    Extract {
+        /// Image files.
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
+        /// Millimetres per pixel.
+        #[arg(long)]
+        scale: f64,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// What cuts the silhouette.
+        #[arg(long, value_enum, default_value = "floating")]
+        geometry: floatdrop::sideview::extract::Geometry,
+        /// Threshold as a fraction of the background (default: Otsu).
+        #[arg(long)]
+        threshold: Option<f64>,
+        /// Row of the cut line in px (default: detected).
+        #[arg(long)]
+        cut_line: Option<f64>,
+    },
     /// Timings of the standard problems.
     Bench {
         /// Fewer repetitions, smaller problems.
@@ -107,6 +154,65 @@ fn run(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Sweep { sweep, out, jobs, shard, preset, merge } => run_sweep(sweep, out, jobs, shard, preset, merge),
+        Command::Render { config, out, scale, size, blur, noise, seed, volume_ratio } => {
+            let problem = match &config {
+                Some(path) => Problem::from_file(path)?,
+                None => Problem::worked_example(),
+            };
+            let (width, height) = size
+                .split_once('x')
+                .and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?)))
+                .filter(|(a, b)| *a >= 16 && *b >= 16)
+                .ok_or_else(|| anyhow::anyhow!("--size {size}: must be WIDTHxHEIGHT in px, each at least 16"))?;
+            if !(scale > 0.0 && scale.is_finite()) || blur < 0.0 || noise < 0.0 {
+                anyhow::bail!("--scale must be positive, --blur and --noise non-negative");
+            }
+            let opts = floatdrop::sideview::render::RenderOptions {
+                scale,
+                width,
+                height,
+                blur,
+                noise,
+                seed,
+                ..Default::default()
+            };
+            let (img, truth) = floatdrop::run::render(&problem, volume_ratio, &opts)?;
+            let format = image::ImageFormat::from_path(&out)
+                .map_err(|_| anyhow::anyhow!("{}: the extension must be .png or .jpg", out.display()))?;
+            let mut bytes = Vec::new();
+            img.write_to(&mut std::io::Cursor::new(&mut bytes), format)?;
+            floatdrop::output::write_file(&out, &bytes)?;
+            let json = serde_json::json!({ "render": opts, "truth": truth, "config": problem.source });
+            let side = out.with_extension("json");
+            floatdrop::output::write_file(&side, serde_json::to_string_pretty(&json)?.as_bytes())?;
+            sayln!("wrote {} and {}", out.display(), side.display());
+            Ok(())
+        }
+        Command::Extract { images, scale, out, geometry, threshold, cut_line } => {
+            if !(scale > 0.0 && scale.is_finite()) {
+                anyhow::bail!("--scale {scale}: must be a positive number of mm per px");
+            }
+            if threshold.is_some_and(|t| !(t > 0.0 && t < 1.0)) {
+                anyhow::bail!("--threshold: must be a fraction of the background in (0, 1)");
+            }
+            let opts = floatdrop::sideview::extract::ExtractOptions { scale, geometry, threshold, cut_line };
+            let results = floatdrop::sideview::extract_batch(&images, &opts, &out, std::io::stderr().is_terminal())?;
+            let failed: Vec<&floatdrop::sideview::ImageResult> = results.iter().filter(|r| r.result.is_err()).collect();
+            for r in &failed {
+                eprintln!("{}: {}", r.path.display(), r.result.as_ref().err().unwrap());
+            }
+            if results.len() > 1 {
+                floatdrop::sideview::timeseries(&out.join("timeseries"), &results)?;
+            }
+            sayln!(
+                "{} images: {} measured, {} failed; wrote {}",
+                results.len(),
+                results.len() - failed.len(),
+                failed.len(),
+                out.join("measures.csv").display()
+            );
+            Ok(())
+        }
         Command::Bench { quick } => {
             floatdrop::bench::run(&mut std::io::stdout().lock(), quick)?;
             Ok(())

@@ -238,3 +238,68 @@ fn short(name: &str) -> &'static str {
         _ => "merid",
     }
 }
+
+/// Radius of cap `cap` at the end of a crumpled patch that starts on the
+/// axis (the flat spot of a crumpled bottom or top), 0 if there is none.
+fn flat_radius(state: &StateOutput, cap: usize) -> f64 {
+    let name = crate::geometry::CURVE_NAMES[cap];
+    let Some(iv) = state.record.regimes.get(name).and_then(|v| v.first()) else { return 0.0 };
+    if iv.regime != crate::energy::membrane::Regime::Crumpled || iv.s0_start > 0.0 {
+        return 0.0;
+    }
+    let s0 = crate::state::reference_arclength(&state.reference.curves[cap]);
+    let pts = &state.shape.curves[cap];
+    for k in 0..s0.len() - 1 {
+        if iv.s0_end <= s0[k + 1] {
+            let t = (iv.s0_end - s0[k]) / (s0[k + 1] - s0[k]);
+            return pts[k].r + t * (pts[k + 1].r - pts[k].r);
+        }
+    }
+    pts[pts.len() - 1].r
+}
+
+/// `floatdrop render`: solve `problem` and draw the state at Ṽ =
+/// `volume_ratio` (default: the last requested, or the reference state).
+pub fn render(
+    problem: &Problem,
+    volume_ratio: Option<f64>,
+    opts: &crate::sideview::render::RenderOptions,
+) -> Result<(image::GrayImage, crate::sideview::render::Truth), RunError> {
+    let params = &problem.parameters;
+    let reference = reference::solve(params, &reference_options(problem))?;
+    let ref_shape = reference.shape();
+    let want = volume_ratio.or_else(|| problem.volume_ratios.last().copied());
+    let state = match want {
+        None => StateOutput::new(StateKind::Reference, &reference.model, &reference.x, &ref_shape, 0),
+        Some(v) => {
+            if !problem.volume_ratios.contains(&v) {
+                return Err(RunError::Unsupported(format!(
+                    "--volume-ratio {v}: not among the configuration's volume_ratios {:?}",
+                    problem.volume_ratios
+                )));
+            }
+            let mut found = None;
+            let result = evaporation::evaporate(
+                &reference,
+                evaporation::laws(params),
+                &problem.volume_ratios,
+                &evaporation_options(problem),
+                |s| {
+                    if s.index.is_some() && s.model.physics.drop_volume == v {
+                        found = Some(StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, 0));
+                    }
+                },
+            );
+            match (found, result) {
+                (Some(s), _) => s,
+                (None, Err(source)) => {
+                    return Err(RunError::Evaporation { done: 0, requested: problem.volume_ratios.len(), source });
+                }
+                (None, Ok(_)) => return Err(RunError::Unsupported(format!("state Ṽ = {v} not reached"))),
+            }
+        }
+    };
+    let flat = (2.0 * flat_radius(&state, 1), 2.0 * flat_radius(&state, 0));
+    let flat = if state.record.kind == StateKind::Reference { (0.0, 0.0) } else { flat };
+    Ok(crate::sideview::render::render(&state.shape, flat, opts))
+}

@@ -5,4 +5,5 @@ mod common;
 mod contact;
 mod membrane;
 mod reference;
+mod sideview;
 mod sweep;

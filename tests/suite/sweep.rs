@@ -98,6 +98,15 @@ fn grid_ranges_presets_and_definition_errors() {
     assert_eq!(angles, paper_c_wall_angles());
     assert_eq!(c.target, 0.69);
     assert!(Sweep::preset("paper-d").is_none());
+    // A range's values survive the JSON round trip exactly: a rerun of a
+    // 40-value range claims its own directory again.
+    let dir = tempdir("claim");
+    let fine = Sweep::from_toml("target = 0.5\n[axes]\nbond = { from = 0.5, to = 2.0, count = 40 }\n", "f.toml", &dir)
+        .unwrap();
+    fine.claim(&dir).unwrap();
+    fine.claim(&dir).unwrap();
+    assert_eq!(Sweep::from_claim(&dir).unwrap().axes, fine.axes);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -1,0 +1,740 @@
+//! Profile extraction from one side-view image (SPEC §7).
+//!
+//! 1. **Background.** Otsu's threshold splits bright from dark; a quadratic
+//!    surface B(x, y) is fitted (least squares, every 4th pixel, two passes
+//!    dropping pixels below 0.8 B) to the bright pixels, and the image is
+//!    divided by it: uneven backlight and vignetting become a flat ≈ 1 (air)
+//!    or ≈ 0.85 (oil) background.
+//! 2. **Binarise** the normalised image N at Otsu's level (or `threshold`,
+//!    a fraction of the background); **clean** by a 1-px opening and
+//!    closing; keep the **largest 8-connected component**; **fill holes**
+//!    (a specular highlight inside the drop). Sessile drops are cut at the
+//!    substrate line, pendant drops below the needle tip, before labelling.
+//! 3. **Coverage.** Each pixel near the edge gets the fraction c of it the
+//!    drop covers, c = (b − N)/(b − d) (clamped to [−½, 3/2] only, so that
+//!    noise averages out), with b the row's background (median of N outside
+//!    the drop in that row) and d the drop's level (median of N inside, 3 px
+//!    from the edge); interior pixels count 1. Edges along rows (left,
+//!    right) and columns (top, bottom) are placed by the coverage sums
+//!    across them — exact for a straight edge under any symmetric blur.
+//! 4. **Axis**: the median of the rows' edge midpoints; a spread (median
+//!    absolute deviation) above 2 px is an ambiguous axis.
+//! 5. **Measures.** Volume of each half by Pappus, V = 2π ∬ ρ c dA (ρ the
+//!    distance to the axis; exact per pixel for the linear ρ), their mean and
+//!    relative difference (asymmetry); height from the column edges; width
+//!    from the row edges; **triple line** (floating) at the rim corner on
+//!    each side: the row whose edge bulges most beyond the rows 4 above and
+//!    below (the caps meet at a corner there), refined as the intersection
+//!    of lines fitted to the row edges 2–6 rows above and below (blur rounds
+//!    only the corner itself); if no corner is found, where the oil surface
+//!    (the strongest horizontal edge beside the drop, followed column by
+//!    column towards it and extrapolated quadratically) meets the outline.
+//!    **Flat spots**: the bottom (top) outline over its lowest (highest)
+//!    max(4 px, 5 % of the height) is fitted by y = y0 ∓ k max(0, ρ − a)^p,
+//!    p = 1 (a flat disc meeting the membrane at a corner, as a crumpled
+//!    patch does: no bending stiffness) or p = 2 (joined smoothly), a and p
+//!    by least squares (a on a 0.1 px grid); the diameter 2a is reported, 0
+//!    when a < 3 px (the flatness tolerance: a spherical cap fits with a ≈ 0).
+
+use image::GrayImage;
+use imageproc::distance_transform::Norm;
+use imageproc::region_labelling::{Connectivity, connected_components};
+
+/// Which line cuts the silhouette (SPEC §7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Geometry {
+    /// A drop floating at the oil surface: both caps visible, split at the surface.
+    Floating,
+    /// A drop on a substrate: the part above the substrate line.
+    Sessile,
+    /// A drop hanging from a needle: the part below the needle tip.
+    Pendant,
+}
+
+/// Extraction settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExtractOptions {
+    /// Millimetres per pixel.
+    pub scale: f64,
+    /// Geometry of the cut line.
+    pub geometry: Geometry,
+    /// Threshold as a fraction of the background (None: Otsu).
+    pub threshold: Option<f64>,
+    /// Row of the cut line (None: detected).
+    pub cut_line: Option<f64>,
+}
+
+/// Why an image could not be measured.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ExtractError {
+    /// No dark object of a useful size.
+    #[error("no drop found (largest dark region {area} px)")]
+    NoDrop {
+        /// Its area.
+        area: usize,
+    },
+    /// The silhouette reaches the image border.
+    #[error("the drop touches the image border ({side}); reframe or crop")]
+    TouchesBorder {
+        /// Which border.
+        side: &'static str,
+    },
+    /// The rows' midpoints disagree.
+    #[error("ambiguous symmetry axis: the rows' midpoints scatter by {spread:.1} px (tolerance 2 px)")]
+    AmbiguousAxis {
+        /// Median absolute deviation of the midpoints, px.
+        spread: f64,
+    },
+    /// The cut line (oil surface, substrate, needle) could not be found.
+    #[error("no {what} found; give its row with --cut-line")]
+    NoCutLine {
+        /// What was looked for.
+        what: &'static str,
+    },
+}
+
+/// One outline point in image coordinates (px, continuous: pixel i spans [i, i+1)).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Edge {
+    /// Column.
+    pub x: f64,
+    /// Row.
+    pub y: f64,
+}
+
+/// What an image gave: the outline, the axis and cut line, the measures.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Extraction {
+    /// Image size.
+    pub size: (u32, u32),
+    /// Threshold used, as a fraction of the background.
+    pub threshold: f64,
+    /// Axis column, px.
+    pub axis_x: f64,
+    /// Cut line row at the outline, px (triple line for a floating drop).
+    pub cut_y: f64,
+    /// Left and right cut points (triple points), px.
+    pub cut_points: [Edge; 2],
+    /// Outline points (row and column edges), ordered around the drop.
+    pub outline: Vec<Edge>,
+    /// Measures in mm / mm³.
+    pub measures: Measures,
+    /// Flat spots: (row, left x, right x) of the bottom and top flat segments, px.
+    pub flat_segments: [Option<(f64, f64, f64)>; 2],
+}
+
+/// Measures of one image (lengths in mm, volumes in mm³ = µL).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Measures {
+    /// Mean of the two halves' volumes of revolution.
+    pub volume: f64,
+    /// Left half's volume of revolution.
+    pub volume_left: f64,
+    /// Right half's.
+    pub volume_right: f64,
+    /// (V_right − V_left) / volume.
+    pub asymmetry: f64,
+    /// Apex-to-apex height.
+    pub height: f64,
+    /// Largest width.
+    pub width: f64,
+    /// Triple-line (cut) radius.
+    pub triple_radius: f64,
+    /// Flat-spot diameter at the bottom (0: none).
+    pub flat_bottom: f64,
+    /// Flat-spot diameter at the top (0: none).
+    pub flat_top: f64,
+}
+
+/// The background-normalised image N = I / B.
+fn normalise(img: &GrayImage) -> Vec<f32> {
+    let (w, h) = img.dimensions();
+    let t0 = imageproc::contrast::otsu_level(img) as f64;
+    let (cx, cy, sx, sy) = (0.5 * w as f64, 0.5 * h as f64, 2.0 / w as f64, 2.0 / h as f64);
+    let basis = |x: f64, y: f64| {
+        let (u, v) = ((x - cx) * sx, (y - cy) * sy);
+        [1.0, u, v, u * u, u * v, v * v]
+    };
+    let mut coef = [t0.max(1.0), 0.0, 0.0, 0.0, 0.0, 0.0];
+    for pass in 0..2 {
+        let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+        let mut atb = nalgebra::SVector::<f64, 6>::zeros();
+        for y in (0..h).step_by(4) {
+            for x in (0..w).step_by(4) {
+                let v = img.get_pixel(x, y).0[0] as f64;
+                let phi = basis(x as f64 + 0.5, y as f64 + 0.5);
+                let model: f64 = phi.iter().zip(&coef).map(|(a, b)| a * b).sum();
+                let bright = if pass == 0 { v > t0 } else { v > 0.8 * model };
+                if bright {
+                    let p = nalgebra::SVector::<f64, 6>::from(phi);
+                    ata += p * p.transpose();
+                    atb += p * v;
+                }
+            }
+        }
+        if let Some(sol) = ata.lu().solve(&atb) {
+            coef.copy_from_slice(sol.as_slice());
+        }
+    }
+    let mut out = vec![0.0f32; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let phi = basis(x as f64 + 0.5, y as f64 + 0.5);
+            let b: f64 = phi.iter().zip(&coef).map(|(a, b)| a * b).sum();
+            out[(y * w + x) as usize] = (img.get_pixel(x, y).0[0] as f64 / b.max(1.0)) as f32;
+        }
+    }
+    out
+}
+
+/// Otsu's level of values in [0, 1.5] (256 bins).
+fn otsu(values: &[f32]) -> f64 {
+    let mut hist = [0u64; 256];
+    let bin = |v: f32| ((v / 1.5 * 255.0).clamp(0.0, 255.0)) as usize;
+    for &v in values {
+        hist[bin(v)] += 1;
+    }
+    let total: u64 = hist.iter().sum();
+    let sum: f64 = hist.iter().enumerate().map(|(i, &c)| i as f64 * c as f64).sum();
+    let (mut w0, mut sum0, mut best, mut level) = (0.0, 0.0, -1.0, 0usize);
+    for (i, &c) in hist.iter().enumerate() {
+        w0 += c as f64;
+        sum0 += i as f64 * c as f64;
+        let w1 = total as f64 - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (sum0 / w0, (sum - sum0) / w1);
+        let between = w0 * w1 * (m0 - m1) * (m0 - m1);
+        if between > best {
+            (best, level) = (between, i);
+        }
+    }
+    (level as f64 + 1.0) / 255.0 * 1.5
+}
+
+fn median(v: &mut [f32]) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    Some(v[mid])
+}
+
+/// The drop mask: 255 inside.
+fn drop_mask(
+    n: &[f32],
+    w: u32,
+    h: u32,
+    t: f64,
+    opts: &ExtractOptions,
+) -> Result<(GrayImage, Option<f64>), ExtractError> {
+    let mut mask =
+        GrayImage::from_fn(w, h, |x, y| image::Luma([if (n[(y * w + x) as usize] as f64) < t { 255 } else { 0 }]));
+    imageproc::morphology::open_mut(&mut mask, Norm::LInf, 1);
+    imageproc::morphology::close_mut(&mut mask, Norm::LInf, 1);
+    let cut = match (opts.geometry, opts.cut_line) {
+        (Geometry::Floating, _) => None,
+        (_, Some(c)) => Some(c),
+        (Geometry::Sessile, None) => {
+            Some(substrate_line(&mask).ok_or(ExtractError::NoCutLine { what: "substrate line" })?)
+        }
+        (Geometry::Pendant, None) => Some(needle_tip(&mask).ok_or(ExtractError::NoCutLine { what: "needle tip" })?),
+    };
+    if let Some(c) = cut {
+        let keep_above = opts.geometry == Geometry::Sessile;
+        for y in 0..h {
+            let above = (y as f64 + 0.5) < c;
+            if above != keep_above {
+                for x in 0..w {
+                    mask.put_pixel(x, y, image::Luma([0]));
+                }
+            }
+        }
+    }
+    let labels = connected_components(&mask, Connectivity::Eight, image::Luma([0u8]));
+    let mut area = std::collections::HashMap::<u32, usize>::new();
+    for p in labels.pixels() {
+        if p.0[0] > 0 {
+            *area.entry(p.0[0]).or_default() += 1;
+        }
+    }
+    let Some((&best, &size)) = area.iter().max_by_key(|(_, a)| **a) else {
+        return Err(ExtractError::NoDrop { area: 0 });
+    };
+    if size < 200 {
+        return Err(ExtractError::NoDrop { area: size });
+    }
+    let mut out =
+        GrayImage::from_fn(w, h, |x, y| image::Luma([if labels.get_pixel(x, y).0[0] == best { 255 } else { 0 }]));
+    // Fill holes: background components that do not reach the border.
+    let inverse = GrayImage::from_fn(w, h, |x, y| image::Luma([255 - out.get_pixel(x, y).0[0]]));
+    let bg = connected_components(&inverse, Connectivity::Four, image::Luma([0u8]));
+    let mut outer = std::collections::HashSet::new();
+    for x in 0..w {
+        outer.insert(bg.get_pixel(x, 0).0[0]);
+        outer.insert(bg.get_pixel(x, h - 1).0[0]);
+    }
+    for y in 0..h {
+        outer.insert(bg.get_pixel(0, y).0[0]);
+        outer.insert(bg.get_pixel(w - 1, y).0[0]);
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let l = bg.get_pixel(x, y).0[0];
+            if l > 0 && !outer.contains(&l) {
+                out.put_pixel(x, y, image::Luma([255]));
+            }
+        }
+    }
+    // Touching the border (the needle of a pendant drop and the substrate
+    // side of a sessile one are cut away above).
+    let on = |x: u32, y: u32| out.get_pixel(x, y).0[0] > 0;
+    if (0..w).any(|x| on(x, 0)) {
+        return Err(ExtractError::TouchesBorder { side: "top" });
+    }
+    if (0..w).any(|x| on(x, h - 1)) {
+        return Err(ExtractError::TouchesBorder { side: "bottom" });
+    }
+    if (0..h).any(|y| on(0, y)) {
+        return Err(ExtractError::TouchesBorder { side: "left" });
+    }
+    if (0..h).any(|y| on(w - 1, y)) {
+        return Err(ExtractError::TouchesBorder { side: "right" });
+    }
+    Ok((out, cut))
+}
+
+/// Topmost row of a dark band across ≥ 80 % of the width (a substrate).
+fn substrate_line(mask: &GrayImage) -> Option<f64> {
+    let (w, h) = mask.dimensions();
+    let full = |y: u32| (0..w).filter(|&x| mask.get_pixel(x, y).0[0] > 0).count() as f64 >= 0.8 * w as f64;
+    let mut y = h;
+    while y > 0 && full(y - 1) {
+        y -= 1;
+    }
+    (y < h).then_some(y as f64)
+}
+
+/// First row below the top border where the silhouette widens past 1.15×
+/// the needle's width.
+fn needle_tip(mask: &GrayImage) -> Option<f64> {
+    let (w, h) = mask.dimensions();
+    let width = |y: u32| (0..w).filter(|&x| mask.get_pixel(x, y).0[0] > 0).count();
+    let needle = width(0);
+    if needle == 0 {
+        return None;
+    }
+    (1..h).find(|&y| width(y) as f64 > 1.15 * needle as f64).map(|y| y as f64)
+}
+
+/// Coverage field c of the drop (1 inside, clamped to [−0.5, 1.5] in the
+/// edge band so that noise averages out rather than biasing), and the
+/// interior flags (c = 1 by construction, 3 px from the edge).
+fn coverage(n: &[f32], mask: &GrayImage) -> (Vec<f32>, Vec<bool>) {
+    let (w, h) = mask.dimensions();
+    let inner = imageproc::morphology::erode(mask, Norm::LInf, 3);
+    let outer = imageproc::morphology::dilate(mask, Norm::LInf, 3);
+    let far = imageproc::morphology::dilate(mask, Norm::LInf, 5);
+    let mut inside: Vec<f32> =
+        inner.enumerate_pixels().filter(|p| p.2.0[0] > 0).map(|(x, y, _)| n[(y * w + x) as usize]).collect();
+    let d = median(&mut inside).unwrap_or(0.2);
+    // Horizontal extent of the drop, for the rows' background samples.
+    let (mut x0, mut x1) = (w, 0);
+    for (x, _, p) in mask.enumerate_pixels() {
+        if p.0[0] > 0 {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+        }
+    }
+    let (lo, hi) = (x0.saturating_sub(40), (x1 + 40).min(w - 1));
+    let mut c = vec![0.0f32; (w * h) as usize];
+    for y in 0..h {
+        let mut samples: Vec<f32> =
+            (lo..=hi).filter(|&x| far.get_pixel(x, y).0[0] == 0).map(|x| n[(y * w + x) as usize]).collect();
+        let b = median(&mut samples).unwrap_or(1.0);
+        for x in 0..w {
+            let k = (y * w + x) as usize;
+            c[k] = if inner.get_pixel(x, y).0[0] > 0 {
+                1.0
+            } else if outer.get_pixel(x, y).0[0] > 0 {
+                ((b - n[k]) / (b - d).max(1e-3)).clamp(-0.5, 1.5)
+            } else {
+                0.0
+            };
+        }
+    }
+    let interior = inner.pixels().map(|p| p.0[0] > 0).collect();
+    (c, interior)
+}
+
+/// Sub-pixel edges of a scan line of coverages: the drop occupies
+/// [first, last) with first = (first fully covered sample) − Σ c before it,
+/// and likewise at the end — exact for a straight edge crossing the line,
+/// whatever the blur (which conserves coverage).
+fn scan_edges(line: &[f32], full: &[bool]) -> Option<(f64, f64)> {
+    let first = full.iter().position(|&f| f)?;
+    let last = full.iter().rposition(|&f| f)?;
+    let before: f64 = line[..first].iter().map(|&v| v as f64).sum();
+    let after: f64 = line[last + 1..].iter().map(|&v| v as f64).sum();
+    Some((first as f64 - before, last as f64 + 1.0 + after))
+}
+
+/// Row edges: per row with drop interior, (left x, right x).
+fn row_edges(c: &[f32], inner: &[bool], w: u32, h: u32) -> Vec<Option<(f64, f64)>> {
+    (0..h as usize)
+        .map(|y| {
+            let (a, b) = (y * w as usize, (y + 1) * w as usize);
+            scan_edges(&c[a..b], &inner[a..b])
+        })
+        .collect()
+}
+
+/// Column edges: per column with drop interior, (top y, bottom y).
+fn column_edges(c: &[f32], inner: &[bool], w: u32, h: u32) -> Vec<Option<(f64, f64)>> {
+    (0..w as usize)
+        .map(|x| {
+            let col: Vec<f32> = (0..h as usize).map(|y| c[y * w as usize + x]).collect();
+            let full: Vec<bool> = (0..h as usize).map(|y| inner[y * w as usize + x]).collect();
+            scan_edges(&col, &full)
+        })
+        .collect()
+}
+
+/// Oil-surface row at each side of the drop, followed to the outline:
+/// returns the two cut points (left, right).
+fn oil_surface(n: &[f32], mask: &GrayImage, rows: &[Option<(f64, f64)>]) -> Option<[Edge; 2]> {
+    let (w, h) = mask.dimensions();
+    let far = imageproc::morphology::dilate(mask, Norm::LInf, 6);
+    // Vertical edge strength, smoothed over 5 rows and 9 columns (noise;
+    // the meniscus moves by less than a pixel per column).
+    let grad = |x: u32, y: u32| -> f32 {
+        if y < 2 || y + 2 >= h || x < 4 || x + 4 >= w {
+            return 0.0;
+        }
+        let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
+        (x - 4..=x + 4).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>() / 18.0
+    };
+    // Global estimate: the row of the strongest mean vertical edge beside the drop.
+    let mut profile = vec![0.0f64; h as usize];
+    for (y, p) in profile.iter_mut().enumerate().skip(1).take(h as usize - 2) {
+        let (mut s, mut k) = (0.0, 0);
+        for x in (0..w).step_by(2) {
+            if far.get_pixel(x, y as u32).0[0] == 0 {
+                s += grad(x, y as u32).abs() as f64;
+                k += 1;
+            }
+        }
+        *p = if k > 0 { s / k as f64 } else { 0.0 };
+    }
+    let (y_est, peak) = profile.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+    if *peak < 0.02 {
+        return None;
+    }
+    let mut out = [Edge { x: 0.0, y: 0.0 }; 2];
+    for (side, dir) in [(0usize, -1i64), (1, 1)] {
+        // Start 60 px beside the drop at the estimated row; walk towards it.
+        let edge_at = |y: f64| -> Option<f64> {
+            let (l, r) = rows.get(y as usize).copied().flatten()?;
+            Some(if dir < 0 { l } else { r })
+        };
+        let x_drop = edge_at(y_est as f64)?;
+        let mut pts: Vec<(f64, f64)> = Vec::new();
+        let mut yc = y_est as i64;
+        let start = x_drop as i64 + dir * 60;
+        let mut x = start;
+        loop {
+            if x < 1 || x >= w as i64 - 1 {
+                break;
+            }
+            if far.get_pixel(x as u32, yc.clamp(0, h as i64 - 1) as u32).0[0] > 0 {
+                break;
+            }
+            // Strongest edge within ±3 px of the previous column's, with a parabolic peak.
+            let (mut best, mut by) = (0.0f32, yc);
+            for y in (yc - 3).max(3)..=(yc + 3).min(h as i64 - 4) {
+                let g = grad(x as u32, y as u32).abs();
+                if g > best {
+                    (best, by) = (g, y);
+                }
+            }
+            let (gm, g0, gp) = (grad(x as u32, by as u32 - 1).abs(), best, grad(x as u32, by as u32 + 1).abs());
+            let den = gm - 2.0 * g0 + gp;
+            let off = if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) } else { 0.0 };
+            pts.push((x as f64 + 0.5, by as f64 + 0.5 + off as f64));
+            yc = by;
+            x -= dir;
+        }
+        if pts.len() < 20 {
+            return None;
+        }
+        // Quadratic extrapolation of the last 20 columns to the outline.
+        let tail: Vec<(f64, f64)> = pts[pts.len().saturating_sub(20)..].to_vec();
+        let x_ref = tail[tail.len() - 1].0;
+        let local: Vec<(f64, f64)> = tail.iter().map(|p| (p.0 - x_ref, p.1)).collect();
+        let [q0, q1, q2] = quadratic_fit(&local)?;
+        let at = |x: f64| q0 + q1 * (x - x_ref) + q2 * (x - x_ref).powi(2);
+        let mut y = at(x_ref);
+        for _ in 0..4 {
+            let xe = edge_at(y).unwrap_or(x_ref);
+            y = at(xe);
+        }
+        out[side] = Edge { x: edge_at(y)?, y };
+    }
+    Some(out)
+}
+
+/// Least-squares quadratic v ↦ a + b v + c v² through (v, w) points.
+fn quadratic_fit(pts: &[(f64, f64)]) -> Option<[f64; 3]> {
+    if pts.len() < 4 {
+        return None;
+    }
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for &(v, w) in pts {
+        let phi = nalgebra::Vector3::new(1.0, v, v * v);
+        ata += phi * phi.transpose();
+        atb += phi * w;
+    }
+    let sol = ata.lu().solve(&atb)?;
+    Some([sol[0], sol[1], sol[2]])
+}
+
+/// Least-squares line w = a + b v.
+fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = pts.len() as f64;
+    if n < 2.0 {
+        return None;
+    }
+    let (mv, mw) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let svv: f64 = pts.iter().map(|p| (p.0 - mv).powi(2)).sum();
+    let svw: f64 = pts.iter().map(|p| (p.0 - mv) * (p.1 - mw)).sum();
+    (svv > 0.0).then(|| (mw - svv.recip() * svw * mv, svw / svv))
+}
+
+/// The rim corner on the side `dir` (−1 left, +1 right) of a floating
+/// lens: the row, among the middle 80 % of the drop's height, where the row
+/// edge bulges most beyond its neighbours 4 rows away (the caps meet at a
+/// corner there; elsewhere the outline is smooth), then the intersection of
+/// lines fitted to the row edges 2–6 rows above and below it, where blur
+/// has not rounded the corner.
+fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64) -> Option<Edge> {
+    let edge = |y: usize| rows.get(y).copied().flatten().map(|(l, r)| if dir < 0.0 { -l } else { r });
+    let span = y_bot - y_top;
+    let (lo, hi) = ((y_top + 0.1 * span).ceil() as usize, (y_bot - 0.1 * span).floor() as usize);
+    let mut best: Option<(f64, usize)> = None;
+    for y in lo.max(4)..hi {
+        let (Some(a), Some(m), Some(b)) = (edge(y - 4), edge(y), edge(y + 4)) else { continue };
+        let bulge = m - 0.5 * (a + b);
+        if best.is_none_or(|(v, _)| bulge > v) {
+            best = Some((bulge, y));
+        }
+    }
+    let (_, yc) = best?;
+    let side = |range: std::ops::RangeInclusive<i64>| -> Option<(f64, f64)> {
+        let pts: Vec<(f64, f64)> = range
+            .filter_map(|k| {
+                let y = yc as i64 + k;
+                (y >= 0).then(|| edge(y as usize).map(|x| (y as f64 + 0.5, x))).flatten()
+            })
+            .collect();
+        line_fit(&pts)
+    };
+    let (a1, b1) = side(-6..=-2)?;
+    let (a2, b2) = side(2..=6)?;
+    if (b1 - b2).abs() < 1e-6 {
+        return None;
+    }
+    let y = (a2 - a1) / (b1 - b2);
+    let x = a1 + b1 * y;
+    ((y - (yc as f64 + 0.5)).abs() < 4.0).then_some(Edge { x: dir * x, y })
+}
+
+/// Flat-spot half-width a (px) of points (ρ, height above the extreme):
+/// least squares of h = h0 + k max(0, ρ − a)^p over a (0.1 px grid) and
+/// p ∈ {1, 2} — a crumpled patch meets the rest of the membrane at a
+/// corner (p = 1: no bending stiffness), a smooth cap has p = 2 and a ≈ 0.
+fn flat_half_width(points: &[(f64, f64)]) -> f64 {
+    let rho_max = points.iter().map(|p| p.0).fold(0.0, f64::max);
+    let mut best = (f64::INFINITY, 0.0);
+    for p in [1, 2] {
+        let mut a = 0.0;
+        while a < rho_max {
+            // Linear least squares in (h0, k) with q = max(0, ρ − a)^p.
+            let (mut s1, mut sq, mut sqq, mut sh, mut sqh) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            for &(rho, hh) in points {
+                let q = (rho - a).max(0.0).powi(p);
+                s1 += 1.0;
+                sq += q;
+                sqq += q * q;
+                sh += hh;
+                sqh += q * hh;
+            }
+            let det = s1 * sqq - sq * sq;
+            if det.abs() > 1e-12 {
+                let k = (s1 * sqh - sq * sh) / det;
+                let h0 = (sh - k * sq) / s1;
+                let res: f64 = points.iter().map(|&(rho, hh)| (hh - h0 - k * (rho - a).max(0.0).powi(p)).powi(2)).sum();
+                if res < best.0 && k > 0.0 {
+                    best = (res, a);
+                }
+            }
+            a += 0.1;
+        }
+    }
+    best.1
+}
+
+/// Extract the outline and measures of one image.
+pub fn extract(img: &GrayImage, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
+    let (w, h) = img.dimensions();
+    let n = normalise(img);
+    let t = opts.threshold.unwrap_or_else(|| otsu(&n));
+    let (mask, cut) = drop_mask(&n, w, h, t, opts)?;
+    let (c, inner) = coverage(&n, &mask);
+    let rows = row_edges(&c, &inner, w, h);
+    let cols = column_edges(&c, &inner, w, h);
+    // Axis: median of the midpoints of rows away from the apices.
+    let spans: Vec<(usize, f64, f64)> =
+        rows.iter().enumerate().filter_map(|(y, r)| r.map(|(l, rr)| (y, l, rr))).collect();
+    if spans.is_empty() {
+        return Err(ExtractError::NoDrop { area: 0 });
+    }
+    let widest = spans.iter().map(|s| s.2 - s.1).fold(0.0, f64::max);
+    let mut mids: Vec<f32> =
+        spans.iter().filter(|s| s.2 - s.1 > 0.3 * widest).map(|s| (0.5 * (s.1 + s.2)) as f32).collect();
+    let axis = median(&mut mids).unwrap_or(0.0) as f64;
+    let mut dev: Vec<f32> = mids.iter().map(|m| (*m as f64 - axis).abs() as f32).collect();
+    let spread = median(&mut dev).unwrap_or(0.0) as f64;
+    if spread > 2.0 {
+        return Err(ExtractError::AmbiguousAxis { spread });
+    }
+    // Volumes of revolution of the two halves (px³).
+    let (mut vl, mut vr) = (0.0f64, 0.0f64);
+    for y in 0..h {
+        for x in 0..w {
+            let cv = c[(y * w + x) as usize] as f64;
+            if cv == 0.0 {
+                continue;
+            }
+            let (x0, x1) = (x as f64, x as f64 + 1.0);
+            if x1 <= axis {
+                vl += cv * (axis - 0.5 * (x0 + x1));
+            } else if x0 >= axis {
+                vr += cv * (0.5 * (x0 + x1) - axis);
+            } else {
+                vl += cv * 0.5 * (axis - x0).powi(2);
+                vr += cv * 0.5 * (x1 - axis).powi(2);
+            }
+        }
+    }
+    let tau = 2.0 * std::f64::consts::PI;
+    let (vl, vr) = (tau * vl, tau * vr);
+    // Apices and width.
+    let tops: Vec<f64> = cols.iter().flatten().map(|c| c.0).collect();
+    let bots: Vec<f64> = cols.iter().flatten().map(|c| c.1).collect();
+    let y_top = tops.iter().copied().fold(f64::INFINITY, f64::min);
+    let y_bot = bots.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let height = y_bot - y_top;
+    // Cut line.
+    let cut_points = match (opts.geometry, opts.cut_line) {
+        (_, Some(cy)) => {
+            let (l, r) = rows
+                .get(cy as usize)
+                .copied()
+                .flatten()
+                .ok_or(ExtractError::NoCutLine { what: "drop edge at the given cut line" })?;
+            [Edge { x: l, y: cy }, Edge { x: r, y: cy }]
+        }
+        (Geometry::Floating, None) => {
+            match (rim_corner(&rows, y_top, y_bot, -1.0), rim_corner(&rows, y_top, y_bot, 1.0)) {
+                (Some(l), Some(r)) => [l, r],
+                _ => oil_surface(&n, &mask, &rows).ok_or(ExtractError::NoCutLine { what: "oil surface" })?,
+            }
+        }
+        (Geometry::Sessile | Geometry::Pendant, None) => {
+            // The contact line (needle tip): the row edges of the 6 rows
+            // nearest the cut, extrapolated linearly to it.
+            let y_cut = cut.expect("sessile and pendant masks are cut");
+            let near: Vec<&(usize, f64, f64)> = if opts.geometry == Geometry::Sessile {
+                spans.iter().rev().take(6).collect()
+            } else {
+                spans.iter().take(6).collect()
+            };
+            let at = |pick: fn(&(usize, f64, f64)) -> f64| -> f64 {
+                let pts: Vec<(f64, f64)> = near.iter().map(|s| (s.0 as f64 + 0.5, pick(s))).collect();
+                line_fit(&pts).map_or(pts[0].1, |(a, b)| a + b * y_cut)
+            };
+            [Edge { x: at(|s| s.1), y: y_cut }, Edge { x: at(|s| s.2), y: y_cut }]
+        }
+    };
+    // Outline points: row edges where the outline is steep (it moves at
+    // most 1 px from row to row), column edges where it is shallow; each
+    // scan is accurate across the edge, not along it.
+    let steep = |v: &[Option<(f64, f64)>], k: usize, side: usize| -> bool {
+        let get = |j: usize| v.get(j).copied().flatten().map(|e| if side == 0 { e.0 } else { e.1 });
+        let (Some(here), prev, next) = (get(k), k.checked_sub(1).and_then(get), get(k + 1)) else { return false };
+        prev.is_some_and(|p| (p - here).abs() <= 1.0) && next.is_some_and(|n| (n - here).abs() <= 1.0)
+    };
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for (y, r) in rows.iter().enumerate() {
+        if let Some((l, rr)) = r {
+            if steep(&rows, y, 0) {
+                pts.push((*l, y as f64 + 0.5));
+            }
+            if steep(&rows, y, 1) {
+                pts.push((*rr, y as f64 + 0.5));
+            }
+        }
+    }
+    for (x, e) in cols.iter().enumerate() {
+        if let Some((t, b)) = e {
+            if steep(&cols, x, 0) {
+                pts.push((x as f64 + 0.5, *t));
+            }
+            if steep(&cols, x, 1) {
+                pts.push((x as f64 + 0.5, *b));
+            }
+        }
+    }
+    let cut_y = 0.5 * (cut_points[0].y + cut_points[1].y);
+    // Flat spots.
+    let band = (0.05 * height).max(4.0);
+    let mut flat = [0.0f64; 2];
+    let mut flat_segments = [None, None];
+    for (k, (extreme, sign)) in [(y_bot, -1.0f64), (y_top, 1.0)].into_iter().enumerate() {
+        let pts: Vec<(f64, f64)> = cols
+            .iter()
+            .enumerate()
+            .filter_map(|(x, e)| {
+                let y = if k == 0 { e.as_ref()?.1 } else { e.as_ref()?.0 };
+                let above = sign * (y - extreme);
+                (above <= band).then_some(((x as f64 + 0.5 - axis).abs(), above))
+            })
+            .collect();
+        let a = flat_half_width(&pts);
+        if a >= 3.0 {
+            flat[k] = 2.0 * a;
+            flat_segments[k] = Some((extreme, axis - a, axis + a));
+        }
+    }
+    // Outline, ordered by angle about the centre.
+    let (xc, yc) = (axis, 0.5 * (y_top + y_bot));
+    let mut outline: Vec<Edge> = pts.iter().map(|&(x, y)| Edge { x, y }).collect();
+    outline.sort_by(|a, b| (a.y - yc).atan2(a.x - xc).total_cmp(&(b.y - yc).atan2(b.x - xc)));
+    let s = opts.scale;
+    let measures = Measures {
+        volume: 0.5 * (vl + vr) * s.powi(3),
+        volume_left: vl * s.powi(3),
+        volume_right: vr * s.powi(3),
+        asymmetry: (vr - vl) / (0.5 * (vl + vr)),
+        height: height * s,
+        width: widest * s,
+        triple_radius: 0.5 * (cut_points[1].x - cut_points[0].x) * s,
+        flat_bottom: flat[0] * s,
+        flat_top: flat[1] * s,
+    };
+    Ok(Extraction { size: (w, h), threshold: t, axis_x: axis, cut_y, cut_points, outline, measures, flat_segments })
+}

@@ -1,0 +1,158 @@
+//! Side-view images (issue #6): render → extract round trips on computed
+//! states, photo-like corruptions, the profile CSV, bad input.
+
+use floatdrop::config::Problem;
+use floatdrop::sideview::extract::{ExtractOptions, Geometry, extract};
+use floatdrop::sideview::render::{RenderOptions, Truth};
+use floatdrop::sideview::{Profile, extract_batch};
+use image::GrayImage;
+use std::path::PathBuf;
+
+fn tempdir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("floatdrop-sideview-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The worked example (N = 200) rendered at Ṽ = `v`.
+fn rendered(v: f64, opts: &RenderOptions) -> (GrayImage, Truth) {
+    floatdrop::run::render(&Problem::worked_example(), Some(v), opts).unwrap()
+}
+
+fn options(scale: f64) -> ExtractOptions {
+    ExtractOptions { scale: 1.0 / scale, geometry: Geometry::Floating, threshold: None, cut_line: None }
+}
+
+/// Errors (volume relative; lengths in px) of an extraction against the truth.
+fn errors(img: &GrayImage, truth: &Truth) -> [f64; 5] {
+    let m = extract(img, &options(truth.scale)).unwrap().measures;
+    let s = truth.scale;
+    [
+        (m.volume - truth.volume) / truth.volume,
+        (m.height - truth.height) * s,
+        (m.triple_radius - truth.triple_radius) * s,
+        (m.flat_bottom - truth.flat_bottom) * s,
+        (m.flat_top - truth.flat_top) * s,
+    ]
+}
+
+#[test]
+fn round_trip_recovers_volume_height_triple_line_and_flat_spot() {
+    // A taut lens (Ṽ = 0.84) and the crumpled flat bottom of Ṽ = 0.75, clean
+    // and with blur (σ = 1.5 px) and noise (σ = 4 grey levels).
+    let clean = RenderOptions::default();
+    let degraded = RenderOptions { blur: 1.5, noise: 4.0, seed: 3, ..RenderOptions::default() };
+    for v in [0.84, 0.75] {
+        for (label, opts) in [("clean", &clean), ("blur+noise", &degraded)] {
+            let (img, truth) = rendered(v, opts);
+            let [dv, dh, dr, dfb, dft] = errors(&img, &truth);
+            println!(
+                "Ṽ = {v} {label}: volume {:+.3} %, height {dh:+.2} px, r_T {dr:+.2} px, flat bottom {dfb:+.2} px (true {:.1} px), top {dft:+.2} px",
+                100.0 * dv,
+                truth.flat_bottom * truth.scale
+            );
+            assert!(dv.abs() < 5e-3, "volume error {dv}");
+            assert!(dh.abs() < 1.0 && dr.abs() < 1.0, "height {dh} px, triple radius {dr} px");
+            assert!(dfb.abs() < 2.0 && dft.abs() < 2.0, "flat spots {dfb}, {dft} px");
+        }
+    }
+    // The crumpled bottom is a real flat spot, the taut lens has none.
+    assert!(rendered(0.75, &clean).1.flat_bottom > 0.5);
+    assert_eq!(rendered(0.84, &clean).1.flat_bottom, 0.0);
+}
+
+#[test]
+fn photo_like_corruptions_are_tolerated() {
+    // Vignetting (30 % darker corners), a specular highlight inside the drop
+    // and JPEG compression on top of blur and noise.
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, ..RenderOptions::default() };
+    let (img, truth) = rendered(0.75, &opts);
+    let (w, h) = img.dimensions();
+    let mut photo = GrayImage::from_fn(w, h, |x, y| {
+        let (u, v) = (x as f64 / w as f64 - 0.5, y as f64 / h as f64 - 0.5);
+        let vignette = 1.0 - 0.6 * (u * u + v * v);
+        image::Luma([(img.get_pixel(x, y).0[0] as f64 * vignette) as u8])
+    });
+    let (cx, cy) = (truth.axis_x as i32 - 60, truth.triple_y as i32 - 30);
+    imageproc::drawing::draw_filled_circle_mut(&mut photo, (cx, cy), 12, image::Luma([250u8]));
+    let mut jpeg = Vec::new();
+    image::DynamicImage::ImageLuma8(photo)
+        .write_to(&mut std::io::Cursor::new(&mut jpeg), image::ImageFormat::Jpeg)
+        .unwrap();
+    let decoded = image::load_from_memory(&jpeg).unwrap().to_luma8();
+    let [dv, dh, dr, dfb, _] = errors(&decoded, &truth);
+    println!("photo-like: volume {:+.3} %, height {dh:+.2} px, r_T {dr:+.2} px, flat {dfb:+.2} px", 100.0 * dv);
+    assert!(dv.abs() < 5e-3 && dh.abs() < 1.0 && dr.abs() < 1.5 && dfb.abs() < 2.0);
+}
+
+#[test]
+fn batch_writes_profiles_that_load_back_and_marks_failed_images() {
+    let dir = tempdir("batch");
+    let (img, truth) = rendered(0.75, &RenderOptions::default());
+    let good = dir.join("drop_t0012.png");
+    img.save(&good).unwrap();
+    // No drop: a blank frame. Touching the border: the drop cut by a crop.
+    let blank = dir.join("blank_t0013.png");
+    GrayImage::from_pixel(200, 150, image::Luma([230u8])).save(&blank).unwrap();
+    let cropped = dir.join("cropped_t0014.png");
+    image::imageops::crop_imm(&img, 0, 0, truth.axis_x as u32, img.height()).to_image().save(&cropped).unwrap();
+    let missing = dir.join("missing_t0015.png");
+    let out = dir.join("out");
+    let results = extract_batch(&[good.clone(), blank, cropped, missing], &options(truth.scale), &out, false).unwrap();
+    let status: Vec<bool> = results.iter().map(|r| r.result.is_ok()).collect();
+    assert_eq!(status, [true, false, false, false]);
+    let reasons: Vec<String> = results.iter().filter_map(|r| r.result.as_ref().err().cloned()).collect();
+    assert!(reasons[0].contains("no drop"), "{}", reasons[0]);
+    assert!(reasons[1].contains("border"), "{}", reasons[1]);
+    assert!(reasons[2].contains("cannot read"), "{}", reasons[2]);
+    let csv = std::fs::read_to_string(out.join("measures.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+    assert!(csv.lines().nth(1).unwrap().contains(",12,ok,"), "time from the file name: {csv}");
+    assert_eq!(csv.lines().filter(|l| l.contains(",failed,")).count(), 3);
+    // The profile loads back (the input of fitting), in mm about the axis.
+    let profile = Profile::load(&out.join("drop_t0012.png.profile.csv")).unwrap();
+    assert!(profile.points.len() > 500);
+    let r_max = profile.points.iter().map(|p| p.r).fold(0.0, f64::max);
+    assert!((r_max - truth.width / 2.0).abs() < 2.0 / truth.scale, "{r_max}");
+    assert!(
+        profile.points.iter().any(|p| p.curve == "submerged") && profile.points.iter().any(|p| p.curve == "exposed")
+    );
+    assert!(out.join("drop_t0012.png.overlay.png").is_file());
+    // A malformed profile is rejected naming the file and line.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "curve,side,r,z\nexposed,left,0.1,abc\n").unwrap();
+    let e = Profile::load(&bad).unwrap_err();
+    assert!(e.contains("bad.csv") && e.contains("line 2"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn sessile_and_pendant_geometries_cut_at_the_substrate_and_the_needle() {
+    // A sessile drop: the upper cap of the Ṽ = 0.84 lens resting on a dark
+    // substrate below the triple line; a pendant drop: the lower cap
+    // hanging from a dark needle reaching the top border.
+    let (img, truth) = rendered(0.84, &RenderOptions::default());
+    let (w, h) = img.dimensions();
+    let ty = truth.triple_y.round() as u32;
+    let sessile = GrayImage::from_fn(w, h, |x, y| if y >= ty { image::Luma([30u8]) } else { *img.get_pixel(x, y) });
+    let mut o = options(truth.scale);
+    o.geometry = Geometry::Sessile;
+    let ex = extract(&sessile, &o).unwrap();
+    assert!((ex.cut_y - ty as f64).abs() <= 1.0, "substrate at {} vs {ty}", ex.cut_y);
+    assert!((ex.measures.triple_radius - truth.triple_radius).abs() * truth.scale < 2.0);
+    let ax = truth.axis_x;
+    let pendant = GrayImage::from_fn(w, h, |x, y| {
+        let needle = y < ty && (x as f64 + 0.5 - ax).abs() < 20.0;
+        if y < ty && !needle {
+            image::Luma([235u8])
+        } else if needle {
+            image::Luma([30u8])
+        } else {
+            *img.get_pixel(x, y)
+        }
+    });
+    o.geometry = Geometry::Pendant;
+    let ex = extract(&pendant, &o).unwrap();
+    assert!((ex.cut_y - ty as f64).abs() <= 2.0, "needle tip at {} vs {ty}", ex.cut_y);
+}
