@@ -12,6 +12,10 @@
 //!   Ṽ = 0.69 at N = 100 and to Ṽ = 0.4 at N = 200 (and 800 without contact).
 //! - Sweep `paper-a` (9 points to Ṽ = 0.4, N = 200): wall time on 1 and on all
 //!   cores, without contact and (not with --quick) with the preset's contact.
+//! - Profile extraction of a 1280 × 1024 side view (the worked example at
+//!   Ṽ = 0.75, blur 1 px, noise 3): one image in memory, and a 100-image
+//!   sequence from PNG files (decode, extract, profile CSV, overlay) on 1 and
+//!   on all cores.
 
 use crate::config::{Parameters, Problem};
 use crate::evaporation::{self, EvaporationOptions};
@@ -118,6 +122,7 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
         }
     }
     sweep_rows(w, quick)?;
+    extraction_rows(w, quick)?;
     Ok(())
 }
 
@@ -161,5 +166,52 @@ fn sweep_rows(w: &mut impl Write, quick: bool) -> io::Result<()> {
             failed
         )?;
     }
+    Ok(())
+}
+
+fn extraction_rows(w: &mut impl Write, quick: bool) -> io::Result<()> {
+    use crate::sideview::extract::{ExtractOptions, Geometry, extract};
+    let opts = crate::sideview::render::RenderOptions { blur: 1.0, noise: 3.0, ..Default::default() };
+    let (img, truth) = crate::run::render(&Problem::worked_example(), Some(0.75), &opts).map_err(io::Error::other)?;
+    let eo = ExtractOptions { scale: 1.0 / truth.scale, geometry: Geometry::Floating, threshold: None, cut_line: None };
+    let reps = if quick { 5 } else { 21 };
+    let mut times = Vec::new();
+    for _ in 0..reps {
+        let t = Instant::now();
+        extract(&img, &eo).map_err(io::Error::other)?;
+        times.push(t.elapsed());
+    }
+    writeln!(
+        w,
+        "\nprofile extraction, {}×{} px (target < 50 ms): {:.1?} per image",
+        img.width(),
+        img.height(),
+        median(times)
+    )?;
+    let n = if quick { 20 } else { 100 };
+    let dir = std::env::temp_dir().join(format!("floatdrop-bench-extract-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let paths: Vec<std::path::PathBuf> = (0..n).map(|k| dir.join(format!("frame_{k:04}.png"))).collect();
+    for p in &paths {
+        img.save(p).map_err(io::Error::other)?;
+    }
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut row = Vec::new();
+    for jobs in [1, cores] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build().map_err(io::Error::other)?;
+        let out = dir.join(format!("out{jobs}"));
+        let t = Instant::now();
+        pool.install(|| crate::sideview::extract_batch(&paths, &eo, &out, false)).map_err(io::Error::other)?;
+        row.push(t.elapsed());
+    }
+    writeln!(
+        w,
+        "{n}-image sequence from PNG files: {:.2?} on 1 core, {:.2?} on {cores} (speed-up {:.2})",
+        row[0],
+        row[1],
+        row[0].as_secs_f64() / row[1].as_secs_f64()
+    )?;
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }

@@ -147,45 +147,64 @@ pub struct Measures {
     pub flat_top: f64,
 }
 
-/// The background-normalised image N = I / B.
-fn normalise(img: &GrayImage) -> Vec<f32> {
-    let (w, h) = img.dimensions();
-    let t0 = imageproc::contrast::otsu_level(img) as f64;
-    let (cx, cy, sx, sy) = (0.5 * w as f64, 0.5 * h as f64, 2.0 / w as f64, 2.0 / h as f64);
-    let basis = |x: f64, y: f64| {
-        let (u, v) = ((x - cx) * sx, (y - cy) * sy);
-        [1.0, u, v, u * u, u * v, v * v]
-    };
-    let mut coef = [t0.max(1.0), 0.0, 0.0, 0.0, 0.0, 0.0];
-    for pass in 0..2 {
-        let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
-        let mut atb = nalgebra::SVector::<f64, 6>::zeros();
-        for y in (0..h).step_by(4) {
-            for x in (0..w).step_by(4) {
-                let v = img.get_pixel(x, y).0[0] as f64;
-                let phi = basis(x as f64 + 0.5, y as f64 + 0.5);
-                let model: f64 = phi.iter().zip(&coef).map(|(a, b)| a * b).sum();
-                let bright = if pass == 0 { v > t0 } else { v > 0.8 * model };
-                if bright {
-                    let p = nalgebra::SVector::<f64, 6>::from(phi);
-                    ata += p * p.transpose();
-                    atb += p * v;
+/// The quadratic backlight B(x, y) fitted to the bright pixels.
+struct Background {
+    coef: [f64; 6],
+    centre: (f64, f64),
+    inv: (f64, f64),
+}
+
+impl Background {
+    fn fit(img: &GrayImage) -> Self {
+        let (w, h) = img.dimensions();
+        let t0 = imageproc::contrast::otsu_level(img) as f64;
+        let mut bg = Self {
+            coef: [t0.max(1.0), 0.0, 0.0, 0.0, 0.0, 0.0],
+            centre: (0.5 * w as f64, 0.5 * h as f64),
+            inv: (2.0 / w as f64, 2.0 / h as f64),
+        };
+        for pass in 0..2 {
+            let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+            let mut atb = nalgebra::SVector::<f64, 6>::zeros();
+            for y in (0..h).step_by(4) {
+                for x in (0..w).step_by(4) {
+                    let v = img.get_pixel(x, y).0[0] as f64;
+                    let phi = bg.basis(x, y);
+                    let bright = if pass == 0 { v > t0 } else { v > 0.8 * bg.dot(&phi) };
+                    if bright {
+                        let p = nalgebra::SVector::<f64, 6>::from(phi);
+                        ata += p * p.transpose();
+                        atb += p * v;
+                    }
                 }
             }
+            if let Some(sol) = ata.lu().solve(&atb) {
+                bg.coef.copy_from_slice(sol.as_slice());
+            }
         }
-        if let Some(sol) = ata.lu().solve(&atb) {
-            coef.copy_from_slice(sol.as_slice());
-        }
+        bg
     }
-    let mut out = vec![0.0f32; (w * h) as usize];
-    for y in 0..h {
-        for x in 0..w {
-            let phi = basis(x as f64 + 0.5, y as f64 + 0.5);
-            let b: f64 = phi.iter().zip(&coef).map(|(a, b)| a * b).sum();
-            out[(y * w + x) as usize] = (img.get_pixel(x, y).0[0] as f64 / b.max(1.0)) as f32;
-        }
+
+    fn basis(&self, x: u32, y: u32) -> [f64; 6] {
+        let (u, v) = ((x as f64 + 0.5 - self.centre.0) * self.inv.0, (y as f64 + 0.5 - self.centre.1) * self.inv.1);
+        [1.0, u, v, u * u, u * v, v * v]
     }
-    out
+
+    fn dot(&self, phi: &[f64; 6]) -> f64 {
+        phi.iter().zip(&self.coef).map(|(a, b)| a * b).sum()
+    }
+
+    /// N = I / B over the window [x0, x0 + w) × [y0, y0 + h), every `step`-th pixel.
+    fn normalised(&self, img: &GrayImage, (x0, y0, w, h): (u32, u32, u32, u32), step: u32) -> Vec<f32> {
+        let mut out = Vec::with_capacity((w / step * h / step) as usize);
+        for y in (y0..y0 + h).step_by(step as usize) {
+            for x in (x0..x0 + w).step_by(step as usize) {
+                let b = self.dot(&self.basis(x, y));
+                out.push((img.get_pixel(x, y).0[0] as f64 / b.max(1.0)) as f32);
+            }
+        }
+        out
+    }
 }
 
 /// Otsu's level of values in [0, 1.5] (256 bins).
@@ -255,15 +274,7 @@ fn drop_mask(
         }
     }
     let labels = connected_components(&mask, Connectivity::Eight, image::Luma([0u8]));
-    let mut area = std::collections::HashMap::<u32, usize>::new();
-    for p in labels.pixels() {
-        if p.0[0] > 0 {
-            *area.entry(p.0[0]).or_default() += 1;
-        }
-    }
-    let Some((&best, &size)) = area.iter().max_by_key(|(_, a)| **a) else {
-        return Err(ExtractError::NoDrop { area: 0 });
-    };
+    let (best, size) = largest_label(&labels).ok_or(ExtractError::NoDrop { area: 0 })?;
     if size < 200 {
         return Err(ExtractError::NoDrop { area: size });
     }
@@ -305,6 +316,21 @@ fn drop_mask(
         return Err(ExtractError::TouchesBorder { side: "right" });
     }
     Ok((out, cut))
+}
+
+/// The most frequent non-zero label and its pixel count.
+fn largest_label(labels: &image::ImageBuffer<image::Luma<u32>, Vec<u32>>) -> Option<(u32, usize)> {
+    let mut area: Vec<usize> = Vec::new();
+    for p in labels.pixels() {
+        let l = p.0[0] as usize;
+        if l > 0 {
+            if l >= area.len() {
+                area.resize(l + 1, 0);
+            }
+            area[l] += 1;
+        }
+    }
+    area.iter().enumerate().skip(1).max_by_key(|(_, a)| **a).filter(|(_, a)| **a > 0).map(|(l, a)| (l as u32, *a))
 }
 
 /// Topmost row of a dark band across ≥ 80 % of the width (a substrate).
@@ -589,11 +615,69 @@ fn flat_half_width(points: &[(f64, f64)]) -> f64 {
 
 /// Extract the outline and measures of one image.
 pub fn extract(img: &GrayImage, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
-    let (w, h) = img.dimensions();
-    let n = normalise(img);
-    let t = opts.threshold.unwrap_or_else(|| otsu(&n));
-    let (mask, cut) = drop_mask(&n, w, h, t, opts)?;
-    let (c, inner) = coverage(&n, &mask);
+    let (iw, ih) = img.dimensions();
+    let bg = Background::fit(img);
+    let t = opts.threshold.unwrap_or_else(|| otsu(&bg.normalised(img, (0, 0, iw, ih), 2)));
+    // A floating drop is processed in a window around it (found at half
+    // resolution): the morphology and labelling then cost a fraction of the
+    // frame. Sessile and pendant cuts need whole rows.
+    let window = if opts.geometry == Geometry::Floating && opts.cut_line.is_none() {
+        drop_window(&bg, img, t)?
+    } else {
+        (0, 0, iw, ih)
+    };
+    let n = bg.normalised(img, window, 1);
+    let mut ex = extract_window(&n, window.2, window.3, t, opts)?;
+    let (dx, dy) = (window.0 as f64, window.1 as f64);
+    ex.size = (iw, ih);
+    ex.axis_x += dx;
+    ex.cut_y += dy;
+    for p in ex.cut_points.iter_mut().chain(ex.outline.iter_mut()) {
+        p.x += dx;
+        p.y += dy;
+    }
+    for (y, x0, x1) in ex.flat_segments.iter_mut().flatten() {
+        *y += dy;
+        *x0 += dx;
+        *x1 += dx;
+    }
+    Ok(ex)
+}
+
+/// The window (x0, y0, w, h) of the largest dark region at half resolution,
+/// grown by 40 px; a region touching the frame is an error.
+fn drop_window(bg: &Background, img: &GrayImage, t: f64) -> Result<(u32, u32, u32, u32), ExtractError> {
+    let (iw, ih) = img.dimensions();
+    let (hw, hh) = (iw.div_ceil(2), ih.div_ceil(2));
+    let half = bg.normalised(img, (0, 0, iw, ih), 2);
+    let mask = GrayImage::from_fn(hw, hh, |x, y| {
+        image::Luma([if (half[(y * hw + x) as usize] as f64) < t { 255 } else { 0 }])
+    });
+    let labels = connected_components(&mask, Connectivity::Eight, image::Luma([0u8]));
+    let (best, size) = largest_label(&labels).ok_or(ExtractError::NoDrop { area: 0 })?;
+    if size < 50 {
+        return Err(ExtractError::NoDrop { area: 4 * size });
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+    for (x, y, p) in labels.enumerate_pixels() {
+        if p.0[0] == best {
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+    }
+    for (hit, side) in [(y0 == 0, "top"), (y1 + 1 >= hh, "bottom"), (x0 == 0, "left"), (x1 + 1 >= hw, "right")] {
+        if hit {
+            return Err(ExtractError::TouchesBorder { side });
+        }
+    }
+    let (gx0, gy0) = ((2 * x0).saturating_sub(40), (2 * y0).saturating_sub(40));
+    let (gx1, gy1) = ((2 * x1 + 42).min(iw), (2 * y1 + 42).min(ih));
+    Ok((gx0, gy0, gx1 - gx0, gy1 - gy0))
+}
+
+/// [`extract`] on a normalised window `n` (w × h).
+fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
+    let (mask, cut) = drop_mask(n, w, h, t, opts)?;
+    let (c, inner) = coverage(n, &mask);
     let rows = row_edges(&c, &inner, w, h);
     let cols = column_edges(&c, &inner, w, h);
     // Axis: median of the midpoints of rows away from the apices.

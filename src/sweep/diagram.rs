@@ -127,7 +127,7 @@ fn panel_grid(sweep: &Sweep, records: &[PointRecord], base: &Path) -> Result<(),
     }
     let pad = 0.15 * (zhi - zlo).max(rmax);
     let view = View { r_max: (1.4 * rmax).min(radius), z: (zlo - pad, zhi + pad) };
-    let pw = 420u32;
+    let pw = if cols.len() > 5 { 300u32 } else { 420 };
     let ph = ((pw - 60) as f64 * (view.z.1 - view.z.0) / (2.0 * view.r_max)) as u32 + 80;
     let ph = ph.clamp(200, 600);
     let legend_h = 72u32;
@@ -362,7 +362,8 @@ fn draw_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, m: &Map) -> Resul
             .map_err(|x| e(&x))?;
         for &(c, r, i) in at {
             let rec = &records[i];
-            let (x, y) = (c as f64, r as f64);
+            // Row 0 at the top, as in the panel grid.
+            let (x, y) = (c as f64, (nr - 1 - r) as f64);
             let colour = match (rec.status, dominant(rec, cap)) {
                 (Status::Complete, Some(reg)) => regime_colour(reg),
                 (Status::Stopped, _) => RGBColor(170, 170, 170),
