@@ -735,7 +735,7 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
         (Geometry::Floating, None) => {
             match (rim_corner(&rows, y_top, y_bot, -1.0), rim_corner(&rows, y_top, y_bot, 1.0)) {
                 (Some(l), Some(r)) => [l, r],
-                _ => oil_surface(&n, &mask, &rows).ok_or(ExtractError::NoCutLine { what: "oil surface" })?,
+                _ => oil_surface(n, &mask, &rows).ok_or(ExtractError::NoCutLine { what: "oil surface" })?,
             }
         }
         (Geometry::Sessile | Geometry::Pendant, None) => {
