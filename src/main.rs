@@ -211,6 +211,12 @@ fn run(command: Command) -> anyhow::Result<()> {
                 failed.len(),
                 out.join("measures.csv").display()
             );
+            if failed.len() == results.len() {
+                anyhow::bail!(
+                    "no image could be measured (reasons above and in {})",
+                    out.join("measures.csv").display()
+                );
+            }
             Ok(())
         }
         Command::Bench { quick } => {

@@ -170,3 +170,50 @@ fn examples_are_valid_configurations() {
     }
     assert!(count >= 2);
 }
+
+#[test]
+fn render_then_extract_a_sequence() {
+    let dir = tempdir!();
+    let (a, b) = (dir.join("frame_01.png"), dir.join("frame_02.png"));
+    for (path, v) in [(&a, "0.84"), (&b, "0.75")] {
+        let args =
+            ["render", "--out", path.to_str().unwrap(), "--size", "640x512", "--scale", "150", "--volume-ratio", v];
+        let (code, _, err) = floatdrop(&args);
+        assert_eq!(code, 0, "{err}");
+    }
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("frame_02.json")).unwrap()).unwrap();
+    assert!(truth["truth"]["flat_bottom"].as_f64().unwrap() > 0.0);
+    let out = dir.join("out");
+    let scale = format!("{}", 1.0 / 150.0);
+    let missing = dir.join("frame_03.png");
+    let args = [
+        "extract",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        missing.to_str().unwrap(),
+        "--scale",
+        &scale,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, stdout, err) = floatdrop(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("3 images: 2 measured, 1 failed"), "{stdout}");
+    assert!(err.contains("frame_03.png") && err.contains("cannot read"), "{err}");
+    let measures = std::fs::read_to_string(out.join("measures.csv")).unwrap();
+    let volume = |line: &str| line.split(',').nth(4).unwrap().parse::<f64>().unwrap();
+    let lines: Vec<&str> = measures.lines().collect();
+    assert!(
+        (volume(lines[1]) - 0.84).abs() < 0.84 * 5e-3 && (volume(lines[2]) - 0.75).abs() < 0.75 * 5e-3,
+        "{measures}"
+    );
+    for f in ["frame_01.png.profile.csv", "frame_02.png.overlay.png", "timeseries.png", "timeseries.svg"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    // Nothing measurable: a clear error and a non-zero exit.
+    let (code, _, err) =
+        floatdrop(&["extract", missing.to_str().unwrap(), "--scale", "0.01", "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("no image could be measured"), "{err}");
+}
