@@ -156,3 +156,18 @@ fn sessile_and_pendant_geometries_cut_at_the_substrate_and_the_needle() {
     let ex = extract(&pendant, &o).unwrap();
     assert!((ex.cut_y - ty as f64).abs() <= 2.0, "needle tip at {} vs {ty}", ex.cut_y);
 }
+
+#[test]
+fn a_sheared_silhouette_has_an_ambiguous_axis() {
+    // Shear the rendered drop by 0.1 px per row: the rows' midpoints drift
+    // over ~20 px, which is not a body of revolution seen from the side.
+    let (img, truth) = rendered(0.84, &RenderOptions::default());
+    let (w, h) = img.dimensions();
+    let sheared = GrayImage::from_fn(w, h, |x, y| {
+        let shift = (0.1 * (y as f64 - truth.triple_y)).round() as i64;
+        let xs = (x as i64 - shift).clamp(0, w as i64 - 1) as u32;
+        *img.get_pixel(xs, y)
+    });
+    let e = extract(&sheared, &options(truth.scale)).unwrap_err();
+    assert!(e.to_string().contains("ambiguous symmetry axis"), "{e}");
+}
