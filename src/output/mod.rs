@@ -10,7 +10,7 @@ pub mod figures;
 use crate::assembly::Model;
 use crate::config::{Dimensional, Problem};
 use crate::energy::membrane::Regime;
-use crate::geometry::{CURVE_NAMES, Point, Shape};
+use crate::geometry::{CURVE_NAMES, Shape};
 use crate::state::{self, Crossing, ElementState, RegimeInterval};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -48,24 +48,9 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
 /// given, the dimensional input with its scales.
 #[derive(Clone, Debug, Serialize)]
 pub struct ParametersRecord {
-    /// γ1.
-    pub gamma1: f64,
-    /// γ2.
-    pub gamma2: f64,
-    /// Bo.
-    pub bond: f64,
-    /// D.
-    pub density_ratio: f64,
-    /// θw.
-    pub wall_angle: f64,
-    /// R.
-    pub container_radius: f64,
-    /// h.
-    pub oil_depth: f64,
-    /// E on (Γ1, Γ2).
-    pub young: Option<[f64; 2]>,
-    /// ν.
-    pub poisson: Option<f64>,
+    /// γ1, γ2, Bo, D, θw, R, h, E on (Γ1, Γ2), ν.
+    #[serde(flatten)]
+    pub physics: crate::config::Parameters,
     /// N1, N2, N3.
     pub elements: [usize; 3],
     /// Non-penetration on.
@@ -93,15 +78,7 @@ impl ParametersRecord {
     pub fn new(problem: &Problem) -> Self {
         let p = &problem.parameters;
         Self {
-            gamma1: p.gamma1,
-            gamma2: p.gamma2,
-            bond: p.bond,
-            density_ratio: p.density_ratio,
-            wall_angle: p.wall_angle,
-            container_radius: p.container_radius,
-            oil_depth: p.oil_depth,
-            young: p.young,
-            poisson: p.poisson,
+            physics: p.clone(),
             elements: problem.elements,
             contact: problem.contact,
             volume_ratios: problem.volume_ratios.clone(),
@@ -140,24 +117,9 @@ pub struct StateRecord {
     pub iterations: usize,
     /// Residual norm of the state.
     pub residual: f64,
-    /// Energy E0 or E*.
-    pub energy: f64,
-    /// Drop pressure p.
-    pub p: f64,
-    /// Oil pressure q.
-    pub q: f64,
-    /// Triple-line point.
-    pub triple_line: Point,
-    /// Top apex height.
-    pub apex_top: f64,
-    /// Bottom apex height.
-    pub apex_bottom: f64,
-    /// Wall contact height.
-    pub wall_height: f64,
-    /// Drop volume.
-    pub drop_volume: f64,
-    /// Oil volume.
-    pub oil_volume: f64,
+    /// Energy, pressures, triple line, apices, wall height and volumes.
+    #[serde(flatten)]
+    pub scalars: state::Summary,
     /// No curve crosses itself or another.
     pub admissible: bool,
     /// Where curves cross (empty when admissible).
@@ -230,15 +192,7 @@ impl StateOutput {
             converged: true,
             iterations,
             residual,
-            energy: sm.energy,
-            p: sm.p,
-            q: sm.q,
-            triple_line: sm.triple_line,
-            apex_top: sm.apex_top,
-            apex_bottom: sm.apex_bottom,
-            wall_height: sm.wall_height,
-            drop_volume: sm.drop_volume,
-            oil_volume: sm.oil_volume,
+            scalars: sm,
             admissible: crossings.is_empty(),
             crossings,
             contact: contact.map(|c| c.0),

@@ -348,10 +348,10 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     row.insert("admissible".into(), r.admissible.into());
     let active = r.contact.as_ref().is_some_and(|c| c.active_pairs > 0);
     row.insert("contact_active".into(), active.into());
-    row.insert("p".into(), r.p.into());
-    row.insert("q".into(), r.q.into());
-    row.insert("triple_r".into(), r.triple_line.r.into());
-    row.insert("triple_z".into(), r.triple_line.z.into());
+    row.insert("p".into(), r.scalars.p.into());
+    row.insert("q".into(), r.scalars.q.into());
+    row.insert("triple_r".into(), r.scalars.triple_line.r.into());
+    row.insert("triple_z".into(), r.scalars.triple_line.z.into());
     for cap in ["gamma1", "gamma2"] {
         for regime in crate::energy::membrane::Regime::ALL {
             let f = r.area_fraction.get(cap).and_then(|m| m.get(regime.name())).copied().unwrap_or(0.0);

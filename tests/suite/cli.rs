@@ -1,25 +1,14 @@
 //! The `floatdrop` binary: configuration errors, solver outcomes and output files.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-/// A fresh, empty directory for one test.
+use crate::common::floatdrop;
+
+/// A fresh, empty directory for one test (named by its line).
 macro_rules! tempdir {
-    () => {{
-        let dir = std::env::temp_dir().join(format!("floatdrop-test-{}-{}", std::process::id(), line!()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
-    }};
-}
-
-fn floatdrop(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_floatdrop")).args(args).output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
+    () => {
+        crate::common::tempdir(&format!("cli-{}", line!()))
+    };
 }
 
 /// The worked example with `replace` applied (pairs of old, new text).

@@ -9,10 +9,7 @@ use image::GrayImage;
 use std::path::PathBuf;
 
 fn tempdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("floatdrop-sideview-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    crate::common::tempdir(&format!("sideview-{name}"))
 }
 
 /// The worked example (N = 200) rendered at Ṽ = `v`.

@@ -1,24 +1,13 @@
 //! `floatdrop sweep` (issue #5): grids, presets, resumption, sharding over
 //! separate processes, failed points.
 
+use crate::common::floatdrop;
 use floatdrop::sweep::spec::{Sweep, paper_c_wall_angles};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 fn tempdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("floatdrop-sweep-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn floatdrop(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_floatdrop")).args(args).output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
+    crate::common::tempdir(&format!("sweep-{name}"))
 }
 
 /// A small sweep (paper-a base at N = 60, the paper's model) over 3 × 2 points.
