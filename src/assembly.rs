@@ -28,6 +28,10 @@ use crate::linalg::{Pattern, Structure};
 
 const FIXED: usize = usize::MAX;
 
+/// A step cut below this fraction by the fixed contact candidate set (not by
+/// an actual collision) asks for a refresh of the candidates instead.
+pub const REFRESH_FRACTION: f64 = 0.1;
+
 /// Weight of the pseudo-time relaxation of the volume constraints.
 pub const MULTIPLIER_METRIC: f64 = 1.0;
 
@@ -593,17 +597,20 @@ impl Model {
     /// apart (0.8 of the first time of impact of a candidate pair), cap nodes
     /// off the axis, and every node within margin/2 of where the candidates
     /// were found (so no other pair can come within d̂).
+    ///
+    /// The last two limits are artefacts of a fixed candidate set, not of
+    /// the physics: when one of them would cut the step below
+    /// [`REFRESH_FRACTION`] and a refresh would lift it (a watched pair
+    /// that should join the barrier, a node that has travelled from its
+    /// anchor) on a step that moves no node further than margin/2, the limit is 0, which asks the caller to rebuild the
+    /// candidates around `x` ([`crate::solver::newton::NewtonError::Blocked`]).
     pub fn contact_step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
         let Some(cm) = &self.contact else { return 1.0 };
         let geo = self.layout.geometric_dim();
         let mut zero = vec![0.0; x.len()];
         zero[..geo].copy_from_slice(&dx[..geo]);
         let (from, step) = (self.layout.shape(x), self.displacement_shape(&zero));
-        let mut alpha = crate::contact::max_step(&from, &step, &cm.candidates);
-        let (watched, limiting) = crate::contact::watched_step(&from, &step, &cm.watched, cm.barrier.d_hat);
-        alpha = alpha.min(watched);
-        // Pairs that a step wanted to bring within d̂ join the barrier at the next refresh.
-        cm.approaching.borrow_mut().extend(limiting);
+        let mut alpha = crate::contact::max_step(&from, &step, &cm.candidates).min(1.0);
         for c in 0..2 {
             for (p, d) in from.curves[c].iter().zip(&step.curves[c]).skip(1) {
                 if d.r < 0.0 {
@@ -612,12 +619,29 @@ impl Model {
             }
         }
         let travel = 0.5 * cm.margin;
+        // A step that moves some node further than the candidates reach is
+        // an overshoot for the line search to cut, not a reason to refresh.
+        let moderate = dx[..geo].iter().all(|d| d.abs() <= travel);
+        let (watched, limiting) = crate::contact::watched_step(&from, &step, &cm.watched, cm.barrier.d_hat);
+        if watched < alpha {
+            // Pairs that a step wanted to bring within d̂ join the barrier at the next refresh.
+            cm.approaching.borrow_mut().extend(limiting);
+            if moderate && watched < REFRESH_FRACTION * alpha {
+                return 0.0;
+            }
+            alpha = watched;
+        }
+        let mut travelled = false;
         for i in 0..geo {
             let moved = (x[i] + alpha * dx[i] - cm.anchor[i]).abs();
             if moved > travel && dx[i] != 0.0 {
                 let limit = ((travel - (x[i] - cm.anchor[i]).abs()).max(0.0) / dx[i].abs()).max(0.0);
+                travelled |= (x[i] - cm.anchor[i]).abs() > 0.5 * travel;
                 alpha = alpha.min(limit);
             }
+        }
+        if travelled && alpha < REFRESH_FRACTION {
+            return 0.0;
         }
         alpha
     }

@@ -147,7 +147,7 @@ pub fn evaporate(
     let mut cont = Continuation::new(&model, opts.continuation.clone());
     // Ṽ = 1: the reference is the solution up to the pinning's tension;
     // converge it in the current model.
-    cont.solve(&model, &mut x).map_err(|source| ContinuationError::Failed {
+    cont.solve(&mut model, &mut x).map_err(|source| ContinuationError::Failed {
         parameter: Parameter::DropVolume,
         reached: 1.0,
         target: 1.0,

@@ -160,7 +160,8 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
     model.init_means(&mut x);
 
     let mut cont = Continuation::new(&model, opts.continuation.clone());
-    cont.solve(&model, &mut x).map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
+    cont.solve(&mut model, &mut x)
+        .map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
     let x = cont
         .arclength_to(&mut model, Parameter::WallAngle, target.wall_angle, x)
         .map_err(|e| ReferenceError::Solver { stage: "continuation in the wall angle at Bo = 0", source: e.into() })?;

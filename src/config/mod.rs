@@ -107,7 +107,7 @@ impl Default for SolverSettings {
             max_iterations: n.max_iterations,
             pinning: 1e-6,
             relaxation_smoothing: 1e-9,
-            path_smoothing: 1e-6,
+            path_smoothing: 1e-3,
             contact_distance: 0.1,
             contact_stiffness: 1.0,
             initial_volume_step: 0.02,

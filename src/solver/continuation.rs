@@ -76,7 +76,7 @@ impl Default for ContinuationSettings {
             initial_step: 0.05,
             max_step: 0.1,
             fold_tolerance: 1e-6,
-            path_smoothing: 1e-6,
+            path_smoothing: 1e-3,
             rescue_step: 1e-3,
             rescue_iterations: 400,
         }
@@ -99,7 +99,7 @@ impl Stats {
         self.newton_iterations += match r {
             Ok(rep) => rep.iterations,
             Err(NewtonError::MaximumIterations { iterations, .. }) => *iterations,
-            Err(NewtonError::Stalled { iteration, .. }) => *iteration,
+            Err(NewtonError::Stalled { iteration, .. } | NewtonError::Blocked { iteration, .. }) => *iteration,
             Err(_) => 1,
         };
     }
@@ -133,6 +133,23 @@ pub enum ContinuationError {
         /// Value aimed at.
         target: f64,
         /// The last corrector's failure.
+        source: NewtonError,
+    },
+    /// A stop was reached with the path's smoothing, but the relaxation
+    /// could not be sharpened there to the model's smoothing.
+    #[error(
+        "at {parameter:?} = {at:.6} the relaxation smoothing could be lowered only to ε = {reached:.2e} (wanted {target:.0e}): {source}"
+    )]
+    Sharpen {
+        /// Continuation parameter.
+        parameter: Parameter,
+        /// The stop.
+        at: f64,
+        /// Smallest smoothing with a converged state.
+        reached: f64,
+        /// The model's smoothing.
+        target: f64,
+        /// The last stage's failure.
         source: NewtonError,
     },
     /// The linearised system could not be solved for a tangent.
@@ -376,10 +393,48 @@ impl Continuation {
     }
 
     /// One Newton solve of `model` from `x` (in place).
-    pub fn solve(&mut self, model: &Model, x: &mut [f64]) -> Result<Report, NewtonError> {
-        let r = self.base.solve(model, x, &self.settings.newton);
-        self.stats.count(&r);
-        r
+    pub fn solve(&mut self, model: &mut Model, x: &mut [f64]) -> Result<Report, NewtonError> {
+        let settings = self.settings.newton.clone();
+        self.solve_with(model, None, x, &settings)
+    }
+
+    /// Newton solve of `model` (with `physics` instead of its own, when
+    /// given) from `x`, in place. Contact candidates are fixed during a
+    /// Newton iteration and every node may travel only half the search
+    /// margin from where they were found; when an iterate gets there
+    /// ([`NewtonError::Blocked`]) the candidates are rebuilt around it and
+    /// the iteration resumes from it. Effort is counted in the stats.
+    fn solve_with(
+        &mut self,
+        model: &mut Model,
+        physics: Option<&Physics>,
+        x: &mut [f64],
+        settings: &NewtonSettings,
+    ) -> Result<Report, NewtonError> {
+        const REFRESHES: usize = 50;
+        let mut total = Report::default();
+        for round in 0.. {
+            let r = match physics {
+                Some(ph) => self.base.solve(&WithPhysics { model, physics: ph.clone() }, x, settings),
+                None => self.base.solve(&*model, x, settings),
+            };
+            self.stats.count(&r);
+            match r {
+                Ok(rep) => {
+                    total.iterations += rep.iterations;
+                    total.residual = rep.residual;
+                    total.history.extend(rep.history);
+                    return Ok(total);
+                }
+                Err(NewtonError::Blocked { iteration, .. }) if round < REFRESHES => {
+                    total.iterations += iteration;
+                    log(|| format!("  contact candidates refreshed after {iteration} iterations"));
+                    self.prepare(model, x);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        unreachable!("the loop returns")
     }
 
     /// Unit tangent at a converged (x, t), oriented along (tx_prev, tt_prev).
@@ -634,9 +689,7 @@ impl Continuation {
                     xt.copy_from_slice(x);
                     self.prepare(model, &xt);
                     log(|| format!("  rescue start: {}", model.worst_residual(&xt)));
-                    let r = self.base.solve(&*model, &mut xt, &rescue);
-                    self.stats.count(&r);
-                    result = r;
+                    result = self.solve_with(model, None, &mut xt, &rescue);
                 }
                 log(|| match &result {
                     Ok(r) => format!(
@@ -674,14 +727,18 @@ impl Continuation {
             if model.physics.smoothing > final_smoothing {
                 let path_smoothing = model.physics.smoothing;
                 let mut xr = x.clone();
-                let r = self.sharpen(model, &mut xr, path_smoothing, final_smoothing);
-                self.stats.count(&r);
-                r.map_err(|source| ContinuationError::Failed {
-                    parameter: param,
-                    reached: stop,
-                    target: stop,
-                    source,
-                })?;
+                if let Err((source, reached)) = self.sharpen(model, &mut xr, path_smoothing, final_smoothing) {
+                    // Keep the most sharpened state, with its smoothing.
+                    *x = xr;
+                    model.physics.smoothing = reached;
+                    return Err(ContinuationError::Sharpen {
+                        parameter: param,
+                        at: stop,
+                        reached,
+                        target: final_smoothing,
+                        source,
+                    });
+                }
                 model.physics.smoothing = final_smoothing;
                 at_stop(k, model, &xr, &self.stats);
                 model.physics.smoothing = path_smoothing;
@@ -693,24 +750,44 @@ impl Continuation {
         Ok(())
     }
 
-    /// Continuation in the relaxation smoothing, from `from` down tenfold per
-    /// stage to `to`, each stage a Newton solve from the last.
-    fn sharpen(&mut self, model: &mut Model, x: &mut [f64], from: f64, to: f64) -> Result<Report, NewtonError> {
+    /// Continuation in the relaxation smoothing from `from` down to `to` in
+    /// log ε: tenfold stages, each a Newton solve from the last; a failed
+    /// stage is retried from the last good state with the square root of
+    /// its factor, and the factor regrows (squared, at most 10) after a
+    /// success. The stage factor is the step length of this continuation.
+    /// On failure `x` holds the state at the smallest smoothing reached,
+    /// returned with the error.
+    fn sharpen(&mut self, model: &mut Model, x: &mut [f64], from: f64, to: f64) -> Result<Report, (NewtonError, f64)> {
         let mut total = Report::default();
-        let stages = (from / to).log10().ceil().max(1.0) as i32;
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
-        for k in 1..=stages {
-            let eps = if k == stages { to } else { from * 10f64.powi(-k) };
+        let (mut eps, mut factor) = (from, 10.0f64);
+        let mut good = x.to_vec();
+        while eps > to {
+            // Land on `to` exactly rather than a rounding error above it.
+            let next = if eps / factor < to * (1.0 + 1e-9) { to } else { eps / factor };
             self.prepare(model, x);
             let mut physics = model.physics.clone();
-            physics.smoothing = eps;
-            let r = self.base.solve(&WithPhysics { model, physics }, x, &settings);
-            log(|| format!("  sharpen to ε = {eps:.0e}: {:?}", r.as_ref().map(|r| r.iterations)));
-            let r = r?;
-            total.iterations += r.iterations;
-            total.residual = r.residual;
-            total.history.extend(r.history);
+            physics.smoothing = next;
+            let r = self.solve_with(model, Some(&physics), x, &settings);
+            log(|| format!("  sharpen to ε = {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
+            match r {
+                Ok(r) => {
+                    total.iterations += r.iterations;
+                    total.residual = r.residual;
+                    total.history.extend(r.history);
+                    eps = next;
+                    good.copy_from_slice(x);
+                    factor = (factor * factor).min(10.0);
+                }
+                Err(e) => {
+                    x.copy_from_slice(&good);
+                    factor = factor.sqrt();
+                    if factor < 1.1 {
+                        return Err((e, eps));
+                    }
+                }
+            }
         }
         Ok(total)
     }

@@ -67,7 +67,8 @@ pub trait System {
     fn residual_norm(&self, f: &[f64]) -> f64;
     /// Add `scale` × the pseudo-time metric to Jacobian values.
     fn add_metric(&self, jac: &mut [f64], scale: f64);
-    /// Largest fraction of the step `dx` from `x` that stays admissible.
+    /// Largest fraction of the step `dx` from `x` that stays admissible;
+    /// 0 stops the iteration with [`NewtonError::Blocked`].
     fn step_limit(&self, _x: &[f64], _dx: &[f64]) -> f64 {
         1.0
     }
@@ -169,6 +170,16 @@ pub enum NewtonError {
         /// What the last trial step ran into.
         reason: String,
     },
+    /// [`System::step_limit`] allows no motion: the system's admissible
+    /// region must be rebuilt around the current iterate (contact
+    /// candidates) before the iteration can go on.
+    #[error("step blocked at iteration {iteration} (residual {residual:.3e}): the contact candidates need a refresh")]
+    Blocked {
+        /// Iteration at which it was blocked.
+        iteration: usize,
+        /// Residual reached.
+        residual: f64,
+    },
     /// The initial guess cannot be evaluated.
     #[error("initial guess invalid: {0}")]
     InvalidStart(InvalidState),
@@ -244,7 +255,10 @@ impl Newton {
                     last_reason = e.to_string();
                     None
                 }
-                Ok(()) => self.line_search(sys, x, dt, settings, &mut last_reason),
+                Ok(()) => match self.line_search(sys, x, dt, settings, &mut last_reason) {
+                    Ok(accepted) => accepted,
+                    Err(()) => return Err(NewtonError::Blocked { iteration: it, residual: res }),
+                },
             };
             match accepted {
                 Some((res_new, eval, alpha)) => {
@@ -289,7 +303,8 @@ impl Newton {
 
     /// Backtracking along `dx`; returns the accepted residual norm, the
     /// trial's evaluation and the step fraction, with the trial state, residual and Jacobian left in
-    /// the `*_trial` buffers.
+    /// the `*_trial` buffers; `Err` when [`System::step_limit`] allows no
+    /// motion at all.
     fn line_search(
         &mut self,
         sys: &impl System,
@@ -297,7 +312,7 @@ impl Newton {
         dt: f64,
         settings: &NewtonSettings,
         reason: &mut String,
-    ) -> Option<(f64, Eval, f64)> {
+    ) -> Result<Option<(f64, Eval, f64)>, ()> {
         let cons = sys.multipliers();
         let merit = self.potential.filter(|_| !cons.is_empty()).map(|pot| {
             let mu = 2.0 * cons.iter().map(|&k| (x[k] + self.dx[k]).abs()).fold(0.0, f64::max) + 1.0;
@@ -317,6 +332,9 @@ impl Newton {
         });
         let norm = l2(&self.f);
         let mut alpha = sys.step_limit(x, &self.dx).min(1.0);
+        if alpha <= 0.0 {
+            return Err(());
+        }
         for _ in 0..=settings.max_backtracks {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
                 *t = xi + alpha * di;
@@ -343,13 +361,13 @@ impl Newton {
                         }
                     };
                     if ok && norm_new.is_finite() {
-                        return Some((sys.residual_norm(&self.f_trial), eval, alpha));
+                        return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha)));
                     }
                 }
             }
             alpha *= 0.5;
         }
-        None
+        Ok(None)
     }
 
     /// Factor J(x) and solve J y = rhs in place (tangents, predictors).
