@@ -659,6 +659,21 @@ impl Model {
         Shape { curves: [curve(0), curve(1), curve(2)] }
     }
 
+    /// Pinning weight η of the membrane caps (`None` for liquid caps).
+    pub fn pinning(&self) -> Option<f64> {
+        match &self.caps {
+            Caps::Membrane { eta, .. } => Some(*eta),
+            _ => None,
+        }
+    }
+
+    /// Set the pinning weight η of membrane caps (no effect on liquid caps).
+    pub fn set_pinning(&mut self, value: f64) {
+        if let Caps::Membrane { eta, .. } = &mut self.caps {
+            *eta = value;
+        }
+    }
+
     /// Make `x0` an exact equilibrium: add the load g = −F(x0) on the node
     /// coordinates. Used when the membrane forms on the discrete reference
     /// state: that state is in equilibrium with the reference's

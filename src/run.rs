@@ -43,6 +43,7 @@ pub fn continuation_settings(problem: &Problem) -> ContinuationSettings {
         initial_step: s.initial_volume_step,
         max_step: s.max_volume_step,
         path_smoothing: s.path_smoothing.max(s.relaxation_smoothing),
+        path_pinning: s.path_pinning.max(s.pinning),
         ..ContinuationSettings::default()
     }
 }

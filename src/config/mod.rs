@@ -89,6 +89,9 @@ pub struct SolverSettings {
     pub relaxation_smoothing: f64,
     /// Smoothing ε along the evaporation path between reported states.
     pub path_smoothing: f64,
+    /// Pinning η along the evaporation path between reported states (at
+    /// least `pinning`; lowered to it at each reported state).
+    pub path_pinning: f64,
     /// Contact barrier distance d̂ in units of the caps' mean segment length.
     pub contact_distance: f64,
     /// Contact barrier pressure scale κ₀.
@@ -108,6 +111,7 @@ impl Default for SolverSettings {
             pinning: 1e-6,
             relaxation_smoothing: 1e-9,
             path_smoothing: 1e-3,
+            path_pinning: 1e-5,
             contact_distance: 0.1,
             contact_stiffness: 1.0,
             initial_volume_step: 0.02,
@@ -354,8 +358,10 @@ impl Problem {
         }
         let solver = raw.solver.clone().unwrap_or_default();
         solver.newton().validate().map_err(err)?;
-        if !(solver.pinning > 0.0 && solver.pinning < 1e-2) {
-            return Err(err(format!("solver.pinning = {}: must lie in (0, 1e-2)", solver.pinning)));
+        for (key, v) in [("pinning", solver.pinning), ("path_pinning", solver.path_pinning)] {
+            if !(v > 0.0 && v < 1e-2) {
+                return Err(err(format!("solver.{key} = {v}: must lie in (0, 1e-2)")));
+            }
         }
         for (key, v) in
             [("initial_volume_step", solver.initial_volume_step), ("max_volume_step", solver.max_volume_step)]

@@ -61,6 +61,9 @@ pub struct ContinuationSettings {
     /// Relaxation smoothing ε of a membrane path between its stops; at
     /// each stop the state is sharpened to the model's ε.
     pub path_smoothing: f64,
+    /// Smallest pinning η of the membrane caps along a path; at each stop
+    /// it is lowered back to the model's η (as the smoothing is).
+    pub path_pinning: f64,
     /// Step below which a failed step is retried by a long gradient flow.
     pub rescue_step: f64,
     /// Iteration limit of that gradient flow.
@@ -77,6 +80,7 @@ impl Default for ContinuationSettings {
             max_step: 0.1,
             fold_tolerance: 1e-6,
             path_smoothing: 1e-3,
+            path_pinning: 1e-5,
             rescue_step: 1e-3,
             rescue_iterations: 400,
         }
@@ -135,19 +139,21 @@ pub enum ContinuationError {
         /// The last corrector's failure.
         source: NewtonError,
     },
-    /// A stop was reached with the path's smoothing, but the relaxation
-    /// could not be sharpened there to the model's smoothing.
+    /// A stop was reached with the path's regularisation, but it could not
+    /// be lowered there to the model's.
     #[error(
-        "at {parameter:?} = {at:.6} the relaxation smoothing could be lowered only to ε = {reached:.2e} (wanted {target:.0e}): {source}"
+        "at {parameter:?} = {at:.6} the {regularisation} could be lowered only to {reached:.2e} (wanted {target:.0e}): {source}"
     )]
     Sharpen {
         /// Continuation parameter.
         parameter: Parameter,
         /// The stop.
         at: f64,
-        /// Smallest smoothing with a converged state.
+        /// Which regularisation: "relaxation smoothing ε" or "pinning η".
+        regularisation: &'static str,
+        /// Smallest value with a converged state.
         reached: f64,
-        /// The model's smoothing.
+        /// The model's value.
         target: f64,
         /// The last stage's failure.
         source: NewtonError,
@@ -188,41 +194,6 @@ impl System for Model {
     }
     fn add_metric(&self, jac: &mut [f64], scale: f64) {
         Model::add_metric(self, jac, scale)
-    }
-}
-
-/// A model evaluated with other physical parameters.
-struct WithPhysics<'a> {
-    model: &'a Model,
-    physics: Physics,
-}
-
-impl System for WithPhysics<'_> {
-    fn pattern(&self) -> &Pattern {
-        self.model.pattern()
-    }
-    fn structure(&self) -> Option<Structure> {
-        Some(self.model.structure())
-    }
-    fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
-        self.model
-            .evaluate_with(&self.physics, x, f, jac)
-            .map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
-    }
-    fn multipliers(&self) -> &[usize] {
-        self.model.multipliers()
-    }
-    fn multiplier_metric(&self) -> f64 {
-        crate::assembly::MULTIPLIER_METRIC
-    }
-    fn residual_norm(&self, f: &[f64]) -> f64 {
-        self.model.residual_norm(f)
-    }
-    fn add_metric(&self, jac: &mut [f64], scale: f64) {
-        self.model.add_metric(jac, scale)
-    }
-    fn step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
-        self.model.contact_step_limit(x, dx)
     }
 }
 
@@ -395,29 +366,24 @@ impl Continuation {
     /// One Newton solve of `model` from `x` (in place).
     pub fn solve(&mut self, model: &mut Model, x: &mut [f64]) -> Result<Report, NewtonError> {
         let settings = self.settings.newton.clone();
-        self.solve_with(model, None, x, &settings)
+        self.solve_with(model, x, &settings)
     }
 
-    /// Newton solve of `model` (with `physics` instead of its own, when
-    /// given) from `x`, in place. Contact candidates are fixed during a
-    /// Newton iteration and every node may travel only half the search
-    /// margin from where they were found; when an iterate gets there
-    /// ([`NewtonError::Blocked`]) the candidates are rebuilt around it and
-    /// the iteration resumes from it. Effort is counted in the stats.
+    /// Newton solve of `model` from `x`, in place. Contact candidates are
+    /// fixed during a Newton iteration and every node may travel only half
+    /// the search margin from where they were found; when an iterate gets
+    /// there ([`NewtonError::Blocked`]) the candidates are rebuilt around it
+    /// and the iteration resumes from it. Effort is counted in the stats.
     fn solve_with(
         &mut self,
         model: &mut Model,
-        physics: Option<&Physics>,
         x: &mut [f64],
         settings: &NewtonSettings,
     ) -> Result<Report, NewtonError> {
         const REFRESHES: usize = 50;
         let mut total = Report::default();
         for round in 0.. {
-            let r = match physics {
-                Some(ph) => self.base.solve(&WithPhysics { model, physics: ph.clone() }, x, settings),
-                None => self.base.solve(&*model, x, settings),
-            };
+            let r = self.base.solve(&*model, x, settings);
             self.stats.count(&r);
             match r {
                 Ok(rep) => {
@@ -636,11 +602,18 @@ impl Continuation {
         let mut ft = vec![0.0; n];
         let mut step = settings.initial_step;
         let mut previous: Option<(Vec<f64>, f64)> = None;
-        // Membrane paths step with a smoother relaxation and sharpen it at the stops.
+        // Membrane paths step with a smoother relaxation and a stronger
+        // pinning, and lower both to the model's at the stops.
         let final_smoothing = model.physics.smoothing;
-        if matches!(model.caps, Caps::Membrane { .. }) {
-            model.physics.smoothing = final_smoothing.max(settings.path_smoothing);
-        }
+        let final_pinning = model.pinning().unwrap_or(0.0);
+        let (path_smoothing, path_pinning) = match model.caps {
+            Caps::Membrane { .. } => {
+                (final_smoothing.max(settings.path_smoothing), final_pinning.max(settings.path_pinning))
+            }
+            _ => (final_smoothing, final_pinning),
+        };
+        model.physics.smoothing = path_smoothing;
+        model.set_pinning(path_pinning);
         for (k, &stop) in stops.iter().enumerate() {
             loop {
                 let t = model.physics.get(param);
@@ -689,7 +662,7 @@ impl Continuation {
                     xt.copy_from_slice(x);
                     self.prepare(model, &xt);
                     log(|| format!("  rescue start: {}", model.worst_residual(&xt)));
-                    result = self.solve_with(model, None, &mut xt, &rescue);
+                    result = self.solve_with(model, &mut xt, &rescue);
                 }
                 log(|| match &result {
                     Ok(r) => format!(
@@ -724,71 +697,88 @@ impl Continuation {
                     }
                 }
             }
-            if model.physics.smoothing > final_smoothing {
-                let path_smoothing = model.physics.smoothing;
+            if path_smoothing > final_smoothing || path_pinning > final_pinning {
                 let mut xr = x.clone();
-                if let Err((source, reached)) = self.sharpen(model, &mut xr, path_smoothing, final_smoothing) {
-                    // Keep the most sharpened state, with its smoothing.
+                let lowered = self
+                    .lower(model, &mut xr, "relaxation smoothing ε", path_smoothing, final_smoothing, |m, v| {
+                        m.physics.smoothing = v
+                    })
+                    .and_then(|_| {
+                        self.lower(model, &mut xr, "pinning η", path_pinning, final_pinning, |m, v| m.set_pinning(v))
+                    });
+                if let Err((regularisation, source, reached)) = lowered {
+                    // Keep the most regularisation-free state, with its parameters.
                     *x = xr;
-                    model.physics.smoothing = reached;
                     return Err(ContinuationError::Sharpen {
                         parameter: param,
                         at: stop,
+                        regularisation,
                         reached,
-                        target: final_smoothing,
+                        target: if regularisation == "pinning η" { final_pinning } else { final_smoothing },
                         source,
                     });
                 }
-                model.physics.smoothing = final_smoothing;
                 at_stop(k, model, &xr, &self.stats);
                 model.physics.smoothing = path_smoothing;
+                model.set_pinning(path_pinning);
             } else {
                 at_stop(k, model, x, &self.stats);
             }
         }
         model.physics.smoothing = final_smoothing;
+        model.set_pinning(final_pinning);
         Ok(())
     }
 
-    /// Continuation in the relaxation smoothing from `from` down to `to` in
-    /// log ε: tenfold stages, each a Newton solve from the last; a failed
-    /// stage is retried from the last good state with the square root of
-    /// its factor, and the factor regrows (squared, at most 10) after a
-    /// success. The stage factor is the step length of this continuation.
-    /// On failure `x` holds the state at the smallest smoothing reached,
-    /// returned with the error.
-    fn sharpen(&mut self, model: &mut Model, x: &mut [f64], from: f64, to: f64) -> Result<Report, (NewtonError, f64)> {
+    /// Continuation of a regularisation parameter of `model` (set by `set`)
+    /// from `from` down to `to` in its logarithm: tenfold stages, each a
+    /// Newton solve from the last; a failed stage is retried from the last
+    /// good state with the square root of its factor, and the factor
+    /// regrows (squared, at most 10) after a success. Nothing to do when
+    /// `from <= to`. On success the model holds `to`; on failure the
+    /// smallest value reached, which `x` is the state of, is returned with
+    /// the error and left in the model.
+    fn lower(
+        &mut self,
+        model: &mut Model,
+        x: &mut [f64],
+        name: &'static str,
+        from: f64,
+        to: f64,
+        set: impl Fn(&mut Model, f64),
+    ) -> Result<Report, (&'static str, NewtonError, f64)> {
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
-        let (mut eps, mut factor) = (from, 10.0f64);
+        let (mut value, mut factor) = (from, 10.0f64);
         let mut good = x.to_vec();
-        while eps > to {
+        while value > to {
             // Land on `to` exactly rather than a rounding error above it.
-            let next = if eps / factor < to * (1.0 + 1e-9) { to } else { eps / factor };
+            let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
+            set(model, next);
             self.prepare(model, x);
-            let mut physics = model.physics.clone();
-            physics.smoothing = next;
-            let r = self.solve_with(model, Some(&physics), x, &settings);
-            log(|| format!("  sharpen to ε = {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
+            let r = self.solve_with(model, x, &settings);
+            log(|| format!("  {name} lowered to {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
             match r {
                 Ok(r) => {
                     total.iterations += r.iterations;
                     total.residual = r.residual;
                     total.history.extend(r.history);
-                    eps = next;
+                    value = next;
                     good.copy_from_slice(x);
                     factor = (factor * factor).min(10.0);
                 }
                 Err(e) => {
                     x.copy_from_slice(&good);
+                    set(model, value);
                     factor = factor.sqrt();
                     if factor < 1.1 {
-                        return Err((e, eps));
+                        return Err((name, e, value));
                     }
                 }
             }
         }
+        set(model, to);
         Ok(total)
     }
 }

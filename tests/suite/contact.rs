@@ -78,27 +78,31 @@ fn brute_force_crossings(shape: &Shape) -> usize {
 
 #[test]
 fn contact_removes_the_crossings_of_the_paper_model() {
-    // Ṽ = 0.69: without contact Γ2 folds through Γ1/Γ3 near the triple line.
+    // Without contact Γ2 folds through Γ1/Γ3 near the triple line from
+    // Ṽ ≈ 0.7 on; the benchmark path with contact must reach Ṽ = 0.4
+    // (issue #4) with every state admissible.
     let p = benchmark();
-    let free = path(&p, 100, &[0.69], &EvaporationOptions::default());
-    let constrained = path(&p, 100, &[0.69], &with_contact(0.1));
-    let (fs, cs) = (free[0].shape(), constrained[0].shape());
-    let (nf, nc) = (brute_force_crossings(&fs), brute_force_crossings(&cs));
-    println!("crossing segment pairs: contact off {nf}, contact on {nc}");
-    assert!(nf > 0, "the paper model must cross at Ṽ = 0.69 (the case exercises contact)");
-    assert_eq!(nc, 0, "contact = true must give an intersection-free state");
-    assert_eq!(state::crossings(&cs).len(), 0);
-    let (report, _) = state::contact_report(&constrained[0].model, &constrained[0].x).unwrap();
-    println!("contact: {report:?}");
-    assert!(report.active_pairs > 0, "the admissible state must press somewhere");
-    assert!(!report.intervals["gamma2"].is_empty());
-    // Energy: the constrained minimum is not below the unconstrained one.
-    let (ef, ec) = (
-        state::summary(&free[0].model, &free[0].x).energy,
-        state::summary(&constrained[0].model, &constrained[0].x).energy,
-    );
-    println!("E* contact off {ef:.10}, on {ec:.10}, difference {:.3e}", ec - ef);
-    assert!(ec >= ef - 1e-9, "constrained energy {ec} below the unconstrained {ef}");
+    for (n, v) in [(100, 0.69), (200, 0.4)] {
+        let free = path(&p, n, &[v], &EvaporationOptions::default());
+        let constrained = path(&p, n, &[v], &with_contact(0.1));
+        let (fs, cs) = (free[0].shape(), constrained[0].shape());
+        let (nf, nc) = (brute_force_crossings(&fs), brute_force_crossings(&cs));
+        println!("N = {n}, Ṽ = {v}: crossing segment pairs: contact off {nf}, contact on {nc}");
+        assert!(nf > 0, "the paper model must cross at Ṽ = {v} (the case exercises contact)");
+        assert_eq!(nc, 0, "contact = true must give an intersection-free state at Ṽ = {v}");
+        assert_eq!(state::crossings(&cs).len(), 0);
+        let (report, _) = state::contact_report(&constrained[0].model, &constrained[0].x).unwrap();
+        println!("contact: {report:?}");
+        assert!(report.active_pairs > 0, "the admissible state must press somewhere");
+        assert!(!report.intervals["gamma2"].is_empty());
+        // Energy: the constrained minimum is not below the unconstrained one.
+        let (ef, ec) = (
+            state::summary(&free[0].model, &free[0].x).energy,
+            state::summary(&constrained[0].model, &constrained[0].x).energy,
+        );
+        println!("E* contact off {ef:.10}, on {ec:.10}, difference {:.3e}", ec - ef);
+        assert!(ec >= ef - 1e-9, "constrained energy {ec} below the unconstrained {ef} at Ṽ = {v}");
+    }
 }
 
 #[test]
