@@ -732,7 +732,8 @@ impl Continuation {
 
     /// Continuation of a regularisation parameter of `model` (set by `set`)
     /// from `from` down to `to` in its logarithm: tenfold stages, each a
-    /// Newton solve from the last; a failed stage is retried from the last
+    /// Newton solve from the last (then, if that fails, a long gradient flow
+    /// from the last good state); a failed stage is retried from the last
     /// good state with the square root of its factor, and the factor
     /// regrows (squared, at most 10) after a success. Nothing to do when
     /// `from <= to`. On success the model holds `to`; on failure the
@@ -757,7 +758,18 @@ impl Continuation {
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
             set(model, next);
             self.prepare(model, x);
-            let r = self.solve_with(model, x, &settings);
+            let mut r = self.solve_with(model, x, &settings);
+            if r.is_err() {
+                // As for a failed small path step: a long H¹ gradient flow
+                // from the last good state before the stage is shortened.
+                let mut rescue = settings.clone();
+                rescue.initial_time_step = rescue.fallback_time_step;
+                rescue.max_iterations = self.settings.rescue_iterations;
+                x.copy_from_slice(&good);
+                self.prepare(model, x);
+                r = self.solve_with(model, x, &rescue);
+                log(|| format!("  rescue: {:?}", r.as_ref().map(|r| r.iterations)));
+            }
             log(|| format!("  {name} lowered to {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
             match r {
                 Ok(r) => {
