@@ -185,6 +185,9 @@ pub enum Parameter {
     WallAngle,
     /// Prescribed drop volume V̄_d (Ṽ in the current state).
     DropVolume,
+    /// log10 of the relaxation smoothing ε (lowering the regularisation of
+    /// a membrane state).
+    LogSmoothing,
 }
 
 impl Physics {
@@ -194,6 +197,7 @@ impl Physics {
             Parameter::Bond => self.bond,
             Parameter::WallAngle => self.wall_angle,
             Parameter::DropVolume => self.drop_volume,
+            Parameter::LogSmoothing => self.smoothing.log10(),
         }
     }
 
@@ -203,6 +207,7 @@ impl Physics {
             Parameter::Bond => self.bond = value,
             Parameter::WallAngle => self.wall_angle = value,
             Parameter::DropVolume => self.drop_volume = value,
+            Parameter::LogSmoothing => self.smoothing = 10f64.powf(value),
         }
     }
 }
@@ -999,11 +1004,25 @@ impl Model {
         Ok(())
     }
 
-    /// ∂F/∂(parameter) at `x` with parameters `ph`, exact.
+    /// ∂F/∂(parameter) at `x` with parameters `ph`: exact, except in log ε
+    /// (a central difference).
     pub fn parameter_derivative(&self, ph: &Physics, param: Parameter, x: &[f64], out: &mut [f64]) {
         out.fill(0.0);
         match param {
             Parameter::DropVolume => out[self.layout.p_index()] = 1.0,
+            Parameter::LogSmoothing => {
+                // Central difference in log10 ε (W*_ε has no closed-form ε-derivative here).
+                let h = 1e-4;
+                let (mut lo, mut hi) = (ph.clone(), ph.clone());
+                lo.set(param, ph.get(param) - h);
+                hi.set(param, ph.get(param) + h);
+                let mut f = vec![0.0; x.len()];
+                if self.evaluate_with(&hi, x, out, None).is_ok() && self.evaluate_with(&lo, x, &mut f, None).is_ok() {
+                    out.iter_mut().zip(&f).for_each(|(o, l)| *o = (*o - l) / (2.0 * h));
+                } else {
+                    out.fill(0.0);
+                }
+            }
             Parameter::WallAngle => {
                 out[self.layout.wall_index()] = wall::d_gradient_d_angle(ph.container_radius, ph.wall_angle)
             }

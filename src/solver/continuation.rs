@@ -197,6 +197,27 @@ impl System for Model {
     }
 }
 
+/// A regularisation of membrane paths, lowered to the model's value at
+/// every stop ([`Continuation::lower`]).
+struct Regularisation {
+    /// Name in messages.
+    name: &'static str,
+    /// Set its value in a model.
+    set: fn(&mut Model, f64),
+    /// Continuation parameter for pseudo-arclength where natural stages stall.
+    arclength: Option<Parameter>,
+}
+
+/// The relaxation smoothing ε.
+const SMOOTHING: Regularisation = Regularisation {
+    name: "relaxation smoothing ε",
+    set: |m, v| m.physics.smoothing = v,
+    arclength: Some(Parameter::LogSmoothing),
+};
+
+/// The pinning η of the caps.
+const PINNING: Regularisation = Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: None };
+
 /// The bordered pattern of a model, built once per continuation.
 struct Bordered {
     pattern: Pattern,
@@ -294,6 +315,11 @@ impl System for ArcLength<'_> {
         self.model.residual_norm(&f[..n]).max(f[n].abs())
     }
 
+    fn step_limit(&self, y: &[f64], dy: &[f64]) -> f64 {
+        let n = y.len() - 1;
+        self.model.contact_step_limit(&y[..n], &dy[..n])
+    }
+
     fn add_metric(&self, jac: &mut [f64], scale: f64) {
         let mut s = self.scratch.borrow_mut();
         let base = &mut s.0;
@@ -327,6 +353,9 @@ pub struct Continuation {
     pub settings: ContinuationSettings,
     /// Effort spent so far.
     pub stats: Stats,
+    /// The last point a pseudo-arclength run accepted (state, parameter),
+    /// kept when the run fails so that a caller can go on from it.
+    last_branch_point: Option<(Vec<f64>, f64)>,
 }
 
 impl Continuation {
@@ -335,7 +364,15 @@ impl Continuation {
         let bordered = Bordered::new(model);
         let aug = Newton::new(&ArcLength::probe(model, Parameter::Bond, &bordered));
         let base = Newton::new(model);
-        Self { bordered, base, aug, version: model.pattern_version(), settings, stats: Stats::default() }
+        Self {
+            bordered,
+            base,
+            aug,
+            version: model.pattern_version(),
+            settings,
+            stats: Stats::default(),
+            last_branch_point: None,
+        }
     }
 
     /// Rebuild the solvers when the model's pattern changed (contact candidates).
@@ -343,8 +380,10 @@ impl Continuation {
         if model.pattern_version() != self.version {
             let settings = self.settings.clone();
             let stats = std::mem::take(&mut self.stats);
+            let last = self.last_branch_point.take();
             *self = Self::new(model, settings);
             self.stats = stats;
+            self.last_branch_point = last;
         }
     }
 
@@ -461,6 +500,7 @@ impl Continuation {
             .tangent(model, param, &x, t_start, &zeros, dir)
             .map_err(|source| ContinuationError::Tangent { parameter: param, at: t_start, source })?;
         let mut here = BranchPoint { x, t: t_start, tx, tt };
+        self.last_branch_point = None;
         let mut ds = ((target - t_start) / here.tt).abs();
         let mut last_error = None;
         for _ in 0..self.settings.max_steps {
@@ -471,7 +511,9 @@ impl Continuation {
             if (t_pred - target) * dir >= 0.0 {
                 // Finish with a plain Newton solve at the target.
                 let h = (target - here.t) / here.tt;
-                let mut xt: Vec<f64> = here.x.iter().zip(&here.tx).map(|(x, d)| x + h * d).collect();
+                let dx: Vec<f64> = here.tx.iter().map(|d| h * d).collect();
+                let alpha = model.contact_step_limit(&here.x, &dx);
+                let mut xt: Vec<f64> = here.x.iter().zip(&dx).map(|(x, d)| x + alpha * d).collect();
                 model.physics.set(param, target);
                 match self.solve(model, &mut xt) {
                     Ok(_) => {
@@ -487,6 +529,7 @@ impl Continuation {
                     }
                 }
             }
+            self.prepare(model, &here.x);
             match self.corrector(model, param, &here, ds) {
                 Err(e) => {
                     last_error = Some(e);
@@ -502,6 +545,7 @@ impl Continuation {
                     }
                     here = next;
                     model.physics.set(param, here.t);
+                    self.last_branch_point = Some((here.x.clone(), here.t));
                     if iterations <= 3 {
                         ds *= 2.0;
                     } else if iterations > 6 {
@@ -540,7 +584,11 @@ impl Continuation {
             ds,
             scratch: RefCell::new((vec![0.0; model.pattern().nnz()], vec![0.0; n])),
         };
-        let mut y: Vec<f64> = from.x.iter().zip(&from.tx).map(|(x, d)| x + ds * d).collect();
+        // The predictor must not jump through a contact: cut its node
+        // motion where the collision check of the candidates says so.
+        let dx: Vec<f64> = from.tx.iter().map(|d| ds * d).collect();
+        let alpha = model.contact_step_limit(&from.x, &dx);
+        let mut y: Vec<f64> = from.x.iter().zip(&dx).map(|(x, d)| x + alpha * d).collect();
         y.push(from.t + ds * from.tt);
         let r = self.aug.solve(&sys, &mut y, &self.settings.newton);
         self.stats.count(&r);
@@ -700,12 +748,8 @@ impl Continuation {
             if path_smoothing > final_smoothing || path_pinning > final_pinning {
                 let mut xr = x.clone();
                 let lowered = self
-                    .lower(model, &mut xr, "relaxation smoothing ε", path_smoothing, final_smoothing, |m, v| {
-                        m.physics.smoothing = v
-                    })
-                    .and_then(|_| {
-                        self.lower(model, &mut xr, "pinning η", path_pinning, final_pinning, |m, v| m.set_pinning(v))
-                    });
+                    .lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing)
+                    .and_then(|_| self.lower(model, &mut xr, &PINNING, path_pinning, final_pinning));
                 if let Err((regularisation, source, reached)) = lowered {
                     // Keep the most regularisation-free state, with its parameters.
                     *x = xr;
@@ -730,29 +774,33 @@ impl Continuation {
         Ok(())
     }
 
-    /// Continuation of a regularisation parameter of `model` (set by `set`)
-    /// from `from` down to `to` in its logarithm: tenfold stages, each a
-    /// Newton solve from the last (then, if that fails, a long gradient flow
-    /// from the last good state); a failed stage is retried from the last
-    /// good state with the square root of its factor, and the factor
-    /// regrows (squared, at most 10) after a success. Nothing to do when
-    /// `from <= to`. On success the model holds `to`; on failure the
+    /// Continuation of a regularisation `reg` of `model` from `from` down
+    /// to `to` in its logarithm: tenfold stages, each a Newton solve from
+    /// the last (then, if that fails, a long gradient flow from the last
+    /// good state); a failed stage is retried from the last good state with
+    /// the square root of its factor, and the factor regrows (squared, at
+    /// most 10) after a success. When the factor falls below 1.1 the branch
+    /// is followed by pseudo-arclength in the log of the parameter (folds
+    /// of the branch, basins too small for natural steps), and natural
+    /// stages resume from its last point if it stops short (at most four
+    /// such switches). Nothing to do when `from <= to`. On success the model holds `to`; on failure the
     /// smallest value reached, which `x` is the state of, is returned with
     /// the error and left in the model.
     fn lower(
         &mut self,
         model: &mut Model,
         x: &mut [f64],
-        name: &'static str,
+        reg: &Regularisation,
         from: f64,
         to: f64,
-        set: impl Fn(&mut Model, f64),
     ) -> Result<Report, (&'static str, NewtonError, f64)> {
+        let (name, set, arclength) = (reg.name, reg.set, reg.arclength);
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
         let (mut value, mut factor) = (from, 10.0f64);
         let mut good = x.to_vec();
+        let mut switches = 0;
         while value > to {
             // Land on `to` exactly rather than a rounding error above it.
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
@@ -785,6 +833,40 @@ impl Continuation {
                     set(model, value);
                     factor = factor.sqrt();
                     if factor < 1.1 {
+                        if let (Some(param), true) = (arclength, switches < 4) {
+                            // Natural continuation is stuck: follow the
+                            // branch by pseudo-arclength instead, and where
+                            // that stops go on naturally from its last point.
+                            switches += 1;
+                            let r = self.arclength_to(model, param, to.log10(), good.clone());
+                            log(|| {
+                                format!(
+                                    "  {name}: pseudo-arclength to {to:.0e}: {:?}",
+                                    r.as_ref().map(|_| ()).map_err(|e| e.to_string())
+                                )
+                            });
+                            match r {
+                                Ok(xa) => {
+                                    x.copy_from_slice(&xa);
+                                    set(model, to);
+                                    return Ok(total);
+                                }
+                                Err(_) => {
+                                    if let Some((xl, t)) = self.last_branch_point.take() {
+                                        let v = 10f64.powf(t);
+                                        if v < value {
+                                            value = v;
+                                            good = xl;
+                                            x.copy_from_slice(&good);
+                                            factor = 10.0;
+                                            set(model, value);
+                                            continue;
+                                        }
+                                    }
+                                    set(model, value);
+                                }
+                            }
+                        }
                         return Err((name, e, value));
                     }
                 }
