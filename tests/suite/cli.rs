@@ -61,6 +61,11 @@ fn bad_values_and_keys_are_named() {
         ("poisson.toml", &[("poisson = 0.5", "poisson = 1.0")], "poisson"),
         ("zero.toml", &[("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.0]")], "volume_ratios"),
         ("inflate.toml", &[("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [1.1]")], "allow_inflation"),
+        (
+            "path_pinning.toml",
+            &[("contact = true", "contact = true\n[solver]\npath_pinning = 0.5")],
+            "solver.path_pinning",
+        ),
     ];
     for (name, replace, key) in cases {
         let err = rejected(&config(&dir, name, replace));
