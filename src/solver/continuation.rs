@@ -1,6 +1,6 @@
-//! Continuation in one parameter (Bo, θw or Ṽ) with fold detection.
+//! Continuation in one parameter (Bo, θw, Ṽ or log ε) with fold detection.
 //!
-//! **Pseudo-arclength** ([`arclength_to`]): the branch (x(s), t(s)) is
+//! **Pseudo-arclength** ([`Continuation::arclength_to`]): the branch (x(s), t(s)) is
 //! followed in the arclength s of the weighted norm
 //! ‖(δx, δt)‖² = (1/n) Σ_geometric δx_i² + δt². From a point with unit tangent
 //! (ẋ, ṫ), the predictor (x + Δs ẋ, t + Δs ṫ) is corrected by Newton on the
@@ -17,10 +17,25 @@
 //! Newton solve at the target value finishes the path (the fast path when
 //! the branch is nearly straight).
 //!
-//! **Natural parameter** ([`natural_path`]): steps in t with the tangent
+//! **Natural parameter** ([`Continuation::natural_path`]): steps in t with the tangent
 //! predictor x + Δt ẋ, ẋ = −J⁻¹ F_t, adaptive step length (grown after easy
 //! steps, shrunk after hard ones, halved and retried on failure), landing
 //! exactly on every requested value.
+//!
+//! **Membrane paths** ([`Continuation::natural_path`] on encapsulated caps)
+//! step with regularisations above the model's — relaxation smoothing
+//! ε = `path_smoothing`, pinning η = `path_pinning` — and at every stop
+//! lower them to the model's values: natural
+//! continuation in log ε (then log η) with adaptive stage factors, a
+//! gradient-flow retry per stage, and pseudo-arclength in log ε where the
+//! stages stall. Reported states are those of the model's ε and η; the
+//! path's are starting points only.
+//!
+//! **Contact candidates** are fixed inside one Newton solve. When the step
+//! limit of the fixed set (not a collision) blocks a step
+//! ([`NewtonError::Blocked`]), the candidates are rebuilt around the
+//! current iterate and the solve resumes; every predictor is cut by the
+//! collision check.
 //!
 //! Reference: Keller, in *Applications of Bifurcation Theory* (1977);
 //! Allgower & Georg, *Introduction to Numerical Continuation Methods* (2003), ch. 2.

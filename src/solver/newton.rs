@@ -3,7 +3,7 @@
 //!
 //! Each step solves (J + M/Δt) δ = −F, where J is the KKT matrix, M the H¹
 //! metric of the node coordinates (SPEC §4: the backward-Euler step of the
-//! gradient flow ⟨∂ₜσ, δσ⟩_H¹ + DL[δσ] = 0 linearised once) and Δt the
+//! gradient flow ⟨∂ₜσ, δσ⟩_H¹ + DL·δσ = 0 linearised once) and Δt the
 //! pseudo-time step. Δt = ∞ is Newton's method; the step starts there when
 //! the initial guess is good (continuation) and a backtracking line search
 //! safeguards it. When Newton's step is not acceptable, Δt drops to a finite
