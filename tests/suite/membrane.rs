@@ -226,3 +226,35 @@ fn source_paper_model_folds_the_submerged_cap_through_the_interfaces() {
     assert!(!crossings.is_empty());
     assert!(crossings.iter().all(|c| c.curve_a == "gamma2" || c.curve_b == "gamma2"));
 }
+
+#[test]
+fn path_regularisation_does_not_change_the_reported_states() {
+    // Between stops the path runs at ε = 1e-3, η = 1e-5 and lowers both at
+    // each stop; the states must be those of a path run at the model's
+    // ε and η throughout (3–5× slower), far below the mesh effect (1e-3
+    // in the patch edge, 6e-5 in p from N = 200 to 800). They are not
+    // identical to solver tolerance: the reference-consistency load is
+    // weighted by the tension of the path's states (measured: ≤ 8e-7).
+    let p = worked();
+    let base = EvaporationOptions::default();
+    let mut plain = base.clone();
+    plain.continuation.path_smoothing = base.smoothing;
+    plain.continuation.path_pinning = base.pinning;
+    let ratios = [0.82, 0.75];
+    let (fast, slow) = (path(&p, 200, &ratios, &base), path(&p, 200, &ratios, &plain));
+    for (f, s) in fast.iter().zip(&slow) {
+        let (a, b) = (signature(f, &p), signature(s, &p));
+        let dp = (f.x[f.model.layout.p_index()] - s.x[s.model.layout.p_index()]).abs();
+        let d = [(a.0 - b.0).abs(), (a.2 - b.2).abs(), (a.3 - b.3).abs().max((a.4 - b.4).abs()), dp];
+        println!(
+            "Ṽ = {}: patch edge {:.1e}, Γ1 τs {:.1e}, triple line {:.1e}, p {:.1e}",
+            f.model.physics.drop_volume, d[0], d[1], d[2], d[3]
+        );
+        assert_eq!(a.1.len(), b.1.len(), "different regime intervals: {:?} vs {:?}", a.1, b.1);
+        for ((ra, s0a, e0a), (rb, s0b, e0b)) in a.1.iter().zip(&b.1) {
+            assert_eq!(ra, rb);
+            assert!((s0a - s0b).abs() < 1e-5 && (e0a - e0b).abs() < 1e-5, "interval moved: {:?} vs {:?}", a.1, b.1);
+        }
+        assert!(d.iter().all(|v| *v < 1e-5), "path regularisation changes a reported state: {d:?}");
+    }
+}
