@@ -382,3 +382,56 @@ impl Newton {
 fn l2(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// F(x) = x³ − 8 in one unknown, with a step limit.
+    struct Cubic {
+        pattern: Pattern,
+        limit: f64,
+    }
+
+    impl System for Cubic {
+        fn pattern(&self) -> &Pattern {
+            &self.pattern
+        }
+        fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+            f[0] = x[0].powi(3) - 8.0;
+            if let Some(j) = jac {
+                j[0] = 3.0 * x[0] * x[0];
+            }
+            Ok(Eval::default())
+        }
+        fn residual_norm(&self, f: &[f64]) -> f64 {
+            f[0].abs()
+        }
+        fn add_metric(&self, jac: &mut [f64], scale: f64) {
+            jac[0] += scale;
+        }
+        fn step_limit(&self, _x: &[f64], _dx: &[f64]) -> f64 {
+            self.limit
+        }
+    }
+
+    #[test]
+    fn converges_quadratically_and_a_zero_step_limit_blocks_instead_of_accepting_nothing() {
+        let mut sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0 };
+        let mut newton = Newton::new(&sys);
+        let mut x = [3.0];
+        let report = newton.solve(&sys, &mut x, &NewtonSettings::default()).unwrap();
+        assert!((x[0] - 2.0).abs() < 1e-12);
+        // Quadratic convergence: each residual ≲ C × the previous squared.
+        let h = &report.history;
+        let tail = &h[h.len() - 3..];
+        assert!(tail[2] < 10.0 * tail[1] * tail[1], "not quadratic: {h:?}");
+        // A step limit of exactly 0 used to be "accepted" by the merit test
+        // and drove the pseudo-time step to 0 (a non-finite matrix).
+        sys.limit = 0.0;
+        let mut x = [3.0];
+        let r = newton.solve(&sys, &mut x, &NewtonSettings::default());
+        assert!(matches!(r, Err(NewtonError::Blocked { iteration: 1, .. })), "{r:?}");
+        assert_eq!(x[0], 3.0, "a blocked solve keeps the last accepted iterate");
+    }
+}
