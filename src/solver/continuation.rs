@@ -678,6 +678,7 @@ impl Continuation {
         model.physics.smoothing = path_smoothing;
         model.set_pinning(path_pinning);
         for (k, &stop) in stops.iter().enumerate() {
+            let mut arc_tried = false;
             loop {
                 let t = model.physics.get(param);
                 if t == stop {
@@ -749,6 +750,32 @@ impl Continuation {
                         model.physics.set(param, t);
                         self.stats.rejected += 1;
                         step *= 0.5;
+                        if step < settings.min_step && !arc_tried {
+                            // Natural steps cannot pass (a Newton basin
+                            // smaller than the smallest step, or a fold):
+                            // once per stop, pseudo-arclength to the stop,
+                            // which also tells a fold from a stall.
+                            arc_tried = true;
+                            let r = self.arclength_to(model, param, stop, x.clone());
+                            log(|| {
+                                format!(
+                                    "  pseudo-arclength to {stop}: {:?}",
+                                    r.as_ref().map(|_| ()).map_err(|e| e.to_string())
+                                )
+                            });
+                            match r {
+                                Ok(xa) => {
+                                    *x = xa;
+                                    previous = None;
+                                    step = settings.initial_step;
+                                    continue;
+                                }
+                                Err(ContinuationError::Fold { parameter, critical }) => {
+                                    return Err(ContinuationError::Fold { parameter, critical });
+                                }
+                                Err(_) => {}
+                            }
+                        }
                         if step < settings.min_step {
                             return Err(ContinuationError::Failed {
                                 parameter: param,
