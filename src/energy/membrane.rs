@@ -144,9 +144,12 @@ impl Membrane {
             // Round-off level of r: terms of size k|strain| + γ.
             let noise = 1e-2 * (k + self.gamma);
             let scale = [g[0].abs() + eps / y[0] + noise, g[1].abs() + eps / y[1] + noise];
+            // A full Newton step of relative size ≤ 1e-7 leaves an error of
+            // ~1e-14 relative (quadratic convergence): converged without
+            // another iteration to confirm it.
             if alpha == 1.0
-                && (step[0].abs() <= 1e-13 * y[0] || r[0].abs() <= 1e-13 * scale[0])
-                && (step[1].abs() <= 1e-13 * y[1] || r[1].abs() <= 1e-13 * scale[1])
+                && (step[0].abs() <= 1e-7 * y[0] || r[0].abs() <= 1e-13 * scale[0])
+                && (step[1].abs() <= 1e-7 * y[1] || r[1].abs() <= 1e-13 * scale[1])
             {
                 break;
             }
@@ -159,7 +162,8 @@ impl Membrane {
         let mdet = m[0][0] * m[1][1] - m[0][1] * m[1][0];
         let d2w = [[m[1][1] / mdet, -m[0][1] / mdet], [-m[1][0] / mdet, m[0][0] / mdet]];
         Relaxed {
-            w: self.w(a, b) - eps * (y[0].ln() + y[1].ln()),
+            // One logarithm: y ≥ ε/(τ + √(εk)) keeps the product far from underflow.
+            w: self.w(a, b) - eps * (y[0] * y[1]).ln(),
             dw,
             d2w,
             regime: exact.regime,
