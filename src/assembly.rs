@@ -174,6 +174,8 @@ pub struct Physics {
     pub oil_volume: f64,
     /// Interior-point smoothing ε_b of the membrane relaxation (0: exact W*).
     pub smoothing: f64,
+    /// Tensile pinning η of membrane caps (unused by liquid caps).
+    pub pinning: f64,
 }
 
 /// Continuation parameters with an exact residual derivative.
@@ -188,6 +190,8 @@ pub enum Parameter {
     /// log10 of the relaxation smoothing ε (lowering the regularisation of
     /// a membrane state).
     LogSmoothing,
+    /// log10 of the pinning η.
+    LogPinning,
 }
 
 impl Physics {
@@ -198,6 +202,7 @@ impl Physics {
             Parameter::WallAngle => self.wall_angle,
             Parameter::DropVolume => self.drop_volume,
             Parameter::LogSmoothing => self.smoothing.log10(),
+            Parameter::LogPinning => self.pinning.log10(),
         }
     }
 
@@ -208,6 +213,7 @@ impl Physics {
             Parameter::WallAngle => self.wall_angle = value,
             Parameter::DropVolume => self.drop_volume = value,
             Parameter::LogSmoothing => self.smoothing = 10f64.powf(value),
+            Parameter::LogPinning => self.pinning = 10f64.powf(value),
         }
     }
 }
@@ -223,8 +229,6 @@ pub enum Caps {
         laws: [Membrane; 2],
         /// Reference polylines of Γ1 and Γ2.
         reference: [Vec<Point>; 2],
-        /// Pinning weight η.
-        eta: f64,
     },
 }
 
@@ -667,15 +671,15 @@ impl Model {
     /// Pinning weight η of the membrane caps (`None` for liquid caps).
     pub fn pinning(&self) -> Option<f64> {
         match &self.caps {
-            Caps::Membrane { eta, .. } => Some(*eta),
+            Caps::Membrane { .. } => Some(self.physics.pinning),
             _ => None,
         }
     }
 
     /// Set the pinning weight η of membrane caps (no effect on liquid caps).
     pub fn set_pinning(&mut self, value: f64) {
-        if let Caps::Membrane { eta, .. } = &mut self.caps {
-            *eta = value;
+        if let Caps::Membrane { .. } = self.caps {
+            self.physics.pinning = value;
         }
     }
 
@@ -844,12 +848,12 @@ impl Model {
                 }
                 let mut lag = SegmentJet::default();
                 match (&self.caps, c) {
-                    (Caps::Membrane { laws, reference, eta }, 0 | 1) => {
+                    (Caps::Membrane { laws, reference }, 0 | 1) => {
                         let (a0, b0) = (reference[c][e], reference[c][e + 1]);
                         let j = laws[c].element(a, b, a0, b0, ph.smoothing);
                         ev.energy += j.value;
                         lag.add_scaled(&j, 1.0);
-                        let pin = pinning(*eta, n, a, b);
+                        let pin = pinning(ph.pinning, n, a, b);
                         ev.potential += pin.value;
                         lag.add_scaled(&pin, 1.0);
                         if let Some(floor) = compression_floor(COMPRESSION_FLOOR_WEIGHT, a, b, a0, b0) {
@@ -1010,8 +1014,8 @@ impl Model {
         out.fill(0.0);
         match param {
             Parameter::DropVolume => out[self.layout.p_index()] = 1.0,
-            Parameter::LogSmoothing => {
-                // Central difference in log10 ε (W*_ε has no closed-form ε-derivative here).
+            Parameter::LogSmoothing | Parameter::LogPinning => {
+                // Central difference in log10 ε or log10 η.
                 let h = 1e-4;
                 let (mut lo, mut hi) = (ph.clone(), ph.clone());
                 lo.set(param, ph.get(param) - h);
@@ -1144,6 +1148,7 @@ mod tests {
             drop_volume: 1.0,
             oil_volume: 18.0 * std::f64::consts::PI,
             smoothing: 0.0,
+            pinning: 1e-3,
         }
     }
 
@@ -1235,8 +1240,7 @@ mod tests {
         let elements = [12, 10, 14];
         let reference = lens.shape(elements);
         let laws = [Membrane::new(18.0, 0.5, 2.5), Membrane::new(18.0, 0.5, 1.8)];
-        let caps =
-            Caps::Membrane { laws, reference: [reference.curves[0].clone(), reference.curves[1].clone()], eta: 1e-3 };
+        let caps = Caps::Membrane { laws, reference: [reference.curves[0].clone(), reference.curves[1].clone()] };
         let layout = Layout::new(elements, [false, false, true], 3.0);
         let model = Model::new(layout, ph, caps, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
         // Deflate the lens radially so that elements are taut, wrinkled and crumpled.

@@ -78,11 +78,7 @@ pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f
     let rm = &reference.model;
     let shape = reference.shape();
     let layout = Layout::new(rm.layout.elements, [false, false, true], rm.layout.container_radius);
-    let caps = Caps::Membrane {
-        laws,
-        reference: [shape.curves[EXPOSED].clone(), shape.curves[SUBMERGED].clone()],
-        eta: pinning,
-    };
+    let caps = Caps::Membrane { laws, reference: [shape.curves[EXPOSED].clone(), shape.curves[SUBMERGED].clone()] };
     let spacing = [Spacing::Uniform, Spacing::Uniform, rm.spacing[2].clone()];
     let mut model = Model::new(layout, rm.physics.clone(), caps, spacing);
     let mut x = vec![0.0; model.layout.dim()];
@@ -94,13 +90,9 @@ pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f
     }
     // The reference is the state at Ṽ = 1 exactly, up to the pinning's
     // tension: the consistency load is taken without it.
-    if let Caps::Membrane { eta, .. } = &mut model.caps {
-        *eta = 0.0;
-    }
+    model.set_pinning(0.0);
     model.set_consistency_load(&x);
-    if let Caps::Membrane { eta, .. } = &mut model.caps {
-        *eta = pinning;
-    }
+    model.set_pinning(pinning);
     (model, x)
 }
 

@@ -106,6 +106,7 @@ pub fn physics(params: &Parameters, drop_volume: f64) -> Physics {
         drop_volume,
         oil_volume: params.oil_volume(),
         smoothing: 0.0,
+        pinning: 0.0,
     }
 }
 

@@ -27,8 +27,8 @@
 //! ε = `path_smoothing`, pinning η = `path_pinning` — and at every stop
 //! lower them to the model's values: natural
 //! continuation in log ε (then log η) with adaptive stage factors, a
-//! gradient-flow retry per stage, and pseudo-arclength in log ε where the
-//! stages stall. Reported states are those of the model's ε and η; the
+//! gradient-flow retry per stage, and pseudo-arclength in log ε (log η)
+//! where the stages stall. Reported states are those of the model's ε and η; the
 //! path's are starting points only.
 //!
 //! **Contact candidates** are fixed inside one Newton solve. When the step
@@ -231,7 +231,8 @@ const SMOOTHING: Regularisation = Regularisation {
 };
 
 /// The pinning η of the caps.
-const PINNING: Regularisation = Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: None };
+const PINNING: Regularisation =
+    Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: Some(Parameter::LogPinning) };
 
 /// The bordered pattern of a model, built once per continuation.
 struct Bordered {
