@@ -9,7 +9,8 @@
 //!   ≈ 8 between N = 800 and 100).
 //! - Evaporation path of the benchmark case (D = 0.6, γ1 = 2.5, γ2 = 1.8,
 //!   Bo = 1, θw = −π/25, E = 18, ν = 0.5) with and without contact: to
-//!   Ṽ = 0.69 at N = 100 and to Ṽ = 0.4 at N = 200 (and 800 without contact).
+//!   Ṽ = 0.69 at N = 100 and to Ṽ = 0.4 at N = 200 (and, not with --quick,
+//!   400 with contact and 800 without).
 //! - Sweep `paper-a` (9 points to Ṽ = 0.4, N = 200): wall time on 1 and on all
 //!   cores, without contact and (not with --quick) with the preset's contact.
 //! - Profile extraction of a 1280 × 1024 side view (the worked example at
@@ -52,7 +53,7 @@ pub fn machine() -> String {
 }
 
 /// Run the benchmarks, printing to `w`; `quick` runs fewer repetitions and
-/// skips N = 800 of the evaporation path.
+/// skips the N = 400 (contact) and N = 800 evaporation paths.
 pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
     writeln!(w, "floatdrop {} bench on {}", env!("CARGO_PKG_VERSION"), machine())?;
     writeln!(w, "\nreference solve, worked example (SPEC §6), from the analytic lens:")?;
@@ -90,6 +91,7 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
     let mut runs: Vec<(usize, f64, bool)> =
         vec![(100, 0.69, false), (100, 0.69, true), (200, 0.4, false), (200, 0.4, true)];
     if !quick {
+        runs.push((400, 0.4, true));
         runs.push((800, 0.4, false));
     }
     for (n, target, contact) in runs {
