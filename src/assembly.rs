@@ -574,15 +574,8 @@ impl Model {
                 let mut msg = format!("largest residual {v:.3e} at {}", self.describe_unknown(k));
                 if let Some(cm) = &self.contact {
                     let shape = self.layout.shape(x);
-                    let closest = cm
-                        .candidates
-                        .iter()
-                        .map(|p| {
-                            let (c, i) = p.segment;
-                            let q = shape.curves[p.node.0][p.node.1];
-                            (crate::energy::contact::point_segment(q, shape.curves[c][i], shape.curves[c][i + 1]).0, p)
-                        })
-                        .min_by(|a, b| a.0.total_cmp(&b.0));
+                    let closest =
+                        cm.candidates.iter().map(|p| (p.distance(&shape), p)).min_by(|a, b| a.0.total_cmp(&b.0));
                     if let Some((d, p)) = closest {
                         msg += &format!("; closest pair {p:?} at d = {d:.3e} (d̂ = {:.3e})", cm.barrier.d_hat);
                     }
@@ -959,9 +952,7 @@ impl Model {
         ev: &mut Evaluation,
     ) -> Result<(), InvalidState> {
         for (pair, ps) in cm.candidates.iter().zip(&cm.slots) {
-            let p = shape.curves[pair.node.0][pair.node.1];
-            let (c, i) = pair.segment;
-            let (a, b) = (shape.curves[c][i], shape.curves[c][i + 1]);
+            let [p, a, b] = pair.points(shape);
             let w = cm.weights[pair.node.0][pair.node.1];
             let (d, _) = crate::energy::contact::point_segment(p, a, b);
             if d <= 0.0 {
@@ -987,11 +978,8 @@ impl Model {
             }
         }
         for pair in &cm.watched {
-            let p = shape.curves[pair.node.0][pair.node.1];
-            let (c, i) = pair.segment;
-            let (d, _) = crate::energy::contact::point_segment(p, shape.curves[c][i], shape.curves[c][i + 1]);
-            if d < cm.barrier.d_hat {
-                return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[c] });
+            if pair.distance(shape) < cm.barrier.d_hat {
+                return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[pair.segment.0] });
             }
         }
         for c in 0..2 {
@@ -1009,7 +997,7 @@ impl Model {
     }
 
     /// ∂F/∂(parameter) at `x` with parameters `ph`: exact, except in log ε
-    /// (a central difference).
+    /// and log η (central differences).
     pub fn parameter_derivative(&self, ph: &Physics, param: Parameter, x: &[f64], out: &mut [f64]) {
         out.fill(0.0);
         match param {
@@ -1219,15 +1207,7 @@ mod tests {
         model.enable_contact(Barrier::new(0.12, 1.0), 0.2, 0.12, &x);
         let cm = model.contact().unwrap();
         let shape = model.layout.shape(&x);
-        let active = cm
-            .candidates
-            .iter()
-            .filter(|p| {
-                let (c, i) = p.segment;
-                let q = shape.curves[p.node.0][p.node.1];
-                crate::energy::contact::point_segment(q, shape.curves[c][i], shape.curves[c][i + 1]).0 < 0.12
-            })
-            .count();
+        let active = cm.candidates.iter().filter(|p| p.distance(&shape) < 0.12).count();
         println!("{} candidates, {active} active", cm.candidates.len());
         assert!(active >= 4);
         check_jacobian(&model, &x);

@@ -17,6 +17,20 @@ pub struct Pair {
     pub segment: (usize, usize),
 }
 
+impl Pair {
+    /// The node p and the segment's end points a, b in `shape`.
+    pub fn points(&self, shape: &Shape) -> [Point; 3] {
+        let (c, i) = self.segment;
+        [shape.curves[self.node.0][self.node.1], shape.curves[c][i], shape.curves[c][i + 1]]
+    }
+
+    /// Distance from the node to the segment in `shape`.
+    pub fn distance(&self, shape: &Shape) -> f64 {
+        let [p, a, b] = self.points(shape);
+        crate::energy::contact::point_segment(p, a, b).0
+    }
+}
+
 /// Whether node `(c, i)` is the triple-line point (the last node of any curve).
 fn is_triple(shape: &Shape, (c, i): (usize, usize)) -> bool {
     i + 1 == shape.curves[c].len()
@@ -139,7 +153,7 @@ pub fn watched_step(from: &Shape, dx: &Shape, pairs: &[Pair], d_hat: f64) -> (f6
     let mut limiting = Vec::new();
     for pr in pairs {
         let (c, i) = pr.segment;
-        let (d, _) = crate::energy::contact::point_segment(at(from, pr.node), from.curves[c][i], from.curves[c][i + 1]);
+        let d = pr.distance(from);
         let dp = at(dx, pr.node);
         let speed = len(dp, dx.curves[c][i]).max(len(dp, dx.curves[c][i + 1]));
         if speed > 0.0 && d - speed < d_hat {
@@ -167,9 +181,7 @@ pub fn node_pressures(shape: &Shape, pairs: &[Pair], barrier: &Barrier) -> [Vec<
     let mut out: [Vec<(f64, Vec<usize>)>; 3] = std::array::from_fn(|c| vec![(0.0, Vec::new()); shape.curves[c].len()]);
     for pr in pairs {
         let (c, i) = pr.segment;
-        let p = shape.curves[pr.node.0][pr.node.1];
-        let (a, b) = (shape.curves[c][i], shape.curves[c][i + 1]);
-        let (d, _) = crate::energy::contact::point_segment(p, a, b);
+        let d = pr.distance(shape);
         if d >= barrier.d_hat {
             continue;
         }

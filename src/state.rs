@@ -298,15 +298,7 @@ pub fn contact_report(model: &Model, x: &[f64]) -> Option<(ContactReport, [Vec<f
     let d_hat = cm.barrier.d_hat;
     let (mut pairs, watched) = crate::contact::candidates(&shape, d_hat, 0.0);
     pairs.extend(watched);
-    let distance = |p: &crate::contact::Pair| {
-        let (c, i) = p.segment;
-        crate::energy::contact::point_segment(
-            shape.curves[p.node.0][p.node.1],
-            shape.curves[c][i],
-            shape.curves[c][i + 1],
-        )
-        .0
-    };
+    let distance = |p: &crate::contact::Pair| p.distance(&shape);
     pairs.retain(|p| distance(p) < d_hat);
     let min_distance = pairs.iter().map(distance).reduce(f64::min);
     let nodes = crate::contact::node_pressures(&shape, &pairs, &cm.barrier);

@@ -104,18 +104,22 @@ pub struct SolverSettings {
 
 impl Default for SolverSettings {
     fn default() -> Self {
+        // The library's defaults, so that a config and a library caller
+        // without settings solve the same problem.
         let n = NewtonSettings::default();
+        let e = crate::evaporation::EvaporationOptions::default();
+        let c = crate::evaporation::ContactOptions::default();
         Self {
             tolerance: n.tolerance,
             max_iterations: n.max_iterations,
-            pinning: 1e-6,
-            relaxation_smoothing: 1e-9,
-            path_smoothing: 1e-3,
-            path_pinning: 1e-5,
-            contact_distance: 0.1,
-            contact_stiffness: 1.0,
-            initial_volume_step: 0.02,
-            max_volume_step: 0.05,
+            pinning: e.pinning,
+            relaxation_smoothing: e.smoothing,
+            path_smoothing: e.continuation.path_smoothing,
+            path_pinning: e.continuation.path_pinning,
+            contact_distance: c.distance,
+            contact_stiffness: c.stiffness,
+            initial_volume_step: e.continuation.initial_step,
+            max_volume_step: e.continuation.max_step,
         }
     }
 }

@@ -212,6 +212,13 @@ impl System for Model {
     }
 }
 
+/// x + α dx with α the contact step limit of `model`: a predictor must not
+/// jump through a contact any more than a Newton step may.
+fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
+    let alpha = model.contact_step_limit(x, dx);
+    x.iter().zip(dx).map(|(x, d)| x + alpha * d).collect()
+}
+
 /// A regularisation of membrane paths, lowered to the model's value at
 /// every stop ([`Continuation::lower`]).
 struct Regularisation {
@@ -219,20 +226,21 @@ struct Regularisation {
     name: &'static str,
     /// Set its value in a model.
     set: fn(&mut Model, f64),
-    /// Continuation parameter for pseudo-arclength where natural stages stall.
-    arclength: Option<Parameter>,
+    /// Its logarithm as a continuation parameter, for pseudo-arclength where
+    /// natural stages stall.
+    arclength: Parameter,
 }
 
 /// The relaxation smoothing ε.
 const SMOOTHING: Regularisation = Regularisation {
     name: "relaxation smoothing ε",
     set: |m, v| m.physics.smoothing = v,
-    arclength: Some(Parameter::LogSmoothing),
+    arclength: Parameter::LogSmoothing,
 };
 
 /// The pinning η of the caps.
 const PINNING: Regularisation =
-    Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: Some(Parameter::LogPinning) };
+    Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: Parameter::LogPinning };
 
 /// The bordered pattern of a model, built once per continuation.
 struct Bordered {
@@ -458,6 +466,16 @@ impl Continuation {
         unreachable!("the loop returns")
     }
 
+    /// `base` turned into the long H¹ gradient flow of a rescue: it starts at
+    /// the fallback pseudo-time step and may take `rescue_iterations`.
+    fn rescue_settings(&self, base: &NewtonSettings) -> NewtonSettings {
+        NewtonSettings {
+            initial_time_step: base.fallback_time_step,
+            max_iterations: self.settings.rescue_iterations,
+            ..base.clone()
+        }
+    }
+
     /// Unit tangent at a converged (x, t), oriented along (tx_prev, tt_prev).
     fn tangent(
         &mut self,
@@ -528,8 +546,7 @@ impl Continuation {
                 // Finish with a plain Newton solve at the target.
                 let h = (target - here.t) / here.tt;
                 let dx: Vec<f64> = here.tx.iter().map(|d| h * d).collect();
-                let alpha = model.contact_step_limit(&here.x, &dx);
-                let mut xt: Vec<f64> = here.x.iter().zip(&dx).map(|(x, d)| x + alpha * d).collect();
+                let mut xt = contact_limited(model, &here.x, &dx);
                 model.physics.set(param, target);
                 match self.solve(model, &mut xt) {
                     Ok(_) => {
@@ -600,11 +617,8 @@ impl Continuation {
             ds,
             scratch: RefCell::new((vec![0.0; model.pattern().nnz()], vec![0.0; n])),
         };
-        // The predictor must not jump through a contact: cut its node
-        // motion where the collision check of the candidates says so.
         let dx: Vec<f64> = from.tx.iter().map(|d| ds * d).collect();
-        let alpha = model.contact_step_limit(&from.x, &dx);
-        let mut y: Vec<f64> = from.x.iter().zip(&dx).map(|(x, d)| x + alpha * d).collect();
+        let mut y = contact_limited(model, &from.x, &dx);
         y.push(from.t + ds * from.tt);
         let r = self.aug.solve(&sys, &mut y, &self.settings.newton);
         self.stats.count(&r);
@@ -708,12 +722,9 @@ impl Continuation {
                     }
                 };
                 model.physics.set(param, t_new);
-                // The predictor must not run into contacts: cut it where the
-                // collision check of the last state's pairs says so.
                 self.prepare(model, x);
                 let dxp: Vec<f64> = xt.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
-                let alpha = model.contact_step_limit(x, &dxp);
-                let xt: Vec<f64> = x.iter().zip(&dxp).map(|(b, d)| b + alpha * d).collect();
+                let xt = contact_limited(model, x, &dxp);
                 // Keep the predictor only if it beats the previous state itself.
                 let mut xt = if self.residual_l2(model, &xt) <= self.residual_l2(model, x) { xt } else { x.clone() };
                 log(|| format!("  start: {}", model.worst_residual(&xt)));
@@ -721,9 +732,7 @@ impl Continuation {
                 if result.is_err() && step <= settings.rescue_step {
                     // Small steps still failing: the robust, slow route of the
                     // source paper, a long H¹ gradient flow from the last state.
-                    let mut rescue = settings.newton.clone();
-                    rescue.initial_time_step = rescue.fallback_time_step;
-                    rescue.max_iterations = settings.rescue_iterations;
+                    let rescue = self.rescue_settings(&settings.newton);
                     xt.copy_from_slice(x);
                     self.prepare(model, &xt);
                     log(|| format!("  rescue start: {}", model.worst_residual(&xt)));
@@ -771,9 +780,7 @@ impl Continuation {
                                     step = settings.initial_step;
                                     continue;
                                 }
-                                Err(ContinuationError::Fold { parameter, critical }) => {
-                                    return Err(ContinuationError::Fold { parameter, critical });
-                                }
+                                Err(fold @ ContinuationError::Fold { .. }) => return Err(fold),
                                 Err(_) => {}
                             }
                         }
@@ -790,20 +797,21 @@ impl Continuation {
             }
             if path_smoothing > final_smoothing || path_pinning > final_pinning {
                 let mut xr = x.clone();
-                let lowered = self
-                    .lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing)
-                    .and_then(|_| self.lower(model, &mut xr, &PINNING, path_pinning, final_pinning));
-                if let Err((regularisation, source, reached)) = lowered {
-                    // Keep the most regularisation-free state, with its parameters.
-                    *x = xr;
-                    return Err(ContinuationError::Sharpen {
-                        parameter: param,
-                        at: stop,
-                        regularisation,
-                        reached,
-                        target: if regularisation == "pinning η" { final_pinning } else { final_smoothing },
-                        source,
-                    });
+                for (reg, from, to) in
+                    [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, path_pinning, final_pinning)]
+                {
+                    if let Err((source, reached)) = self.lower(model, &mut xr, reg, from, to) {
+                        // Keep the most regularisation-free state, with its parameters.
+                        *x = xr;
+                        return Err(ContinuationError::Sharpen {
+                            parameter: param,
+                            at: stop,
+                            regularisation: reg.name,
+                            reached,
+                            target: to,
+                            source,
+                        });
+                    }
                 }
                 at_stop(k, model, &xr, &self.stats);
                 model.physics.smoothing = path_smoothing;
@@ -826,9 +834,9 @@ impl Continuation {
     /// is followed by pseudo-arclength in the log of the parameter (folds
     /// of the branch, basins too small for natural steps), and natural
     /// stages resume from its last point if it stops short (at most four
-    /// such switches). Nothing to do when `from <= to`. On success the model holds `to`; on failure the
-    /// smallest value reached, which `x` is the state of, is returned with
-    /// the error and left in the model.
+    /// such switches). Nothing to do when `from <= to`. On success the model
+    /// holds `to`; on failure the smallest value reached, which `x` is the
+    /// state of, is returned with the error and left in the model.
     fn lower(
         &mut self,
         model: &mut Model,
@@ -836,8 +844,8 @@ impl Continuation {
         reg: &Regularisation,
         from: f64,
         to: f64,
-    ) -> Result<Report, (&'static str, NewtonError, f64)> {
-        let (name, set, arclength) = (reg.name, reg.set, reg.arclength);
+    ) -> Result<Report, (NewtonError, f64)> {
+        let (name, set) = (reg.name, reg.set);
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
@@ -853,9 +861,7 @@ impl Continuation {
             if r.is_err() {
                 // As for a failed small path step: a long H¹ gradient flow
                 // from the last good state before the stage is shortened.
-                let mut rescue = settings.clone();
-                rescue.initial_time_step = rescue.fallback_time_step;
-                rescue.max_iterations = self.settings.rescue_iterations;
+                let rescue = self.rescue_settings(&settings);
                 x.copy_from_slice(&good);
                 self.prepare(model, x);
                 r = self.solve_with(model, x, &rescue);
@@ -876,12 +882,12 @@ impl Continuation {
                     set(model, value);
                     factor = factor.sqrt();
                     if factor < 1.1 {
-                        if let (Some(param), true) = (arclength, switches < 4) {
+                        if switches < 4 {
                             // Natural continuation is stuck: follow the
                             // branch by pseudo-arclength instead, and where
                             // that stops go on naturally from its last point.
                             switches += 1;
-                            let r = self.arclength_to(model, param, to.log10(), good.clone());
+                            let r = self.arclength_to(model, reg.arclength, to.log10(), good.clone());
                             log(|| {
                                 format!(
                                     "  {name}: pseudo-arclength to {to:.0e}: {:?}",
@@ -910,7 +916,7 @@ impl Continuation {
                                 }
                             }
                         }
-                        return Err((name, e, value));
+                        return Err((e, value));
                     }
                 }
             }
