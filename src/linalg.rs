@@ -11,9 +11,10 @@
 
 use faer::Par;
 use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::solvers::{PartialPivLu, SolveCore};
 use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
-use faer::{Conj, MatMut};
+use faer::{Conj, MatMut, MatRef};
 
 /// Compressed sparse column pattern of a square matrix, rows sorted per column.
 #[derive(Clone, Debug)]
@@ -229,18 +230,19 @@ impl Structure {
 
     /// The same structure with `indices` moved from their chains to the border.
     pub fn with_border(&self, indices: &[usize]) -> Self {
-        let mut out = self.clone();
-        let mut moved = std::collections::BTreeSet::new();
+        let n = self.chains.iter().flatten().chain(&self.border).map(|&i| i + 1).max().unwrap_or(0);
+        let mut moved = vec![false; n];
+        let mut is_chain = vec![false; n];
+        self.chains.iter().flatten().for_each(|&i| is_chain[i] = true);
         for &i in indices {
-            for c in &mut out.chains {
-                if let Some(k) = c.iter().position(|&j| j == i) {
-                    c.remove(k);
-                    moved.insert(i);
-                }
+            if i < n && is_chain[i] {
+                moved[i] = true;
             }
         }
-        out.border.extend(moved);
-        out
+        let chains = self.chains.iter().map(|c| c.iter().copied().filter(|&i| !moved[i]).collect()).collect();
+        let mut border = self.border.clone();
+        border.extend((0..n).filter(|&i| moved[i]));
+        Self { chains, border, bandwidth: self.bandwidth }
     }
 }
 
@@ -381,18 +383,23 @@ struct ChainSolver {
     /// Per chain: entries of its band, of A_cB and of A_Bc.
     to_band: Vec<Scatter>,
     to_cb: Vec<Scatter>,
-    to_bc: Vec<Scatter>,
+    /// Per chain: the entries of A_Bc as (slot, border row, chain row).
+    to_bc: Vec<Vec<(usize, usize, usize)>>,
     to_schur: Scatter,
     lu: Vec<BandLu>,
     /// A_cB on the border columns `cols[c]` that touch chain c, overwritten by
     /// X_c = A_cc⁻¹ A_cB; n_c × k_c, row-major.
     cb: Vec<Vec<f64>>,
-    /// A_Bc (n_B × n_c, column-major).
+    /// Values of A_Bc in `to_bc` order (sparse: only the border rows next
+    /// to a chain row couple to it).
     bc: Vec<Vec<f64>>,
     /// Border columns with an entry in chain c.
     cols: Vec<Vec<usize>>,
     schur: Vec<f64>,
     schur_piv: Vec<usize>,
+    /// faer's blocked LU of the Schur complement when the border is large
+    /// (many contact nodes), where the unblocked [`dense_lu`] dominates.
+    schur_lu: Option<PartialPivLu<f64>>,
     /// Smallest relative pivot of each chain's last factorisation, and where.
     pivots: Vec<(f64, usize)>,
 }
@@ -449,12 +456,12 @@ impl ChainSolver {
                     to_band[ci].push((slot, lu[ci].at(li, lj)));
                 }
                 (Pos::Chain(c, l), Pos::Border(k)) => to_cb[c].push((slot, l * cols[c].len() + local[c][k])),
-                (Pos::Border(k), Pos::Chain(c, l)) => to_bc[c].push((slot, k + l * nb)),
+                (Pos::Border(k), Pos::Chain(c, l)) => to_bc[c].push((slot, k, l)),
                 (Pos::Border(a), Pos::Border(b)) => to_schur.push((slot, a + b * nb)),
             }
         }
         let cb = structure.chains.iter().zip(&cols).map(|(ch, c)| vec![0.0; ch.len() * c.len()]).collect();
-        let bc = structure.chains.iter().map(|ch| vec![0.0; ch.len() * nb]).collect();
+        let bc = to_bc.iter().map(|e| vec![0.0; e.len()]).collect();
         Some(Self {
             chains: structure.chains.clone(),
             border: structure.border.clone(),
@@ -468,6 +475,7 @@ impl ChainSolver {
             cols,
             schur: vec![0.0; nb * nb],
             schur_piv: vec![0; nb],
+            schur_lu: None,
             pivots: vec![(1.0, 0); nchains],
         })
     }
@@ -477,13 +485,15 @@ impl ChainSolver {
         for lu in &mut self.lu {
             lu.ab.fill(0.0);
         }
-        self.cb.iter_mut().chain(self.bc.iter_mut()).for_each(|v| v.fill(0.0));
+        self.cb.iter_mut().for_each(|v| v.fill(0.0));
         self.schur.fill(0.0);
         for c in 0..self.chains.len() {
             let ab = &mut self.lu[c].ab;
             self.to_band[c].iter().for_each(|&(k, p)| ab[p] = vals[k]);
             self.to_cb[c].iter().for_each(|&(k, p)| self.cb[c][p] = vals[k]);
-            self.to_bc[c].iter().for_each(|&(k, p)| self.bc[c][p] = vals[k]);
+            for (v, &(k, _, _)) in self.bc[c].iter_mut().zip(&self.to_bc[c]) {
+                *v = vals[k];
+            }
         }
         self.to_schur.iter().for_each(|&(k, p)| self.schur[p] = vals[k]);
         for c in 0..self.chains.len() {
@@ -493,20 +503,22 @@ impl ChainSolver {
                 continue;
             }
             self.lu[c].solve_multi(&mut self.cb[c], k);
-            // S −= A_Bc X_c.
-            for (l, x) in self.cb[c].chunks_exact(k).enumerate() {
-                let a = &self.bc[c][l * nb..(l + 1) * nb];
-                for (t, &xl) in x.iter().enumerate() {
-                    if xl != 0.0 {
-                        let col = &mut self.schur[self.cols[c][t] * nb..(self.cols[c][t] + 1) * nb];
-                        for (s, ai) in col.iter_mut().zip(a) {
-                            *s -= ai * xl;
-                        }
-                    }
+            // S −= A_Bc X_c, over the entries of A_Bc.
+            for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
+                for (&xl, &col) in self.cb[c][l * k..(l + 1) * k].iter().zip(&self.cols[c]) {
+                    self.schur[row + col * nb] -= a * xl;
                 }
             }
         }
-        dense_lu(&mut self.schur, &mut self.schur_piv, nb)
+        if nb < BLOCKED_BORDER {
+            return dense_lu(&mut self.schur, &mut self.schur_piv, nb);
+        }
+        let lu = MatRef::from_column_major_slice(&self.schur, nb, nb).partial_piv_lu();
+        if let Some(k) = (0..nb).find(|&k| lu.U()[(k, k)] == 0.0) {
+            return Err(LinearError::Singular(k));
+        }
+        self.schur_lu = Some(lu);
+        Ok(())
     }
 
     fn solve(&self, b: &mut [f64]) {
@@ -516,16 +528,17 @@ impl ChainSolver {
         for (c, chain) in self.chains.iter().enumerate() {
             let mut y: Vec<f64> = chain.iter().map(|&i| b[i]).collect();
             self.lu[c].solve(&mut y);
-            for (l, yl) in y.iter().enumerate() {
-                if *yl != 0.0 {
-                    for (gi, ai) in g.iter_mut().zip(&self.bc[c][l * nb..(l + 1) * nb]) {
-                        *gi -= ai * yl;
-                    }
-                }
+            for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
+                g[row] -= a * y[l];
             }
             ys.push(y);
         }
-        dense_solve(&self.schur, &self.schur_piv, nb, &mut g);
+        if nb < BLOCKED_BORDER {
+            dense_solve(&self.schur, &self.schur_piv, nb, &mut g);
+        } else {
+            let lu = self.schur_lu.as_ref().expect("factored");
+            lu.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(&mut g, nb, 1));
+        }
         for (c, chain) in self.chains.iter().enumerate() {
             let k = self.cols[c].len();
             let y = &mut ys[c];
@@ -555,6 +568,10 @@ impl ChainSolver {
         chain[lo..hi].to_vec()
     }
 }
+
+/// Border size from which the Schur complement is factored by faer's
+/// blocked, vectorised LU rather than [`dense_lu`] (≈ 100 with contact).
+const BLOCKED_BORDER: usize = 32;
 
 /// Dense LU with partial pivoting, column-major n × n, in place.
 fn dense_lu(a: &mut [f64], piv: &mut [usize], n: usize) -> Result<(), LinearError> {

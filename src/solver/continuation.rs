@@ -851,21 +851,32 @@ impl Continuation {
         settings.max_iterations = settings.max_iterations.max(200);
         let (mut value, mut factor) = (from, 10.0f64);
         let mut good = x.to_vec();
+        // The previous stage's state and value, for the predictor.
+        let mut before: Option<(Vec<f64>, f64)> = None;
         let mut switches = 0;
         while value > to {
             // Land on `to` exactly rather than a rounding error above it.
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
             set(model, next);
+            if let Some((xb, vb)) = &before {
+                // Linear extrapolation in the regularisation itself, not its
+                // logarithm: on the barrier's central path x(ε) = x* + O(ε).
+                let w = (next - value) / (value - vb);
+                let dx: Vec<f64> = x.iter().zip(xb).map(|(x, b)| w * (x - b)).collect();
+                let xp = contact_limited(model, x, &dx);
+                x.copy_from_slice(&xp);
+            }
             self.prepare(model, x);
             let mut r = self.solve_with(model, x, &settings);
             if r.is_err() {
+                log(|| format!("  {name} stage to {next:.1e} failed: {}", r.as_ref().unwrap_err()));
                 // As for a failed small path step: a long H¹ gradient flow
                 // from the last good state before the stage is shortened.
                 let rescue = self.rescue_settings(&settings);
                 x.copy_from_slice(&good);
                 self.prepare(model, x);
                 r = self.solve_with(model, x, &rescue);
-                log(|| format!("  rescue: {:?}", r.as_ref().map(|r| r.iterations)));
+                log(|| format!("  rescue: {:?}; end: {}", r.as_ref().map(|r| r.iterations), model.worst_residual(x)));
             }
             log(|| format!("  {name} lowered to {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
             match r {
@@ -873,6 +884,7 @@ impl Continuation {
                     total.iterations += r.iterations;
                     total.residual = r.residual;
                     total.history.extend(r.history);
+                    before = Some((good.clone(), value));
                     value = next;
                     good.copy_from_slice(x);
                     factor = (factor * factor).min(10.0);
@@ -906,6 +918,7 @@ impl Continuation {
                                         if v < value {
                                             value = v;
                                             good = xl;
+                                            before = None;
                                             x.copy_from_slice(&good);
                                             factor = 10.0;
                                             set(model, value);
