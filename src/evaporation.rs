@@ -58,7 +58,7 @@ impl Default for EvaporationOptions {
     fn default() -> Self {
         Self {
             pinning: 1e-6,
-            smoothing: 1e-9,
+            smoothing: 1e-10,
             continuation: ContinuationSettings { initial_step: 0.02, max_step: 0.05, ..Default::default() },
             contact: None,
         }

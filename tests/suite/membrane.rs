@@ -2,7 +2,7 @@
 //! crumpled patches and their regularisation (issue #3).
 
 use crate::common::{orders, params, sci};
-use floatdrop::assembly::Model;
+use floatdrop::assembly::{Caps, Model};
 use floatdrop::energy::membrane::Regime;
 use floatdrop::evaporation::{EvaporationOptions, evaporate, laws};
 use floatdrop::geometry::{EXPOSED, SUBMERGED};
@@ -196,6 +196,42 @@ fn crumpled_patch_regularisation_changes_results_below_discretisation_error() {
             dp[k],
             dn[k]
         );
+    }
+}
+
+#[test]
+fn smoothing_moves_every_regime_boundary_less_than_the_mesh() {
+    // The benchmark case at Ṽ = 0.4 has a long stretch of Γ2 where τs is
+    // nearly zero (between the crumpled patch and the taut band): there the
+    // meridional-wrinkling/taut boundary moves linearly with ε (0.0064 in s0
+    // from ε = 1e-9 to 1e-10 at N = 200, more than the mesh moves it), so the
+    // model's ε must be small enough for every boundary, not only the
+    // crumpled patch's edge: ε ÷ 10 must move each boundary of both caps
+    // less than N = 200 → 400 does.
+    let p = params(1.8, 1.0, -PI / 25.0, 0.6);
+    let base = EvaporationOptions::default();
+    let finer = EvaporationOptions { smoothing: base.smoothing * 0.1, ..base.clone() };
+    let boundaries = |n: usize, o: &EvaporationOptions| -> Vec<Vec<(Regime, f64)>> {
+        let s = path(&p, n, &[0.4], o).remove(0);
+        let Caps::Membrane { laws, .. } = &s.model.caps else { unreachable!() };
+        (0..2)
+            .map(|c| regime_intervals(&laws[c], &s.elements[c]).iter().map(|i| (i.regime, i.s0_end)).collect())
+            .collect()
+    };
+    let (coarse, smooth, fine) = (boundaries(200, &base), boundaries(200, &finer), boundaries(400, &base));
+    for c in 0..2 {
+        let regimes = |b: &[(Regime, f64)]| b.iter().map(|x| x.0).collect::<Vec<_>>();
+        assert_eq!(regimes(&coarse[c]), regimes(&smooth[c]), "cap {c}: ε ÷ 10 changes the regime sequence");
+        assert_eq!(regimes(&coarse[c]), regimes(&fine[c]), "cap {c}: N = 400 changes the regime sequence");
+        let last = coarse[c].len() - 1;
+        for k in 0..last {
+            let (de, dn) = ((coarse[c][k].1 - smooth[c][k].1).abs(), (coarse[c][k].1 - fine[c][k].1).abs());
+            println!(
+                "cap {c} boundary {k} ({:?} → next) at s0 = {:.5}: ε ÷ 10 {de:.1e}, mesh {dn:.1e}",
+                coarse[c][k].0, coarse[c][k].1
+            );
+            assert!(de <= dn.max(1e-5), "cap {c} boundary {k}: ε ÷ 10 moves it {de:.2e}, the mesh {dn:.2e}");
+        }
     }
 }
 
