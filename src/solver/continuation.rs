@@ -857,12 +857,32 @@ impl Continuation {
         while value > to {
             // Land on `to` exactly rather than a rounding error above it.
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
+            // Predictor, linear in the regularisation itself (on the
+            // barrier's central path x(ε) = x* + O(ε)): the tangent
+            // −J⁻¹ ∂F/∂ε for the first stage, the secant through the last
+            // two stages after, cut by the collision check like every
+            // predictor; not judged by ‖F‖, which it often raises while
+            // shortening the stage (a residual test gave back the whole gain).
+            let dx: Option<Vec<f64>> = match &before {
+                Some((xb, vb)) => {
+                    let w = (next - value) / (value - vb);
+                    Some(x.iter().zip(xb).map(|(x, b)| w * (x - b)).collect())
+                }
+                // Not at a contact state: there the tangent moves the folds
+                // along their soft modes (40 × 40 contact sweep: 7 stops
+                // instead of 3, 18 % slower).
+                None if model.contact().is_none_or(|c| c.candidates.is_empty()) => {
+                    self.sync(model);
+                    let mut d = vec![0.0; x.len()];
+                    model.parameter_derivative(&model.physics, reg.arclength, x, &mut d);
+                    // ∂F/∂log10 ε: dx/dε = −J⁻¹ ∂F/∂log10 ε / (ε ln 10).
+                    let w = -(next - value) / (value * std::f64::consts::LN_10);
+                    self.base.solve_linearised(&*model, x, &mut d).ok().map(|_| d.iter().map(|v| w * v).collect())
+                }
+                None => None,
+            };
             set(model, next);
-            if let Some((xb, vb)) = &before {
-                // Linear extrapolation in the regularisation itself, not its
-                // logarithm: on the barrier's central path x(ε) = x* + O(ε).
-                let w = (next - value) / (value - vb);
-                let dx: Vec<f64> = x.iter().zip(xb).map(|(x, b)| w * (x - b)).collect();
+            if let Some(dx) = dx {
                 let xp = contact_limited(model, x, &dx);
                 x.copy_from_slice(&xp);
             }
