@@ -789,8 +789,9 @@ pub(crate) mod tests {
     }
 
     /// A random-ish matrix with the chains + border structure, zero
-    /// diagonal in the border (a saddle point).
-    pub(super) fn structured(chains: &[usize], nb: usize, seed: u64) -> (Pattern, Vec<f64>, Structure) {
+    /// diagonal in the border (a saddle point); chain row i couples to the
+    /// border when i is a multiple of `every` (1: a dense A_cB).
+    pub(super) fn structured(chains: &[usize], nb: usize, seed: u64, every: usize) -> (Pattern, Vec<f64>, Structure) {
         let mut rng = seed;
         let mut next = || {
             rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -811,9 +812,11 @@ pub(crate) mod tests {
                         entries.push((i, j));
                     }
                 }
-                for b in start..n {
-                    entries.push((i, b));
-                    entries.push((b, i));
+                if i % every == 0 {
+                    for b in start..n {
+                        entries.push((i, b));
+                        entries.push((b, i));
+                    }
                 }
             }
         }
@@ -840,7 +843,7 @@ pub(crate) mod tests {
 
     #[test]
     fn block_elimination_matches_sparse_lu() {
-        let (pattern, vals, structure) = structured(&[40, 31, 55], 5, 7);
+        let (pattern, vals, structure) = structured(&[40, 31, 55], 5, 7, 1);
         let mut kkt = KktSolver::new(&pattern, Some(&structure));
         assert!(kkt.is_structured());
         kkt.factor(&vals).unwrap();
@@ -881,6 +884,26 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn large_sparse_border_is_solved_by_the_blocked_schur_complement() {
+        // A contact-sized border (40 ≥ BLOCKED_BORDER dofs) that only every
+        // fifth chain row touches: the sparse A_Bc update and faer's LU of
+        // the Schur complement must reproduce x to round-off.
+        let (pattern, vals, structure) = structured(&[120, 90, 75], 40, 3, 5);
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        assert!(kkt.is_structured());
+        kkt.factor(&vals).unwrap();
+        assert!(!kkt.use_general, "block factorisation failed");
+        assert!(kkt.chain.as_ref().unwrap().schur_lu.is_some(), "the blocked LU must be used for a border of 40");
+        let x: Vec<f64> = (0..pattern.dim()).map(|i| (i as f64 * 0.61).cos()).collect();
+        let mut b = vec![0.0; x.len()];
+        pattern.mul_add(&vals, &x, &mut b);
+        let mut direct = b.clone();
+        kkt.chain.as_ref().unwrap().solve(&mut direct);
+        let err = direct.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-10, "block elimination error {err}");
+    }
+
+    #[test]
     fn dense_lu_solves_with_interchanges() {
         let n = 4;
         let m = [[0.0, 1.0, 2.0, 1.0], [3.0, 0.0, -1.0, 0.5], [0.5, -2.0, 0.0, 4.0], [1.0, 1.0, 1.0, 0.0]];
@@ -904,7 +927,7 @@ pub(crate) mod tests {
     fn singular_chain_block_falls_back_to_sparse_lu() {
         // Chain 0's block is singular (a zero row inside the band) while the
         // whole matrix is regular through its border coupling.
-        let (pattern, mut vals, structure) = structured(&[6, 8], 3, 11);
+        let (pattern, mut vals, structure) = structured(&[6, 8], 3, 11, 1);
         for (i, j, k) in pattern.entries() {
             if i == 2 && j < 6 {
                 vals[k] = 0.0;
