@@ -101,7 +101,7 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             contact: contact.then(evaporation::ContactOptions::default),
             ..EvaporationOptions::default()
         };
-        let reps = if quick || n > 200 { 1 } else { 3 };
+        let reps = if quick || (n > 200 && contact) { 1 } else { 3 };
         let mut times = Vec::new();
         let mut result = None;
         for _ in 0..reps {
