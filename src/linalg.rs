@@ -8,6 +8,12 @@
 //! multiplier rows), hence LU with pivoting rather than Cholesky. Its graph is
 //! three chains (the curves) joined at the triple-line node, bordered by the
 //! two dense volume-constraint rows: the factor has O(N) fill.
+//!
+//! The default solver ([`KktSolver`]) eliminates by blocks: band LU per
+//! chain A_cc, then the Schur complement S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB of
+//! the border (triple node, multipliers, auxiliary unknowns and, with
+//! contact, the candidate pairs' nodes), with A_Bc kept sparse and S
+//! factored densely (faer's blocked LU from 32 border unknowns on).
 
 use faer::Par;
 use faer::dyn_stack::{MemBuffer, MemStack};
