@@ -753,17 +753,27 @@ impl Model {
 
     /// Block structure of the KKT matrix: the three curves' unknowns are
     /// independent chains of half-bandwidth 3 (node i couples to nodes
-    /// i ± 1); the triple-line node, the auxiliary unknowns, the multipliers
-    /// and the nodes of candidate contact pairs are the dense border.
+    /// i ± 1); the triple-line node, the auxiliary unknowns and the
+    /// multipliers are the dense border; the nodes of candidate contact
+    /// pairs form a fourth chain (see [`Structure::with_chain`]).
     pub fn structure(&self) -> Structure {
         let l = &self.layout;
         let ranges: Vec<_> = (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect();
         let base = Structure::from_ranges(l.dim(), &ranges, 3);
         match &self.contact {
             Some(cm) if !cm.candidates.is_empty() => {
-                let dofs: Vec<usize> =
+                let mut dofs: Vec<usize> =
                     cm.candidates.iter().flat_map(|p| self.pair_dofs(p)).filter(|&d| d != FIXED).collect();
-                base.with_border(&dofs)
+                dofs.sort_unstable();
+                dofs.dedup();
+                // The pairs' dofs as a chain of their own in reverse
+                // Cuthill–McKee order (band LU: ~4 n b² flops for n dofs of
+                // bandwidth b) rather than the dense border (2n³/3): a fold's
+                // dofs grow with N (n ≈ 70 / 120 / 250 at N = 100 / 200 / 400,
+                // b ≈ n/3 … n/7). Measured faster per iteration at every N
+                // even at b ≈ n/3; the dense border only beyond b > n/2.
+                let n = dofs.len();
+                base.with_chain(&self.pattern, &dofs, n / 2).unwrap_or_else(|| base.with_border(&dofs))
             }
             _ => base,
         }

@@ -56,6 +56,11 @@ impl Pattern {
         self.n
     }
 
+    /// Rows of the entries in column `col`.
+    pub fn column(&self, col: usize) -> &[usize] {
+        &self.row_idx[self.col_ptr[col]..self.col_ptr[col + 1]]
+    }
+
     /// Number of stored entries.
     pub fn nnz(&self) -> usize {
         self.row_idx.len()
@@ -221,8 +226,8 @@ pub struct Structure {
     pub chains: Vec<Vec<usize>>,
     /// Global indices of the border.
     pub border: Vec<usize>,
-    /// Half-bandwidth of every chain block.
-    pub bandwidth: usize,
+    /// Half-bandwidth of each chain block.
+    pub bandwidths: Vec<usize>,
 }
 
 impl Structure {
@@ -231,7 +236,8 @@ impl Structure {
         let chains: Vec<Vec<usize>> = ranges.iter().map(|r| r.clone().collect()).collect();
         let mut in_chain = vec![false; n];
         chains.iter().flatten().for_each(|&i| in_chain[i] = true);
-        Self { chains, border: (0..n).filter(|&i| !in_chain[i]).collect(), bandwidth }
+        let bandwidths = vec![bandwidth; chains.len()];
+        Self { chains, border: (0..n).filter(|&i| !in_chain[i]).collect(), bandwidths }
     }
 
     /// The same structure with `indices` moved from their chains to the border.
@@ -248,8 +254,80 @@ impl Structure {
         let chains = self.chains.iter().map(|c| c.iter().copied().filter(|&i| !moved[i]).collect()).collect();
         let mut border = self.border.clone();
         border.extend((0..n).filter(|&i| moved[i]));
-        Self { chains, border, bandwidth: self.bandwidth }
+        Self { chains, border, bandwidths: self.bandwidths.clone() }
     }
+
+    /// The same structure with the chain indices `indices` taken out of
+    /// their chains into a chain of their own, ordered by reverse
+    /// Cuthill–McKee on `pattern`, and the indices of the old chains coupled
+    /// to them moved to the border (chains must not couple). `None` when
+    /// that chain's bandwidth exceeds `max_bandwidth` (the dense border is
+    /// then cheaper).
+    pub fn with_chain(&self, pattern: &Pattern, indices: &[usize], max_bandwidth: usize) -> Option<Self> {
+        let n = pattern.dim();
+        let mut is_chain = vec![false; n];
+        self.chains.iter().flatten().for_each(|&i| is_chain[i] = true);
+        let mut member = vec![false; n];
+        indices.iter().filter(|&&i| is_chain[i]).for_each(|&i| member[i] = true);
+        let nodes: Vec<usize> = (0..n).filter(|&i| member[i]).collect();
+        let (order, bandwidth) = reverse_cuthill_mckee(pattern, &nodes, &member);
+        if order.is_empty() || bandwidth > max_bandwidth {
+            return None;
+        }
+        let neighbours: Vec<usize> = nodes
+            .iter()
+            .flat_map(|&j| pattern.column(j).iter().copied())
+            .filter(|&i| is_chain[i] && !member[i])
+            .collect();
+        let mut out = self.with_border(&neighbours);
+        for c in &mut out.chains {
+            c.retain(|&i| !member[i]);
+        }
+        out.chains.push(order);
+        out.bandwidths.push(bandwidth);
+        Some(out)
+    }
+}
+
+/// Reverse Cuthill–McKee order of `nodes` (flagged in `member`) on the graph
+/// of `pattern` restricted to them, each connected component started from a
+/// node of least degree, and the half-bandwidth of that order.
+fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool]) -> (Vec<usize>, usize) {
+    let degree = |j: usize| pattern.column(j).iter().filter(|&&i| member[i] && i != j).count();
+    let mut seen = vec![false; member.len()];
+    let mut order = Vec::with_capacity(nodes.len());
+    let mut starts: Vec<usize> = nodes.to_vec();
+    starts.sort_by_key(|&j| degree(j));
+    for &start in &starts {
+        if seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        let mut head = order.len();
+        order.push(start);
+        while head < order.len() {
+            let j = order[head];
+            head += 1;
+            let mut next: Vec<usize> = pattern.column(j).iter().copied().filter(|&i| member[i] && !seen[i]).collect();
+            next.sort_by_key(|&i| degree(i));
+            for i in next {
+                seen[i] = true;
+                order.push(i);
+            }
+        }
+    }
+    order.reverse();
+    let mut position = vec![usize::MAX; member.len()];
+    order.iter().enumerate().for_each(|(k, &i)| position[i] = k);
+    let position = &position;
+    let bandwidth = order
+        .iter()
+        .flat_map(|&j| {
+            pattern.column(j).iter().filter(|&&i| member[i]).map(move |&i| position[i].abs_diff(position[j]))
+        })
+        .max()
+        .unwrap_or(0);
+    (order, bandwidth)
 }
 
 /// LU with partial pivoting of a band matrix (LAPACK `dgbtf2`/`dgbtrs`),
@@ -431,9 +509,9 @@ impl ChainSolver {
         }
         let pos: Vec<Pos> = pos.into_iter().collect::<Option<_>>()?;
         let nb = structure.border.len();
-        let kb = structure.bandwidth;
+        let kb = &structure.bandwidths;
         let nchains = structure.chains.len();
-        let lu: Vec<BandLu> = structure.chains.iter().map(|c| BandLu::new(c.len(), kb, kb)).collect();
+        let lu: Vec<BandLu> = structure.chains.iter().zip(kb).map(|(c, &k)| BandLu::new(c.len(), k, k)).collect();
         // Which border columns touch each chain, and their local index.
         let mut touches = vec![vec![false; nb]; nchains];
         for (i, j, _) in pattern.entries() {
@@ -456,7 +534,7 @@ impl ChainSolver {
         for (i, j, slot) in pattern.entries() {
             match (pos[i], pos[j]) {
                 (Pos::Chain(ci, li), Pos::Chain(cj, lj)) => {
-                    if ci != cj || li.abs_diff(lj) > kb {
+                    if ci != cj || li.abs_diff(lj) > kb[ci] {
                         return None;
                     }
                     to_band[ci].push((slot, lu[ci].at(li, lj)));
@@ -906,6 +984,74 @@ pub(crate) mod tests {
         let mut direct = b.clone();
         kkt.chain.as_ref().unwrap().solve(&mut direct);
         let err = direct.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-10, "block elimination error {err}");
+    }
+
+    #[test]
+    fn contact_couplings_become_a_banded_chain() {
+        // Two chains whose ends face each other (node 20 + k of A couples to
+        // node 59 − k' of B for |k − k'| ≤ 2, as two pressed arms), and a
+        // border of 3 coupled to everything: the facing nodes become a
+        // third chain in reverse Cuthill–McKee order with a narrow band,
+        // their neighbours join the border, and the block elimination
+        // solves to round-off.
+        let (na, nb, nborder): (usize, usize, usize) = (30, 30, 3);
+        let n = na + nb + nborder;
+        let mut entries = Vec::new();
+        for (lo, hi) in [(0usize, na), (na, na + nb)] {
+            for i in lo..hi {
+                for j in lo..hi {
+                    if i.abs_diff(j) <= 3 {
+                        entries.push((i, j));
+                    }
+                }
+            }
+        }
+        for k in 0..10usize {
+            for kk in 0..10usize {
+                if k.abs_diff(kk) <= 2 {
+                    let (a, b) = (20 + k, na + nb - 1 - kk);
+                    entries.push((a, b));
+                    entries.push((b, a));
+                }
+            }
+        }
+        for b in na + nb..n {
+            for i in 0..n {
+                entries.push((i, b));
+                entries.push((b, i));
+            }
+        }
+        let pattern = Pattern::new(n, entries);
+        let base = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
+        assert!(ChainSolver::new(&pattern, &base).is_none(), "the cross couplings break the two-chain structure");
+        let facing: Vec<usize> = (20..30).chain(50..60).collect();
+        let structure = base.with_chain(&pattern, &facing, 10).expect("a narrow band");
+        assert_eq!(structure.chains.len(), 3);
+        let band = structure.bandwidths[2];
+        println!("facing arms: {} dofs, RCM half-bandwidth {band}", structure.chains[2].len());
+        assert!(band <= 6, "reverse Cuthill–McKee bandwidth {band} of two facing arms");
+        assert!(structure.border.contains(&19) && structure.border.contains(&49), "neighbours join the border");
+        assert!(base.with_chain(&pattern, &facing, band - 1).is_none(), "too wide a band is refused");
+        let mut vals = vec![0.0; pattern.nnz()];
+        for (i, j, k) in pattern.entries() {
+            vals[k] = if i == j && i < na + nb {
+                8.0
+            } else if i == j {
+                0.0
+            } else {
+                ((i * 13 + j * 7) % 11) as f64 / 11.0 - 0.5
+            };
+        }
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        assert!(kkt.is_structured());
+        kkt.factor(&vals).unwrap();
+        assert!(!kkt.use_general, "block factorisation failed");
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.43).sin()).collect();
+        let mut b = vec![0.0; n];
+        pattern.mul_add(&vals, &x, &mut b);
+        kkt.chain.as_ref().unwrap().solve(&mut b);
+        let err = b.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         assert!(err < 1e-10, "block elimination error {err}");
     }
 
