@@ -59,7 +59,7 @@ impl Default for EvaporationOptions {
         Self {
             pinning: 1e-6,
             smoothing: 1e-10,
-            continuation: ContinuationSettings { initial_step: 0.02, max_step: 0.05, ..Default::default() },
+            continuation: ContinuationSettings { initial_step: 0.02, max_step: 0.1, ..Default::default() },
             contact: None,
         }
     }
