@@ -925,13 +925,29 @@ pub(crate) mod tests {
         (pattern, vals, Structure::from_ranges(n, &ranges, 3))
     }
 
+    /// A KKT solver for `structure`, factored by block elimination (asserted).
+    fn block_factored(pattern: &Pattern, structure: &Structure, vals: &[f64]) -> KktSolver {
+        let mut kkt = KktSolver::new(pattern, Some(structure));
+        assert!(kkt.is_structured());
+        kkt.factor(vals).unwrap();
+        assert!(!kkt.use_general, "block factorisation failed");
+        kkt
+    }
+
+    /// Max-norm error of the block elimination alone on A x = b, with b = A x
+    /// for `x`; returns it and b.
+    fn block_solve_error(kkt: &KktSolver, pattern: &Pattern, vals: &[f64], x: &[f64]) -> (f64, Vec<f64>) {
+        let mut b = vec![0.0; x.len()];
+        pattern.mul_add(vals, x, &mut b);
+        let mut direct = b.clone();
+        kkt.chain.as_ref().unwrap().solve(&mut direct);
+        (direct.iter().zip(x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max), b)
+    }
+
     #[test]
     fn block_elimination_matches_sparse_lu() {
         let (pattern, vals, structure) = structured(&[40, 31, 55], 5, 7, 1);
-        let mut kkt = KktSolver::new(&pattern, Some(&structure));
-        assert!(kkt.is_structured());
-        kkt.factor(&vals).unwrap();
-        assert!(!kkt.use_general, "block factorisation failed");
+        let mut kkt = block_factored(&pattern, &structure, &vals);
         // The band LU alone against a dense reference.
         let mut band = BandLu::new(6, 2, 1);
         let dense = |i: usize, j: usize| {
@@ -953,12 +969,7 @@ pub(crate) mod tests {
             assert!((bs[i] - xs[i]).abs() < 1e-12, "band LU x[{i}] = {} vs {}", bs[i], xs[i]);
         }
         let x: Vec<f64> = (0..pattern.dim()).map(|i| (i as f64 * 0.37).sin()).collect();
-        let mut b = vec![0.0; x.len()];
-        pattern.mul_add(&vals, &x, &mut b);
-        let mut direct = b.clone();
-        kkt.chain.as_ref().unwrap().solve(&mut direct);
-        assert!(kkt.is_structured());
-        let err = direct.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let (err, mut b) = block_solve_error(&kkt, &pattern, &vals, &x);
         kkt.solve(&mut b).unwrap();
         assert!(err < 1e-10, "block elimination error {err}");
         assert!(!kkt.use_general, "the block elimination should have been accepted");
@@ -973,17 +984,10 @@ pub(crate) mod tests {
         // fifth chain row touches: the sparse A_Bc update and faer's LU of
         // the Schur complement must reproduce x to round-off.
         let (pattern, vals, structure) = structured(&[120, 90, 75], 40, 3, 5);
-        let mut kkt = KktSolver::new(&pattern, Some(&structure));
-        assert!(kkt.is_structured());
-        kkt.factor(&vals).unwrap();
-        assert!(!kkt.use_general, "block factorisation failed");
+        let kkt = block_factored(&pattern, &structure, &vals);
         assert!(kkt.chain.as_ref().unwrap().schur_lu.is_some(), "the blocked LU must be used for a border of 40");
         let x: Vec<f64> = (0..pattern.dim()).map(|i| (i as f64 * 0.61).cos()).collect();
-        let mut b = vec![0.0; x.len()];
-        pattern.mul_add(&vals, &x, &mut b);
-        let mut direct = b.clone();
-        kkt.chain.as_ref().unwrap().solve(&mut direct);
-        let err = direct.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "block elimination error {err}");
     }
 
@@ -1043,15 +1047,9 @@ pub(crate) mod tests {
                 ((i * 13 + j * 7) % 11) as f64 / 11.0 - 0.5
             };
         }
-        let mut kkt = KktSolver::new(&pattern, Some(&structure));
-        assert!(kkt.is_structured());
-        kkt.factor(&vals).unwrap();
-        assert!(!kkt.use_general, "block factorisation failed");
+        let kkt = block_factored(&pattern, &structure, &vals);
         let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.43).sin()).collect();
-        let mut b = vec![0.0; n];
-        pattern.mul_add(&vals, &x, &mut b);
-        kkt.chain.as_ref().unwrap().solve(&mut b);
-        let err = b.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "block elimination error {err}");
     }
 
