@@ -123,9 +123,46 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} failed after {:.3?}: {e}", median(times))?,
         }
     }
+    if !quick {
+        perturbed_contact_rows(w, &case)?;
+    }
     sweep_rows(w, quick)?;
     extraction_rows(w, quick)?;
     Ok(())
+}
+
+/// The contact path at N = 200 under perturbations at round-off level: its
+/// effort is chaotic (a barrier pair under a fold decides the lowering of ε
+/// at the stop), so one run is one draw; path η × (1 + k·10⁻⁹) changes the
+/// iterates at the 10⁻¹⁵ level and nothing physical (η is lowered at the stop).
+fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters) -> io::Result<()> {
+    const DRAWS: usize = 5;
+    let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
+    let laws = evaporation::laws(case);
+    let (mut times, mut its, mut failed) = (Vec::new(), Vec::new(), 0);
+    for k in 1..=DRAWS {
+        let mut opts = EvaporationOptions {
+            contact: Some(evaporation::ContactOptions::default()),
+            ..EvaporationOptions::default()
+        };
+        opts.continuation.path_pinning *= 1.0 + k as f64 * 1e-9;
+        let t = Instant::now();
+        match evaporation::evaporate(&reference, laws, &[0.4], &opts, |_| {}) {
+            Ok(stats) => {
+                times.push(t.elapsed());
+                its.push(stats.newton_iterations);
+            }
+            Err(_) => failed += 1,
+        }
+    }
+    its.sort_unstable();
+    let summary = match (its.first(), its.last()) {
+        (Some(lo), Some(hi)) => {
+            format!("Newton its {lo}…{hi} (median {}), median {:.3?}", its[its.len() / 2], median(times))
+        }
+        _ => "none complete".into(),
+    };
+    writeln!(w, "contact, N = 200, to Ṽ = 0.4, {DRAWS} draws of path η × (1 + k·1e-9): {summary}, {failed} stopped")
 }
 
 /// Wall time of the paper-a sweep into a fresh temporary directory.
