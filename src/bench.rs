@@ -139,7 +139,7 @@ fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters) -> io::Result<(
     const DRAWS: usize = 5;
     let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
     let laws = evaporation::laws(case);
-    let (mut times, mut its, mut failed) = (Vec::new(), Vec::new(), 0);
+    let (mut times, mut its, mut failed, mut retries) = (Vec::new(), Vec::new(), 0, 0);
     for k in 1..=DRAWS {
         let mut opts = EvaporationOptions {
             contact: Some(evaporation::ContactOptions::default()),
@@ -151,6 +151,7 @@ fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters) -> io::Result<(
             Ok(stats) => {
                 times.push(t.elapsed());
                 its.push(stats.newton_iterations);
+                retries += stats.retries;
             }
             Err(_) => failed += 1,
         }
@@ -162,7 +163,10 @@ fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters) -> io::Result<(
         }
         _ => "none complete".into(),
     };
-    writeln!(w, "contact, N = 200, to Ṽ = 0.4, {DRAWS} draws of path η × (1 + k·1e-9): {summary}, {failed} stopped")
+    writeln!(
+        w,
+        "contact, N = 200, to Ṽ = 0.4, {DRAWS} draws of path η × (1 + k·1e-9): {summary}, {retries} retries, {failed} stopped"
+    )
 }
 
 /// Wall time of the paper-a sweep into a fresh temporary directory.

@@ -29,7 +29,10 @@
 //! continuation in log ε (then log η) with adaptive stage factors, a
 //! gradient-flow retry per stage, and pseudo-arclength in log ε (log η)
 //! where the stages stall. Reported states are those of the model's ε and η; the
-//! path's are starting points only.
+//! path's are starting points only. A path step that still cannot pass, or
+//! a lowering that stops, is retried (at most [`PERTURBATIONS`] times per
+//! path) with the path η perturbed at 1e-9 relative: at folded contact
+//! states the outcome depends on the iterates' last digits.
 //!
 //! **Contact candidates** are fixed inside one Newton solve. When the step
 //! limit of the fixed set (not a collision) blocks a step
@@ -111,6 +114,8 @@ pub struct Stats {
     pub newton_iterations: usize,
     /// Rejected steps.
     pub rejected: usize,
+    /// Failures retried with the path pinning perturbed ([`PERTURBATIONS`]).
+    pub retries: usize,
 }
 
 impl Stats {
@@ -128,6 +133,7 @@ impl Stats {
         self.steps += other.steps;
         self.newton_iterations += other.newton_iterations;
         self.rejected += other.rejected;
+        self.retries += other.retries;
     }
 }
 
@@ -218,6 +224,18 @@ fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
     let alpha = model.contact_step_limit(x, dx);
     x.iter().zip(dx).map(|(x, d)| x + alpha * d).collect()
 }
+
+/// How often a membrane path retries a failure (a stalled path step, a
+/// lowering that stops) with its path pinning η multiplied by
+/// 1 + [`PERTURBATION`]. With contact, whether the lowering at a folded
+/// state succeeds depends on the last digits of the iterates (five such
+/// perturbations of the N = 200 benchmark path: 819–1676 Newton
+/// iterations, and a sixth stopped at ε = 7.3e-6); a retry draws again. The
+/// path η only shapes the starting points: reported states are at the model's η.
+pub const PERTURBATIONS: usize = 2;
+
+/// Relative perturbation of the path pinning per retry.
+const PERTURBATION: f64 = 1e-9;
 
 /// A regularisation of membrane paths, lowered to the model's value at
 /// every stop ([`Continuation::lower`]).
@@ -684,7 +702,7 @@ impl Continuation {
         // pinning, and lower both to the model's at the stops.
         let final_smoothing = model.physics.smoothing;
         let final_pinning = model.pinning().unwrap_or(0.0);
-        let (path_smoothing, path_pinning) = match model.caps {
+        let (path_smoothing, mut path_pinning) = match model.caps {
             Caps::Membrane { .. } => {
                 (final_smoothing.max(settings.path_smoothing), final_pinning.max(settings.path_pinning))
             }
@@ -692,6 +710,8 @@ impl Continuation {
         };
         model.physics.smoothing = path_smoothing;
         model.set_pinning(path_pinning);
+        // Retries of a failure with the path pinning perturbed (see `perturb`).
+        let mut perturbations = 0;
         for (k, &stop) in stops.iter().enumerate() {
             let mut arc_tried = false;
             loop {
@@ -784,6 +804,15 @@ impl Continuation {
                                 Err(_) => {}
                             }
                         }
+                        if step < settings.min_step && path_pinning > final_pinning && perturbations < PERTURBATIONS {
+                            perturbations += 1;
+                            self.stats.retries += 1;
+                            path_pinning *= 1.0 + PERTURBATION;
+                            model.set_pinning(path_pinning);
+                            log(|| format!("  path stalled at {t}: retried with path η × (1 + {PERTURBATION:e})"));
+                            (step, arc_tried, previous) = (settings.initial_step, false, None);
+                            continue;
+                        }
                         if step < settings.min_step {
                             return Err(ContinuationError::Failed {
                                 parameter: param,
@@ -800,7 +829,30 @@ impl Continuation {
                 for (reg, from, to) in
                     [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, path_pinning, final_pinning)]
                 {
-                    if let Err((source, reached)) = self.lower(model, &mut xr, reg, from, to) {
+                    let mut lowered = self.lower(model, &mut xr, reg, from, to);
+                    while lowered.is_err() && path_pinning > final_pinning && perturbations < PERTURBATIONS {
+                        // Re-solve the stop with the path pinning perturbed
+                        // and lower again from there.
+                        perturbations += 1;
+                        self.stats.retries += 1;
+                        path_pinning *= 1.0 + PERTURBATION;
+                        log(|| format!("  lowering failed: retried with path η × (1 + {PERTURBATION:e})"));
+                        model.physics.smoothing = path_smoothing;
+                        model.set_pinning(path_pinning);
+                        xr.copy_from_slice(x);
+                        self.prepare(model, &xr);
+                        if let Err(e) = self.solve(model, &mut xr) {
+                            // Report the path state, at the path values now in the model.
+                            xr.copy_from_slice(x);
+                            lowered = Err((e, if reg.name == SMOOTHING.name { path_smoothing } else { path_pinning }));
+                            break;
+                        }
+                        lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing);
+                        if lowered.is_ok() && reg.name == PINNING.name {
+                            lowered = self.lower(model, &mut xr, &PINNING, path_pinning, final_pinning);
+                        }
+                    }
+                    if let Err((source, reached)) = lowered {
                         // Keep the most regularisation-free state, with its parameters.
                         *x = xr;
                         return Err(ContinuationError::Sharpen {
