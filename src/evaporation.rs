@@ -162,6 +162,9 @@ pub fn evaporate(
             on_state(CurrentState { index: index_of(stops[k]), model: m, x, stats })
         });
         if let Err(e) = result {
+            // The candidates may have been built around a later, failed
+            // iterate: rebuild them at the state handed out.
+            model.refresh_contact(&x);
             let stats = cont.stats.clone();
             on_state(CurrentState { index: None, model: &model, x: &x, stats: &stats });
             return Err(e);

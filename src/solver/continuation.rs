@@ -734,6 +734,9 @@ impl Continuation {
                         x.iter().zip(xp).map(|(x, xp)| x + s * (x - xp)).collect()
                     }
                     _ => {
+                        // Candidates around x (a retry restarts from a state
+                        // the last failed iterate had moved away from).
+                        self.prepare(model, x);
                         model.parameter_derivative(&model.physics, param, x, &mut ft);
                         ft.iter_mut().for_each(|v| *v = -*v);
                         let fail = |source| ContinuationError::Tangent { parameter: param, at: t, source };
