@@ -227,7 +227,7 @@ pub fn run(sweep: &Sweep, out: &Path, opts: &RunOptions) -> Result<RunSummary, S
                             break;
                         }
                         let p = pending[k];
-                        let rec = run_point(sweep, p);
+                        let rec = isolated(p, || run_point(sweep, p));
                         if rec.status != Status::Complete {
                             let f = failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                             bar.set_message(format!("({f} not complete)"));
@@ -262,6 +262,39 @@ pub fn run(sweep: &Sweep, out: &Path, opts: &RunOptions) -> Result<RunSummary, S
     summary.failed = failed.into_inner();
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// The record of `run` (one point), with a panic turned into a `stopped`
+/// record naming it: a bug hit by one point must not end a sweep, which
+/// could then never be resumed past that point.
+fn isolated(point: &Point, run: impl FnOnce() -> PointRecord) -> PointRecord {
+    let start = Instant::now();
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)).unwrap_or_else(|payload| {
+        let what = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        let reason = format!("internal error (a bug; please report it with this point): {what}");
+        let mut row = serde_json::Map::new();
+        for (k, v) in &point.values {
+            row.insert(k.clone(), toml_to_json(v));
+        }
+        row.insert("index".into(), point.index.into());
+        row.insert("converged".into(), false.into());
+        row.insert("status".into(), Status::Stopped.name().into());
+        row.insert("reason".into(), reason.clone().into());
+        PointRecord {
+            index: point.index,
+            values: point.values.clone(),
+            status: Status::Stopped,
+            reason: Some(reason),
+            seconds: start.elapsed().as_secs_f64(),
+            row,
+            state: None,
+            profile: None,
+        }
+    })
 }
 
 /// Evaporate one grid point to the target; failures become records.
@@ -454,4 +487,24 @@ pub fn assemble(sweep: &Sweep, out: &Path, figures: bool) -> Result<Assembly, Sw
 /// The sweep defined in an existing output directory (for `--merge`).
 pub fn load_from(out: &Path) -> Result<Sweep, SweepError> {
     Sweep::from_claim(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panicking_point_becomes_a_stopped_record_and_the_others_run() {
+        let point = Point { index: 7, values: vec![("bond".into(), toml::Value::Float(1.5))] };
+        let rec = isolated(&point, || panic!("stale candidates at node 3"));
+        assert_eq!(rec.status, Status::Stopped);
+        assert_eq!(rec.index, 7);
+        let reason = rec.reason.as_deref().unwrap();
+        assert!(reason.contains("internal error") && reason.contains("stale candidates at node 3"), "{reason}");
+        assert_eq!(rec.row["status"], "stopped");
+        assert_eq!(rec.row["bond"], 1.5);
+        // A point that does not panic passes through unchanged.
+        let ok = isolated(&point, || PointRecord { status: Status::Complete, ..rec.clone() });
+        assert_eq!(ok.status, Status::Complete);
+    }
 }
