@@ -13,6 +13,7 @@ pub mod config;
 pub mod contact;
 pub mod energy;
 pub mod evaporation;
+pub mod fit;
 pub mod geometry;
 pub mod linalg;
 pub mod output;

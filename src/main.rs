@@ -112,6 +112,20 @@ enum Command {
         #[arg(long)]
         cut_line: Option<f64>,
     },
+    /// Parameter identification: fit the reference state to an extracted profile.
+    Fit {
+        /// Profile CSV from `extract` (of the reference state, Ṽ = 1).
+        profile: PathBuf,
+        /// Configuration (TOML, non-dimensional keys): the start and the fixed values.
+        #[arg(long)]
+        config: PathBuf,
+        /// Keys to fit, comma-separated (gamma1, gamma2, bond, density_ratio, wall_angle).
+        #[arg(long, default_value = "gamma2,wall_angle")]
+        free: String,
+        /// Output directory (fit.json, fitted.toml, fit.svg/png).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Timings of the standard problems.
     Bench {
         /// Fewer repetitions, smaller problems.
@@ -217,6 +231,34 @@ fn run(command: Command) -> anyhow::Result<()> {
                     out.join("measures.csv").display()
                 );
             }
+            Ok(())
+        }
+        Command::Fit { profile, config, free, out } => {
+            let free = floatdrop::fit::Free::parse_list(&free).map_err(anyhow::Error::msg)?;
+            let file = config.display().to_string();
+            let text = std::fs::read_to_string(&config).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
+            let problem = Problem::from_toml(&text, &file)?;
+            if problem.dimensional.is_some() {
+                anyhow::bail!(
+                    "{file}: [dimensional]: fit needs the non-dimensional keys (gamma1 … oil_depth), the ones it estimates"
+                );
+            }
+            let data = floatdrop::sideview::Profile::load(&profile).map_err(anyhow::Error::msg)?;
+            let pname = profile.display().to_string();
+            let fit = floatdrop::fit::fit(&problem, &data, &free).map_err(|e| anyhow::anyhow!("{pname}: {e}"))?;
+            floatdrop::fit::write_outputs(&out, &fit, &data, &text, &file, &pname)?;
+            for est in &fit.estimates {
+                sayln!("{:>14} = {:>12.6} ± {:.1e}   (start {})", est.name, est.value, est.standard_error, est.start);
+            }
+            sayln!(
+                "ℓ = {:.5} mm from the profile's volume; rms residual {:.2e} mm (max {:.2e}) over {} points; {} iterations",
+                fit.length_unit_mm,
+                fit.rms_mm,
+                fit.max_mm,
+                fit.points,
+                fit.iterations
+            );
+            sayln!("wrote {} (solve it to predict the deflated shapes)", out.join("fitted.toml").display());
             Ok(())
         }
         Command::Bench { quick } => {

@@ -26,6 +26,20 @@ fn register_font() {
     });
 }
 
+/// The legend box of every figure: white, framed, `size`-pt labels.
+pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    size: u32,
+    position: Option<SeriesLabelPosition>,
+) -> Result<(), String> {
+    let mut labels = chart.configure_series_labels();
+    labels.background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", size));
+    if let Some(p) = position {
+        labels.position(p);
+    }
+    labels.draw().map_err(|x| x.to_string())
+}
+
 /// Colour of a regime (SPEC §6).
 pub fn regime_colour(r: Regime) -> RGBColor {
     match r {
@@ -239,14 +253,7 @@ pub fn draw_profiles<DB: DrawingBackend>(
         }
     }
     if legend {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|x| e(&x))?;
+        draw_legend(&mut chart, 14, Some(SeriesLabelPosition::UpperRight))?;
     }
     Ok(())
 }
@@ -347,14 +354,84 @@ fn draw_tensions<DB: DrawingBackend>(
                 .label(format!("τθ, V/V₀ = {v:.3}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 6, y)], col.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(|x| e(&x))?;
+        draw_legend(&mut chart, 12, Some(SeriesLabelPosition::UpperLeft))?;
     }
+    Ok(())
+}
+
+/// The fit figure: the profile's points (grey) and the fitted caps (blue),
+/// in mm on equal axes, both halves; the title gives the estimates.
+pub fn fit_overlay(base: &Path, fit: &crate::fit::Fit, profile: &crate::sideview::Profile) -> Result<(), OutputError> {
+    let caps = crate::fit::fitted_caps_mm(fit, fit.elements);
+    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_fit(area, fit, profile, caps.as_ref());
+    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_fit(area, fit, profile, caps.as_ref());
+    render_both(base, (900, 640), draw, draw_png)
+}
+
+fn draw_fit<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    fit: &crate::fit::Fit,
+    profile: &crate::sideview::Profile,
+    caps: Option<&[Vec<Point>; 2]>,
+) -> Result<(), String> {
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    area.fill(&WHITE).map_err(|x| e(&x))?;
+    let rmax = profile.points.iter().map(|p| p.r.abs()).fold(0.0, f64::max) * 1.1 + 1e-9;
+    let (zlo, zhi) =
+        profile.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.z), b.max(p.z)));
+    let pad = 0.1 * (zhi - zlo) + 1e-9;
+    // Equal axes: widen the shorter range.
+    let (w, h) = (2.0 * rmax, zhi - zlo + 2.0 * pad);
+    let aspect = 900.0 / 560.0;
+    let (half_w, z0, z1) = if w / h < aspect {
+        (0.5 * h * aspect, zlo - pad, zhi + pad)
+    } else {
+        let extra = 0.5 * (w / aspect - (zhi - zlo));
+        (rmax, zlo - extra, zhi + extra)
+    };
+    let title = fit
+        .estimates
+        .iter()
+        .map(|x| format!("{} = {:.4} ± {:.1e}", x.name, x.value, x.standard_error))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("{title}; rms {:.2e} mm", fit.rms_mm), ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(52)
+        .build_cartesian_2d(-half_w..half_w, z0..z1)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("r (mm)")
+        .y_desc("z above the cut line (mm)")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|x| e(&x))?;
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(profile.points.iter().map(|p| {
+            let r = if p.side == "left" { -p.r.abs() } else { p.r.abs() };
+            Circle::new((r, p.z), 2, grey.filled())
+        }))
+        .map_err(|x| e(&x))?
+        .label("extracted profile")
+        .legend(move |(x, y)| Circle::new((x + 8, y), 3, grey.filled()));
+    if let Some(caps) = caps {
+        let blue = RGBColor(31, 119, 180);
+        for (k, cap) in caps.iter().enumerate() {
+            for sign in [-1.0, 1.0] {
+                let s = chart
+                    .draw_series(LineSeries::new(cap.iter().map(|q| (sign * q.r, q.z)), blue.stroke_width(2)))
+                    .map_err(|x| e(&x))?;
+                if k == 0 && sign > 0.0 {
+                    s.label("fitted reference state")
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], blue.stroke_width(2)));
+                }
+            }
+        }
+    }
+    draw_legend(&mut chart, 13, Some(SeriesLabelPosition::UpperRight))?;
     Ok(())
 }

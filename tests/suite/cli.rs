@@ -211,3 +211,70 @@ fn render_then_extract_a_sequence() {
     assert_ne!(code, 0);
     assert!(err.contains("no image could be measured"), "{err}");
 }
+
+#[test]
+fn render_extract_fit_then_solve_the_fitted_configuration() {
+    // SPEC §7's chain through the binary: a side view of the worked
+    // example's reference state at γ2 = 1.95, extracted, fitted from the
+    // example's γ2 = 1.8; the fitted configuration solves.
+    let dir = tempdir!();
+    let truth = config(&dir, "truth.toml", &[("gamma2 = 1.8", "gamma2 = 1.95"), ("[0.84, 0.82, 0.75]", "[]")]);
+    let start = config(&dir, "start.toml", &[("[0.84, 0.82, 0.75]", "[0.9]")]);
+    let image = dir.join("ref.png");
+    let (code, _, err) =
+        floatdrop(&["render", truth.to_str().unwrap(), "--out", image.to_str().unwrap(), "--noise", "2"]);
+    assert_eq!(code, 0, "{err}");
+    let ex = dir.join("ex");
+    let (code, _, err) =
+        floatdrop(&["extract", image.to_str().unwrap(), "--scale", "0.004", "--out", ex.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let profile = ex.join("ref.png.profile.csv");
+    let out = dir.join("fit");
+    let args = [
+        "fit",
+        profile.to_str().unwrap(),
+        "--config",
+        start.to_str().unwrap(),
+        "--free",
+        "gamma2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, stdout, err) = floatdrop(&args);
+    assert_eq!(code, 0, "{err}");
+    println!("{stdout}");
+    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let g2 = fit["fit"]["estimates"][0]["value"].as_f64().unwrap();
+    assert!((g2 - 1.95).abs() < 2e-3, "fitted γ2 = {g2}");
+    // ℓ: 300 px per ℓ (render's default) at 0.004 mm per px.
+    assert!((fit["fit"]["length_unit_mm"].as_f64().unwrap() - 1.2).abs() < 5e-3);
+    for f in ["fit.svg", "fit.png", "fitted.toml"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let fitted = floatdrop::config::Problem::from_file(&out.join("fitted.toml")).unwrap();
+    assert!((fitted.parameters.gamma2 - g2).abs() < 1e-12 && fitted.volume_ratios == [0.9]);
+    let (code, _, err) =
+        floatdrop(&["solve", out.join("fitted.toml").to_str().unwrap(), "--out", dir.join("pred").to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    // Bad input: one line naming the problem.
+    for (args, needle) in [
+        (vec!["--free", "young"], "`young` is not a fittable key"),
+        (vec!["--free", "gamma2", "--config", "/nonexistent.toml"], "/nonexistent.toml"),
+    ] {
+        let mut all = vec!["fit", profile.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        if !args.contains(&"--config") {
+            all.extend(["--config", start.to_str().unwrap()]);
+        }
+        all.extend(args.iter());
+        let (code, _, err) = floatdrop(&all);
+        assert_ne!(code, 0);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(needle), "{err}");
+    }
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "curve,side,r,z\nexposed,left,0.1\n").unwrap();
+    let (code, _, err) =
+        floatdrop(&["fit", bad.to_str().unwrap(), "--config", start.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("bad.csv") && err.contains("line 2"), "{err}");
+}

@@ -3,6 +3,7 @@
 mod cli;
 mod common;
 mod contact;
+mod fit;
 mod membrane;
 mod reference;
 mod sideview;

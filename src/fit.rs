@@ -1,0 +1,445 @@
+//! Parameter identification from an extracted side-view profile (SPEC §7).
+//!
+//! Data: the outline points (r_i, z_i) of a profile CSV (mm, z up from the
+//! cut line, i.e. from the triple line of a floating drop), taken of the
+//! reference state — the drop when the membrane forms, Ṽ = 1, where the
+//! drop volume is ℓ³. The length unit is therefore read off the profile:
+//! ℓ = V^(1/3) with V its volume of revolution (mean of the two halves).
+//!
+//! Model: the reference state at parameters θ (the `--free` keys of the
+//! configuration, the others fixed), its exposed cap Γ1 and submerged cap
+//! Γ2 shifted so that the triple line is at z = 0, and a vertical offset δ
+//! (nuisance: the cut line's position in the image). Residuals, in mm:
+//!
+//! e_i(θ, δ) = ℓ · d_c(i)(|r_i|/ℓ, z_i/ℓ + δ),
+//!
+//! d_c the signed distance to the polyline of cap c (exposed points to Γ1,
+//! submerged ones to Γ2). Levenberg–Marquardt on Σ e_i² with a
+//! central-difference Jacobian (one reference solve per column and side;
+//! δ moves no solve), stopped when the step and the relative change of the
+//! cost fall below 1e-9. Standard errors from s²(JᵀJ)⁻¹, s² = Σe²/(n − p):
+//! they assume independent residuals, and neighbouring outline points are
+//! correlated (a pixel-scale error is shared by neighbours), so they are a
+//! lower bound.
+//!
+//! Reference: Moré, in *Numerical Analysis*, LNM 630 (1978) for the
+//! scaled Levenberg–Marquardt method; del Río & Neumann, J. Colloid Interface
+//! Sci. 196, 136 (1997) for profile fitting of drops (ADSA).
+
+use crate::config::{Parameters, Problem};
+use crate::geometry::{EXPOSED, Point, SUBMERGED, Shape};
+use crate::reference::{self, ReferenceOptions};
+use crate::sideview::Profile;
+
+/// A parameter that can be fitted (a key of the configuration).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Free {
+    /// γ1.
+    Gamma1,
+    /// γ2.
+    Gamma2,
+    /// Bo.
+    Bond,
+    /// D.
+    DensityRatio,
+    /// θw.
+    WallAngle,
+}
+
+impl Free {
+    /// All fittable keys.
+    pub const ALL: [Free; 5] = [Free::Gamma1, Free::Gamma2, Free::Bond, Free::DensityRatio, Free::WallAngle];
+
+    /// Its configuration key.
+    pub fn name(self) -> &'static str {
+        match self {
+            Free::Gamma1 => "gamma1",
+            Free::Gamma2 => "gamma2",
+            Free::Bond => "bond",
+            Free::DensityRatio => "density_ratio",
+            Free::WallAngle => "wall_angle",
+        }
+    }
+
+    /// Parse a comma-separated list such as `gamma2,wall_angle`.
+    pub fn parse_list(list: &str) -> Result<Vec<Free>, String> {
+        let mut out = Vec::new();
+        for key in list.split(',').map(str::trim).filter(|k| !k.is_empty()) {
+            let f = Free::ALL.into_iter().find(|f| f.name() == key).ok_or_else(|| {
+                let names: Vec<_> = Free::ALL.iter().map(|f| f.name()).collect();
+                format!("--free {list}: `{key}` is not a fittable key (one of {})", names.join(", "))
+            })?;
+            if out.contains(&f) {
+                return Err(format!("--free {list}: `{key}` given twice"));
+            }
+            out.push(f);
+        }
+        if out.is_empty() {
+            return Err("--free: name at least one key, e.g. gamma2,wall_angle".into());
+        }
+        Ok(out)
+    }
+
+    fn get(self, p: &Parameters) -> f64 {
+        match self {
+            Free::Gamma1 => p.gamma1,
+            Free::Gamma2 => p.gamma2,
+            Free::Bond => p.bond,
+            Free::DensityRatio => p.density_ratio,
+            Free::WallAngle => p.wall_angle,
+        }
+    }
+
+    fn set(self, p: &mut Parameters, v: f64) {
+        match self {
+            Free::Gamma1 => p.gamma1 = v,
+            Free::Gamma2 => p.gamma2 = v,
+            Free::Bond => p.bond = v,
+            Free::DensityRatio => p.density_ratio = v,
+            Free::WallAngle => p.wall_angle = v,
+        }
+    }
+}
+
+/// An estimate with its standard error.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Estimate {
+    /// Key (`offset` for δ, in units of ℓ).
+    pub name: String,
+    /// Fitted value.
+    pub value: f64,
+    /// Standard error (a lower bound, see the module docs).
+    pub standard_error: f64,
+    /// Starting value.
+    pub start: f64,
+}
+
+/// The result of a fit.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Fit {
+    /// The free parameters, then the offset δ.
+    pub estimates: Vec<Estimate>,
+    /// The length unit ℓ = V^(1/3) read off the profile, mm.
+    pub length_unit_mm: f64,
+    /// Root-mean-square residual, mm.
+    pub rms_mm: f64,
+    /// Largest |residual|, mm.
+    pub max_mm: f64,
+    /// Outline points used.
+    pub points: usize,
+    /// Levenberg–Marquardt iterations.
+    pub iterations: usize,
+    /// Reference solves.
+    pub solves: usize,
+    /// The fitted parameters (the configuration's, with the free ones replaced).
+    #[serde(skip)]
+    pub parameters: Parameters,
+    /// Residual per point, mm, in profile order (for the figure).
+    #[serde(skip)]
+    pub residuals: Vec<f64>,
+    /// Elements per curve of the fitted model.
+    #[serde(skip)]
+    pub elements: [usize; 3],
+}
+
+/// Why a fit failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    /// The profile cannot be used.
+    #[error("profile: {0}")]
+    Profile(String),
+    /// No reference state at the starting parameters.
+    #[error("no reference state at the starting parameters: {0}")]
+    Start(String),
+}
+
+/// Profile points in units of ℓ, and ℓ in mm.
+fn scaled_points(profile: &Profile) -> Result<(Vec<(usize, Point)>, f64), FitError> {
+    let mut halves = Vec::new();
+    for side in ["left", "right"] {
+        let mut pts: Vec<(f64, f64)> =
+            profile.points.iter().filter(|p| p.side == side).map(|p| (p.z, p.r.abs())).collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if pts.len() < 10 {
+            return Err(FitError::Profile(format!("{} points on the {side} side: need at least 10", pts.len())));
+        }
+        let v: f64 = pts
+            .windows(2)
+            // Frusta: exact for the polyline through the points.
+            .map(|w| {
+                let (a, b) = (w[0].1, w[1].1);
+                std::f64::consts::PI / 3.0 * (a * a + a * b + b * b) * (w[1].0 - w[0].0)
+            })
+            .sum();
+        halves.push(v);
+    }
+    let volume = 0.5 * (halves[0] + halves[1]);
+    if volume.is_nan() || volume <= 0.0 {
+        return Err(FitError::Profile(format!("volume of revolution {volume} mm³: must be positive")));
+    }
+    let ell = volume.cbrt();
+    let mut out = Vec::with_capacity(profile.points.len());
+    for p in &profile.points {
+        let cap = if p.curve == "exposed" { EXPOSED } else { SUBMERGED };
+        out.push((cap, Point::new(p.r.abs() / ell, p.z / ell)));
+    }
+    if !out.iter().any(|(c, _)| *c == EXPOSED) || !out.iter().any(|(c, _)| *c == SUBMERGED) {
+        return Err(FitError::Profile("needs points on both the exposed and the submerged cap".into()));
+    }
+    Ok((out, ell))
+}
+
+/// Signed distance from `p` to the polyline `curve` (positive to the left
+/// of its direction, axis → triple line).
+pub fn signed_distance(curve: &[Point], p: Point) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    for w in curve.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (dr, dz) = (b.r - a.r, b.z - a.z);
+        let len2 = dr * dr + dz * dz;
+        let t = (((p.r - a.r) * dr + (p.z - a.z) * dz) / len2).clamp(0.0, 1.0);
+        let (qr, qz) = (a.r + t * dr - p.r, a.z + t * dz - p.z);
+        let d2 = qr * qr + qz * qz;
+        if d2 < best.0 {
+            let cross = dr * (p.z - a.z) - dz * (p.r - a.r);
+            best = (d2, cross.signum());
+        }
+    }
+    best.1 * best.0.sqrt()
+}
+
+/// The caps of a reference state with the triple line at z = 0.
+fn caps(shape: &Shape) -> [Vec<Point>; 2] {
+    let zt = shape.triple().z;
+    [EXPOSED, SUBMERGED].map(|c| shape.curves[c].iter().map(|q| Point::new(q.r, q.z - zt)).collect())
+}
+
+/// Fit the `free` parameters of `problem` (its values are the start) to
+/// `profile`.
+pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, FitError> {
+    let (points, ell) = scaled_points(profile)?;
+    let opts = ReferenceOptions::new(problem.elements);
+    let mut solves = 0;
+    let mut shape_at = |theta: &[f64]| -> Option<[Vec<Point>; 2]> {
+        let mut p = problem.parameters.clone();
+        for (f, v) in free.iter().zip(theta) {
+            f.set(&mut p, *v);
+        }
+        solves += 1;
+        reference::solve(&p, &opts).ok().map(|s| caps(&s.shape()))
+    };
+    let residuals = |c: &[Vec<Point>; 2], offset: f64| -> Vec<f64> {
+        points
+            .iter()
+            .map(|(cap, q)| {
+                ell * signed_distance(&c[if *cap == EXPOSED { 0 } else { 1 }], Point::new(q.r, q.z + offset))
+            })
+            .collect()
+    };
+    let cost = |e: &[f64]| e.iter().map(|v| v * v).sum::<f64>();
+    let np = free.len() + 1;
+    let start: Vec<f64> = free.iter().map(|f| f.get(&problem.parameters)).collect();
+    let mut theta = start.clone();
+    let mut offset = 0.0;
+    let mut current = shape_at(&theta).ok_or_else(|| FitError::Start("the reference solve failed".into()))?;
+    let mut e = residuals(&current, offset);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut jac = vec![vec![0.0; np]; e.len()];
+    for _ in 0..100 {
+        iterations += 1;
+        // Jacobian: central differences in θ (a solve per side), exact
+        // differences in δ on the current caps.
+        for j in 0..free.len() {
+            let h = 1e-5 * theta[j].abs().max(1.0);
+            let (mut tp, mut tm) = (theta.clone(), theta.clone());
+            tp[j] += h;
+            tm[j] -= h;
+            let (Some(cp), Some(cm)) = (shape_at(&tp), shape_at(&tm)) else {
+                return Err(FitError::Start(format!("no reference state next to {} = {}", free[j].name(), theta[j])));
+            };
+            let (ep, em) = (residuals(&cp, offset), residuals(&cm, offset));
+            for i in 0..e.len() {
+                jac[i][j] = (ep[i] - em[i]) / (2.0 * h);
+            }
+        }
+        let h = 1e-6;
+        let (ep, em) = (residuals(&current, offset + h), residuals(&current, offset - h));
+        for i in 0..e.len() {
+            jac[i][np - 1] = (ep[i] - em[i]) / (2.0 * h);
+        }
+        let (jtj, jte) = normal_equations(&jac, &e);
+        let c0 = cost(&e);
+        let mut accepted = false;
+        let mut small = false;
+        for _ in 0..20 {
+            // Scaled damping (Moré): λ diag(JᵀJ).
+            let mut a = jtj.clone();
+            for k in 0..np {
+                a[k][k] += lambda * jtj[k][k].max(1e-12);
+            }
+            let Some(step) = solve_small(&a, &jte.iter().map(|v| -v).collect::<Vec<_>>()) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let trial: Vec<f64> = theta.iter().zip(&step).map(|(t, s)| t + s).collect();
+            let trial_offset = offset + step[np - 1];
+            small = step.iter().zip(theta.iter().chain([&offset])).all(|(s, t)| s.abs() <= 1e-9 * t.abs().max(1.0));
+            if let Some(c) = shape_at(&trial) {
+                let et = residuals(&c, trial_offset);
+                let ct = cost(&et);
+                if ct <= c0 {
+                    let done = small || (c0 - ct) <= 1e-9 * c0;
+                    (theta, offset, current, e) = (trial, trial_offset, c, et);
+                    lambda = (lambda / 3.0).max(1e-12);
+                    accepted = true;
+                    small = done;
+                    break;
+                }
+            }
+            lambda *= 4.0;
+            if small {
+                break;
+            }
+        }
+        if !accepted || small {
+            break;
+        }
+    }
+    let (jtj, _) = normal_equations(&jac, &e);
+    let n = e.len();
+    let s2 = cost(&e) / (n.saturating_sub(np)).max(1) as f64;
+    let mut estimates = Vec::with_capacity(np);
+    for k in 0..np {
+        let mut unit = vec![0.0; np];
+        unit[k] = 1.0;
+        let var = solve_small(&jtj, &unit).map(|col| s2 * col[k]).unwrap_or(f64::INFINITY);
+        let (name, value, start) = if k < free.len() {
+            (free[k].name().to_string(), theta[k], start[k])
+        } else {
+            ("offset".to_string(), offset, 0.0)
+        };
+        estimates.push(Estimate { name, value, standard_error: var.max(0.0).sqrt(), start });
+    }
+    let mut parameters = problem.parameters.clone();
+    for (f, v) in free.iter().zip(&theta) {
+        f.set(&mut parameters, *v);
+    }
+    Ok(Fit {
+        estimates,
+        length_unit_mm: ell,
+        rms_mm: (cost(&e) / n as f64).sqrt(),
+        max_mm: e.iter().fold(0.0, |m: f64, v| m.max(v.abs())),
+        points: n,
+        iterations,
+        solves,
+        parameters,
+        residuals: e,
+        elements: problem.elements,
+    })
+}
+
+/// Write `DIR/fit.json`, `DIR/fitted.toml` (the configuration `config_text`
+/// of `config_file` with the fitted keys replaced: `floatdrop solve` on it
+/// predicts the deflated shapes) and the overlay figure `DIR/fit.svg/png`.
+pub fn write_outputs(
+    out: &std::path::Path,
+    fit: &Fit,
+    profile: &Profile,
+    config_text: &str,
+    config_file: &str,
+    profile_file: &str,
+) -> Result<(), crate::output::OutputError> {
+    use crate::output::write_file;
+    let mut table: toml::Table = config_text.parse().expect("the configuration parsed before the fit");
+    for e in fit.estimates.iter().filter(|e| e.name != "offset") {
+        table.insert(e.name.clone(), toml::Value::Float(e.value));
+    }
+    let header = format!(
+        "# fitted by floatdrop {} to {profile_file} from {config_file}: {}\n",
+        env!("CARGO_PKG_VERSION"),
+        fit.estimates
+            .iter()
+            .map(|e| format!("{} = {:.6} ± {:.1e}", e.name, e.value, e.standard_error))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let body = toml::to_string(&table).expect("a TOML table serialises");
+    write_file(&out.join("fitted.toml"), (header + &body).as_bytes())?;
+    let json = serde_json::json!({
+        "profile": profile_file,
+        "config": config_file,
+        "fit": fit,
+        "parameters": {
+            "gamma1": fit.parameters.gamma1, "gamma2": fit.parameters.gamma2, "bond": fit.parameters.bond,
+            "density_ratio": fit.parameters.density_ratio, "wall_angle": fit.parameters.wall_angle,
+            "container_radius": fit.parameters.container_radius, "oil_depth": fit.parameters.oil_depth,
+        },
+    });
+    let text = serde_json::to_string_pretty(&json).expect("the fit serialises");
+    write_file(&out.join("fit.json"), text.as_bytes())?;
+    crate::output::figures::fit_overlay(&out.join("fit"), fit, profile)
+}
+
+/// The fitted caps in mm (triple line at z = 0, offset applied to the
+/// data's frame), for the figure.
+pub fn fitted_caps_mm(fit: &Fit, elements: [usize; 3]) -> Option<[Vec<Point>; 2]> {
+    let s = reference::solve(&fit.parameters, &ReferenceOptions::new(elements)).ok()?;
+    let offset = fit.estimates.last().map_or(0.0, |e| e.value);
+    let ell = fit.length_unit_mm;
+    Some(caps(&s.shape()).map(|c| c.iter().map(|q| Point::new(ell * q.r, ell * (q.z - offset))).collect()))
+}
+
+/// JᵀJ and Jᵀe.
+fn normal_equations(jac: &[Vec<f64>], e: &[f64]) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let np = jac.first().map_or(0, Vec::len);
+    let mut jtj = vec![vec![0.0; np]; np];
+    let mut jte = vec![0.0; np];
+    for (row, ei) in jac.iter().zip(e) {
+        for a in 0..np {
+            jte[a] += row[a] * ei;
+            for b in 0..np {
+                jtj[a][b] += row[a] * row[b];
+            }
+        }
+    }
+    (jtj, jte)
+}
+
+/// Solve the small dense system a x = b (faer's LU); `None` if singular.
+fn solve_small(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+    let n = b.len();
+    let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i][j]);
+    let lu = m.partial_piv_lu();
+    if (0..n).any(|k| lu.U()[(k, k)].abs() <= 1e-300) {
+        return None;
+    }
+    let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
+    faer::linalg::solvers::SolveCore::solve_in_place_with_conj(&lu, faer::Conj::No, x.as_mut());
+    let out: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signed_distance_of_points_off_a_polyline() {
+        let curve = [Point::new(0.0, 1.0), Point::new(1.0, 1.0), Point::new(1.0, 0.0)];
+        assert!((signed_distance(&curve, Point::new(0.5, 1.2)) - 0.2).abs() < 1e-15);
+        assert!((signed_distance(&curve, Point::new(0.5, 0.7)) + 0.3).abs() < 1e-15);
+        assert!((signed_distance(&curve, Point::new(1.4, 0.5)) - 0.4).abs() < 1e-15);
+        // Past the end: distance to the end point.
+        assert!((signed_distance(&curve, Point::new(1.0, -0.5)).abs() - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn free_keys_parse_and_bad_ones_are_named() {
+        assert_eq!(Free::parse_list("gamma2, wall_angle").unwrap(), vec![Free::Gamma2, Free::WallAngle]);
+        let e = Free::parse_list("gamma2,young").unwrap_err();
+        assert!(e.contains("`young`") && e.contains("gamma2"), "{e}");
+        assert!(Free::parse_list("gamma2,gamma2").unwrap_err().contains("twice"));
+        assert!(Free::parse_list("").is_err());
+    }
+}

@@ -1,0 +1,120 @@
+//! Parameter identification (SPEC §7): profiles of known reference states,
+//! sampled exactly or through render → extract, give back their parameters.
+
+use floatdrop::config::Problem;
+use floatdrop::fit::{Free, fit};
+use floatdrop::geometry::{EXPOSED, SUBMERGED};
+use floatdrop::reference::{ReferenceOptions, solve};
+use floatdrop::sideview::{Profile, ProfilePoint};
+
+/// A reference-state problem (no deflated states) with γ2 and θw given.
+fn problem(gamma2: f64, wall_angle: f64, n: usize) -> Problem {
+    let text = format!(
+        "gamma1 = 2.5\ngamma2 = {gamma2}\nbond = 1.0\ndensity_ratio = 0.6\nwall_angle = {wall_angle}\n\
+         container_radius = 3.0\noil_depth = 2.0\nvolume_ratios = []\nelements = [{n}, {n}, {n}]\n"
+    );
+    Problem::from_toml(&text, "test").unwrap()
+}
+
+/// The reference state at γ2 = 1.9, θw = −0.1 and N = 400 as a profile in
+/// mm: ℓ = 2 mm, the cut line 0.01 mm off the triple line.
+fn data() -> Profile {
+    let truth = problem(1.9, -0.1, 400);
+    let s = solve(&truth.parameters, &ReferenceOptions::new([400; 3])).unwrap().shape();
+    let (ell, zt) = (2.0, s.triple().z);
+    let mut points = Vec::new();
+    for (c, name) in [(EXPOSED, "exposed"), (SUBMERGED, "submerged")] {
+        for q in &s.curves[c] {
+            for side in ["left", "right"] {
+                points.push(ProfilePoint {
+                    curve: name.into(),
+                    side: side.into(),
+                    r: ell * q.r,
+                    z: ell * (q.z - zt) + 0.01,
+                });
+            }
+        }
+    }
+    Profile { points }
+}
+
+#[test]
+fn exact_profiles_give_back_gamma2_and_the_wall_angle_with_second_order_mesh_error() {
+    // Fitted from the benchmark's γ2 = 1.8, θw = −π/25. On the data's own
+    // mesh the fit must recover the parameters to solver accuracy; on
+    // coarser meshes the error is the discretisation's, second order.
+    let profile = data();
+    let mut errors = Vec::new();
+    for n in [100, 200, 400] {
+        let start = problem(1.8, -std::f64::consts::PI / 25.0, n);
+        let f = fit(&start, &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
+        let (g2, tw, off) = (&f.estimates[0], &f.estimates[1], &f.estimates[2]);
+        println!(
+            "N = {n}: γ2 = {:.7} ± {:.1e}, θw = {:.7} ± {:.1e}, offset {:.3e} ℓ, ℓ = {:.7} mm, rms {:.2e} mm, {} iterations, {} solves",
+            g2.value,
+            g2.standard_error,
+            tw.value,
+            tw.standard_error,
+            off.value,
+            f.length_unit_mm,
+            f.rms_mm,
+            f.iterations,
+            f.solves
+        );
+        assert!((f.length_unit_mm - 2.0).abs() < 1e-5, "ℓ = {}", f.length_unit_mm);
+        assert!((off.value * f.length_unit_mm + 0.01).abs() < 1e-4, "offset {} ℓ", off.value);
+        errors.push(((g2.value - 1.9).abs(), (tw.value + 0.1).abs()));
+    }
+    let (e100, e200, e400) = (errors[0], errors[1], errors[2]);
+    assert!(e400.0 < 1e-6 && e400.1 < 1e-5, "own mesh: errors {e400:?}");
+    for (k, name) in [(0, "γ2"), (1, "θw")] {
+        let (a, b) = ([e100.0, e100.1][k], [e200.0, e200.1][k]);
+        let order = (a / b).log2();
+        println!("{name}: error {a:.2e} (N = 100), {b:.2e} (N = 200), order {order:.2}");
+        assert!((1.5..2.6).contains(&order), "{name}: observed order {order}");
+    }
+}
+
+#[test]
+fn render_extract_fit_gives_back_gamma2_from_a_noisy_image() {
+    // The pipeline of SPEC §7: a side view of the reference state at
+    // γ2 = 1.9 (300 px per ℓ, blur 1 px, noise σ = 3), extracted with
+    // "mm" = ℓ, fitted from γ2 = 1.8 with the wall angle known. The outline
+    // is placed to ~0.1 px; γ2 must come back to 0.1 % (measured 0.02 %)
+    // and the rms residual
+    // be sub-pixel.
+    use floatdrop::sideview::extract::{ExtractOptions, Geometry, extract};
+    use floatdrop::sideview::render::RenderOptions;
+    let truth = problem(1.9, -0.1, 200);
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 5, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&truth, None, &opts).unwrap();
+    let eo = ExtractOptions { scale: 1.0 / t.scale, geometry: Geometry::Floating, threshold: None, cut_line: None };
+    let profile = Profile::of(&extract(&img, &eo).unwrap(), 1.0 / t.scale);
+    let f = fit(&problem(1.8, -0.1, 200), &profile, &[Free::Gamma2]).unwrap();
+    let both = fit(&problem(1.8, -0.12, 200), &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
+    let (bg, bw) = (&both.estimates[0], &both.estimates[1]);
+    println!(
+        "γ2 and θw free: γ2 = {:.5} ± {:.1e}, θw = {:.4} ± {:.1e} (true −0.1)",
+        bg.value, bg.standard_error, bw.value, bw.standard_error
+    );
+    // θw acts on the drop only through the meniscus: weakly determined, but
+    // within its (lower-bound) standard error of the truth.
+    assert!((bg.value - 1.9).abs() < 2e-3, "γ2 = {}", bg.value);
+    assert!((bw.value + 0.1).abs() < 3.0 * bw.standard_error, "θw = {} ± {}", bw.value, bw.standard_error);
+    let (g2, off) = (&f.estimates[0], &f.estimates[1]);
+    let px = |mm: f64| mm * t.scale;
+    println!(
+        "γ2 = {:.5} ± {:.1e}, offset {:.2} px, ℓ = {:.5}, rms {:.3} px, max {:.2} px, {} points, {} iterations",
+        g2.value,
+        g2.standard_error,
+        px(off.value * f.length_unit_mm),
+        f.length_unit_mm,
+        px(f.rms_mm),
+        px(f.max_mm),
+        f.points,
+        f.iterations
+    );
+    assert!((g2.value - 1.9).abs() < 2e-3, "γ2 = {}", g2.value);
+    assert!((f.length_unit_mm - 1.0).abs() < 5e-3, "ℓ = {}", f.length_unit_mm);
+    assert!(px(f.rms_mm) < 0.5, "rms residual {} px", px(f.rms_mm));
+}
