@@ -151,6 +151,9 @@ pub enum FitError {
     /// No reference state at the starting parameters.
     #[error("no reference state at the starting parameters: {0}")]
     Start(String),
+    /// The reference solve failed where the fit needed it.
+    #[error("during the fit: {0}")]
+    Solve(String),
 }
 
 /// Profile points in units of ℓ, and ℓ in mm.
@@ -241,7 +244,10 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
     let start: Vec<f64> = free.iter().map(|f| f.get(&problem.parameters)).collect();
     let mut theta = start.clone();
     let mut offset = 0.0;
-    let mut current = shape_at(&theta).ok_or_else(|| FitError::Start("the reference solve failed".into()))?;
+    let mut current = shape_at(&theta).ok_or_else(|| {
+        let names: Vec<String> = free.iter().zip(&theta).map(|(f, v)| format!("{} = {v}", f.name())).collect();
+        FitError::Start(format!("the reference solve failed at {}", names.join(", ")))
+    })?;
     let mut e = residuals(&current, offset);
     let mut lambda = 1e-3;
     let mut iterations = 0;
@@ -256,7 +262,7 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
             tp[j] += h;
             tm[j] -= h;
             let (Some(cp), Some(cm)) = (shape_at(&tp), shape_at(&tm)) else {
-                return Err(FitError::Start(format!("no reference state next to {} = {}", free[j].name(), theta[j])));
+                return Err(FitError::Solve(format!("no reference state next to {} = {}", free[j].name(), theta[j])));
             };
             let (ep, em) = (residuals(&cp, offset), residuals(&cm, offset));
             for i in 0..e.len() {
@@ -270,8 +276,10 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
         }
         let (jtj, jte) = normal_equations(&jac, &e);
         let c0 = cost(&e);
-        let mut accepted = false;
-        let mut small = false;
+        // Damped steps until one lowers the cost; converged when the
+        // accepted step or its gain is negligible, or when the damped step
+        // vanishes without a gain (at the minimum to round-off).
+        let (mut progressed, mut converged) = (false, false);
         for _ in 0..20 {
             // Scaled damping (Moré): λ diag(JᵀJ).
             let mut a = jtj.clone();
@@ -282,27 +290,27 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
                 lambda *= 10.0;
                 continue;
             };
+            let tiny = step.iter().zip(theta.iter().chain([&offset])).all(|(s, t)| s.abs() <= 1e-9 * t.abs().max(1.0));
             let trial: Vec<f64> = theta.iter().zip(&step).map(|(t, s)| t + s).collect();
             let trial_offset = offset + step[np - 1];
-            small = step.iter().zip(theta.iter().chain([&offset])).all(|(s, t)| s.abs() <= 1e-9 * t.abs().max(1.0));
             if let Some(c) = shape_at(&trial) {
                 let et = residuals(&c, trial_offset);
                 let ct = cost(&et);
                 if ct <= c0 {
-                    let done = small || (c0 - ct) <= 1e-9 * c0;
+                    converged = tiny || c0 - ct <= 1e-9 * c0;
                     (theta, offset, current, e) = (trial, trial_offset, c, et);
                     lambda = (lambda / 3.0).max(1e-12);
-                    accepted = true;
-                    small = done;
+                    progressed = true;
                     break;
                 }
             }
-            lambda *= 4.0;
-            if small {
+            if tiny {
+                converged = true;
                 break;
             }
+            lambda *= 4.0;
         }
-        if !accepted || small {
+        if converged || !progressed {
             break;
         }
     }

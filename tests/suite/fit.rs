@@ -118,3 +118,13 @@ fn render_extract_fit_gives_back_gamma2_from_a_noisy_image() {
     assert!((f.length_unit_mm - 1.0).abs() < 5e-3, "ℓ = {}", f.length_unit_mm);
     assert!(px(f.rms_mm) < 0.5, "rms residual {} px", px(f.rms_mm));
 }
+
+#[test]
+fn a_start_without_a_floating_state_is_refused_naming_it() {
+    // D = 2 sinks beyond Bo* ≈ 0.61 (the reference suite's fold case).
+    let mut start = problem(1.8, 0.0, 100);
+    start.parameters.density_ratio = 2.0;
+    start.parameters.bond = 1.0;
+    let e = fit(&start, &data(), &[Free::Gamma2]).unwrap_err().to_string();
+    assert!(e.contains("starting parameters") && e.contains("gamma2 = 1.8"), "{e}");
+}
