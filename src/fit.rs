@@ -347,9 +347,43 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
     })
 }
 
+/// Ṽ of the measured frames of a `measures.csv` (from `extract` on a
+/// sequence): volume / ℓ³ for every `ok` row below the reference volume
+/// (the reference frame itself, Ṽ ≥ 0.9999, is left out), rounded to 1e-4,
+/// distinct, from 1 down: the states that predict those frames.
+pub fn volume_ratios_from_measures(path: &std::path::Path, length_unit_mm: f64) -> Result<Vec<f64>, String> {
+    let name = path.display();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+    let mut lines = text.lines().enumerate();
+    let header: Vec<&str> = lines.next().map(|(_, l)| l.split(',').collect()).unwrap_or_default();
+    let col = |key: &str| header.iter().position(|h| *h == key);
+    let (Some(status), Some(volume)) = (col("status"), col("volume")) else {
+        return Err(format!("{name}: not a measures.csv (needs the columns status and volume)"));
+    };
+    let reference = length_unit_mm.powi(3);
+    let mut ratios: Vec<f64> = Vec::new();
+    for (k, line) in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.get(status) != Some(&"ok") {
+            continue;
+        }
+        let v: f64 = f
+            .get(volume)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| format!("{name}: line {}: volume is not a number", k + 1))?;
+        let r = (v / reference * 1e4).round() / 1e4;
+        if r > 0.0 && r < 0.9999 && !ratios.contains(&r) {
+            ratios.push(r);
+        }
+    }
+    ratios.sort_by(|a, b| b.total_cmp(a));
+    Ok(ratios)
+}
+
 /// Write `DIR/fit.json`, `DIR/fitted.toml` (the configuration `config_text`
-/// of `config_file` with the fitted keys replaced: `floatdrop solve` on it
-/// predicts the deflated shapes) and the overlay figure `DIR/fit.svg/png`.
+/// of `config_file` with the fitted keys replaced, and `volume_ratios` when
+/// given: `floatdrop solve` on it predicts the deflated shapes) and the
+/// overlay figure `DIR/fit.svg/png`.
 pub fn write_outputs(
     out: &std::path::Path,
     fit: &Fit,
@@ -357,11 +391,18 @@ pub fn write_outputs(
     config_text: &str,
     config_file: &str,
     profile_file: &str,
+    volume_ratios: Option<&[f64]>,
 ) -> Result<(), crate::output::OutputError> {
     use crate::output::write_file;
     let mut table: toml::Table = config_text.parse().expect("the configuration parsed before the fit");
     for e in fit.estimates.iter().filter(|e| e.name != "offset") {
         table.insert(e.name.clone(), toml::Value::Float(e.value));
+    }
+    if let Some(ratios) = volume_ratios {
+        table.insert(
+            "volume_ratios".into(),
+            toml::Value::Array(ratios.iter().map(|r| toml::Value::Float(*r)).collect()),
+        );
     }
     let header = format!(
         "# fitted by floatdrop {} to {profile_file} from {config_file}: {}\n",

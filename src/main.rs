@@ -125,6 +125,9 @@ enum Command {
         /// Output directory (fit.json, fitted.toml, fit.svg/png).
         #[arg(long)]
         out: PathBuf,
+        /// measures.csv of the sequence: fitted.toml's volume_ratios become its frames' V/V0.
+        #[arg(long)]
+        volumes: Option<PathBuf>,
     },
     /// Timings of the standard problems.
     Bench {
@@ -233,7 +236,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Fit { profile, config, free, out } => {
+        Command::Fit { profile, config, free, out, volumes } => {
             let free = floatdrop::fit::Free::parse_list(&free).map_err(anyhow::Error::msg)?;
             let file = config.display().to_string();
             let text = std::fs::read_to_string(&config).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
@@ -246,7 +249,17 @@ fn run(command: Command) -> anyhow::Result<()> {
             let data = floatdrop::sideview::Profile::load(&profile).map_err(anyhow::Error::msg)?;
             let pname = profile.display().to_string();
             let fit = floatdrop::fit::fit(&problem, &data, &free).map_err(|e| anyhow::anyhow!("{pname}: {e}"))?;
-            floatdrop::fit::write_outputs(&out, &fit, &data, &text, &file, &pname)?;
+            let ratios = match &volumes {
+                Some(path) => Some(
+                    floatdrop::fit::volume_ratios_from_measures(path, fit.length_unit_mm)
+                        .map_err(anyhow::Error::msg)?,
+                ),
+                None => None,
+            };
+            floatdrop::fit::write_outputs(&out, &fit, &data, &text, &file, &pname, ratios.as_deref())?;
+            if let Some(r) = &ratios {
+                sayln!("volume_ratios of the measured frames: {r:?}");
+            }
             for est in &fit.estimates {
                 sayln!("{:>14} = {:>12.6} ± {:.1e}   (start {})", est.name, est.value, est.standard_error, est.start);
             }

@@ -219,17 +219,28 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     // example's γ2 = 1.8; the fitted configuration solves.
     let dir = tempdir!();
     let truth = config(&dir, "truth.toml", &[("gamma2 = 1.8", "gamma2 = 1.95"), ("[0.84, 0.82, 0.75]", "[]")]);
+    let later = config(&dir, "later.toml", &[("gamma2 = 1.8", "gamma2 = 1.95"), ("[0.84, 0.82, 0.75]", "[0.84]")]);
     let start = config(&dir, "start.toml", &[("[0.84, 0.82, 0.75]", "[0.9]")]);
-    let image = dir.join("ref.png");
-    let (code, _, err) =
-        floatdrop(&["render", truth.to_str().unwrap(), "--out", image.to_str().unwrap(), "--noise", "2"]);
-    assert_eq!(code, 0, "{err}");
+    let (image, frame) = (dir.join("ref.png"), dir.join("later.png"));
+    for (cfg, img) in [(&truth, &image), (&later, &frame)] {
+        let (code, _, err) =
+            floatdrop(&["render", cfg.to_str().unwrap(), "--out", img.to_str().unwrap(), "--noise", "2"]);
+        assert_eq!(code, 0, "{err}");
+    }
     let ex = dir.join("ex");
-    let (code, _, err) =
-        floatdrop(&["extract", image.to_str().unwrap(), "--scale", "0.004", "--out", ex.to_str().unwrap()]);
+    let args = [
+        "extract",
+        image.to_str().unwrap(),
+        frame.to_str().unwrap(),
+        "--scale",
+        "0.004",
+        "--out",
+        ex.to_str().unwrap(),
+    ];
+    let (code, _, err) = floatdrop(&args);
     assert_eq!(code, 0, "{err}");
     let profile = ex.join("ref.png.profile.csv");
-    let out = dir.join("fit");
+    let (out, measures) = (dir.join("fit"), ex.join("measures.csv"));
     let args = [
         "fit",
         profile.to_str().unwrap(),
@@ -239,6 +250,8 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
         "gamma2",
         "--out",
         out.to_str().unwrap(),
+        "--volumes",
+        measures.to_str().unwrap(),
     ];
     let (code, stdout, err) = floatdrop(&args);
     assert_eq!(code, 0, "{err}");
@@ -252,7 +265,10 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
         assert!(out.join(f).is_file(), "{f}");
     }
     let fitted = floatdrop::config::Problem::from_file(&out.join("fitted.toml")).unwrap();
-    assert!((fitted.parameters.gamma2 - g2).abs() < 1e-12 && fitted.volume_ratios == [0.9]);
+    assert!((fitted.parameters.gamma2 - g2).abs() < 1e-12);
+    // The later frame's measured V/V0 replaces the configuration's [0.9].
+    assert_eq!(fitted.volume_ratios.len(), 1, "{:?}", fitted.volume_ratios);
+    assert!((fitted.volume_ratios[0] - 0.84).abs() < 5e-3, "{:?}", fitted.volume_ratios);
     let (code, _, err) =
         floatdrop(&["solve", out.join("fitted.toml").to_str().unwrap(), "--out", dir.join("pred").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
