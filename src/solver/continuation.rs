@@ -833,6 +833,8 @@ impl Continuation {
                     [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, path_pinning, final_pinning)]
                 {
                     let mut lowered = self.lower(model, &mut xr, reg, from, to);
+                    // Which regularisation a retry's failure is in.
+                    let mut failed = reg;
                     while lowered.is_err() && path_pinning > final_pinning && perturbations < PERTURBATIONS {
                         // Re-solve the stop with the path pinning perturbed
                         // and lower again from there.
@@ -847,11 +849,14 @@ impl Continuation {
                         if let Err(e) = self.solve(model, &mut xr) {
                             // Report the path state, at the path values now in the model.
                             xr.copy_from_slice(x);
-                            lowered = Err((e, if reg.name == SMOOTHING.name { path_smoothing } else { path_pinning }));
+                            failed = &SMOOTHING;
+                            lowered = Err((e, path_smoothing));
                             break;
                         }
+                        failed = &SMOOTHING;
                         lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing);
                         if lowered.is_ok() && reg.name == PINNING.name {
+                            failed = &PINNING;
                             lowered = self.lower(model, &mut xr, &PINNING, path_pinning, final_pinning);
                         }
                     }
@@ -861,9 +866,9 @@ impl Continuation {
                         return Err(ContinuationError::Sharpen {
                             parameter: param,
                             at: stop,
-                            regularisation: reg.name,
+                            regularisation: failed.name,
                             reached,
-                            target: to,
+                            target: if failed.name == SMOOTHING.name { final_smoothing } else { final_pinning },
                             source,
                         });
                     }
