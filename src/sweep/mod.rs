@@ -275,51 +275,46 @@ fn isolated(point: &Point, run: impl FnOnce() -> PointRecord) -> PointRecord {
             .map(|s| s.to_string())
             .or_else(|| payload.downcast_ref::<String>().cloned())
             .unwrap_or_else(|| "unknown panic".into());
-        let reason = format!("internal error (a bug; please report it with this point): {what}");
-        let mut row = serde_json::Map::new();
-        for (k, v) in &point.values {
-            row.insert(k.clone(), toml_to_json(v));
-        }
-        row.insert("index".into(), point.index.into());
-        row.insert("converged".into(), false.into());
-        row.insert("status".into(), Status::Stopped.name().into());
-        row.insert("reason".into(), reason.clone().into());
-        PointRecord {
-            index: point.index,
-            values: point.values.clone(),
-            status: Status::Stopped,
-            reason: Some(reason),
-            seconds: start.elapsed().as_secs_f64(),
-            row,
-            state: None,
-            profile: None,
-        }
+        let mut rec = new_record(point);
+        rec.status = Status::Stopped;
+        rec.reason = Some(format!("internal error (a bug; please report it with this point): {what}"));
+        rec.row.insert("converged".into(), false.into());
+        finished(rec, start)
     })
 }
 
-/// Evaporate one grid point to the target; failures become records.
-pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
-    let start = Instant::now();
-    let mut rec = PointRecord {
+/// The record of a point before it runs: its axis values and index.
+fn new_record(point: &Point) -> PointRecord {
+    let mut row = serde_json::Map::new();
+    for (k, v) in &point.values {
+        row.insert(k.clone(), toml_to_json(v));
+    }
+    row.insert("index".into(), point.index.into());
+    PointRecord {
         index: point.index,
         values: point.values.clone(),
         status: Status::Invalid,
         reason: None,
         seconds: 0.0,
-        row: serde_json::Map::new(),
+        row,
         state: None,
         profile: None,
-    };
-    let finish = |mut rec: PointRecord| {
-        rec.seconds = start.elapsed().as_secs_f64();
-        rec.row.insert("status".into(), rec.status.name().into());
-        rec.row.insert("reason".into(), rec.reason.clone().into());
-        rec
-    };
-    for (k, v) in &point.values {
-        rec.row.insert(k.clone(), toml_to_json(v));
     }
-    rec.row.insert("index".into(), point.index.into());
+}
+
+/// `rec` with its wall time since `start` and its status and reason in the row.
+fn finished(mut rec: PointRecord, start: Instant) -> PointRecord {
+    rec.seconds = start.elapsed().as_secs_f64();
+    rec.row.insert("status".into(), rec.status.name().into());
+    rec.row.insert("reason".into(), rec.reason.clone().into());
+    rec
+}
+
+/// Evaporate one grid point to the target; failures become records.
+pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
+    let start = Instant::now();
+    let mut rec = new_record(point);
+    let finish = |rec: PointRecord| finished(rec, start);
     let problem = match sweep.problem(point) {
         Ok(p) => p,
         Err(e) => {
