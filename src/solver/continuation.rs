@@ -237,6 +237,29 @@ pub const PERTURBATIONS: usize = 2;
 /// Relative perturbation of the path pinning per retry.
 const PERTURBATION: f64 = 1e-9;
 
+/// The retries of one membrane path ([`PERTURBATIONS`]).
+struct Retries {
+    used: usize,
+    /// The path pinning, perturbed by each retry.
+    path_pinning: f64,
+    final_pinning: f64,
+}
+
+impl Retries {
+    /// Perturb the path pinning of `model` for one more retry, counted in
+    /// `stats`; false when none is left (or the path has no pinning above the model's).
+    fn perturb(&mut self, model: &mut Model, stats: &mut Stats) -> bool {
+        if self.path_pinning <= self.final_pinning || self.used >= PERTURBATIONS {
+            return false;
+        }
+        self.used += 1;
+        stats.retries += 1;
+        self.path_pinning *= 1.0 + PERTURBATION;
+        model.set_pinning(self.path_pinning);
+        true
+    }
+}
+
 /// A regularisation of membrane paths, lowered to the model's value at
 /// every stop ([`Continuation::lower`]).
 struct Regularisation {
@@ -702,7 +725,7 @@ impl Continuation {
         // pinning, and lower both to the model's at the stops.
         let final_smoothing = model.physics.smoothing;
         let final_pinning = model.pinning().unwrap_or(0.0);
-        let (path_smoothing, mut path_pinning) = match model.caps {
+        let (path_smoothing, path_pinning) = match model.caps {
             Caps::Membrane { .. } => {
                 (final_smoothing.max(settings.path_smoothing), final_pinning.max(settings.path_pinning))
             }
@@ -710,8 +733,8 @@ impl Continuation {
         };
         model.physics.smoothing = path_smoothing;
         model.set_pinning(path_pinning);
-        // Retries of a failure with the path pinning perturbed (see `perturb`).
-        let mut perturbations = 0;
+        // Failures are retried with the path pinning perturbed ([`Retries::perturb`]).
+        let mut retries = Retries { used: 0, path_pinning, final_pinning };
         for (k, &stop) in stops.iter().enumerate() {
             let mut arc_tried = false;
             loop {
@@ -807,11 +830,7 @@ impl Continuation {
                                 Err(_) => {}
                             }
                         }
-                        if step < settings.min_step && path_pinning > final_pinning && perturbations < PERTURBATIONS {
-                            perturbations += 1;
-                            self.stats.retries += 1;
-                            path_pinning *= 1.0 + PERTURBATION;
-                            model.set_pinning(path_pinning);
+                        if step < settings.min_step && retries.perturb(model, &mut self.stats) {
                             log(|| format!("  path stalled at {t}: retried with path η × (1 + {PERTURBATION:e})"));
                             (step, arc_tried, previous) = (settings.initial_step, false, None);
                             continue;
@@ -827,37 +846,32 @@ impl Continuation {
                     }
                 }
             }
-            if path_smoothing > final_smoothing || path_pinning > final_pinning {
+            if path_smoothing > final_smoothing || retries.path_pinning > final_pinning {
                 let mut xr = x.clone();
                 for (reg, from, to) in
-                    [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, path_pinning, final_pinning)]
+                    [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, retries.path_pinning, final_pinning)]
                 {
                     let mut lowered = self.lower(model, &mut xr, reg, from, to);
                     // Which regularisation a retry's failure is in.
                     let mut failed = reg;
-                    while lowered.is_err() && path_pinning > final_pinning && perturbations < PERTURBATIONS {
+                    while lowered.is_err() && retries.perturb(model, &mut self.stats) {
                         // Re-solve the stop with the path pinning perturbed
-                        // and lower again from there.
-                        perturbations += 1;
-                        self.stats.retries += 1;
-                        path_pinning *= 1.0 + PERTURBATION;
+                        // and lower again from there (ε first, then η).
                         log(|| format!("  lowering failed: retried with path η × (1 + {PERTURBATION:e})"));
                         model.physics.smoothing = path_smoothing;
-                        model.set_pinning(path_pinning);
                         xr.copy_from_slice(x);
                         self.prepare(model, &xr);
+                        failed = &SMOOTHING;
                         if let Err(e) = self.solve(model, &mut xr) {
                             // Report the path state, at the path values now in the model.
                             xr.copy_from_slice(x);
-                            failed = &SMOOTHING;
                             lowered = Err((e, path_smoothing));
                             break;
                         }
-                        failed = &SMOOTHING;
                         lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing);
                         if lowered.is_ok() && reg.name == PINNING.name {
                             failed = &PINNING;
-                            lowered = self.lower(model, &mut xr, &PINNING, path_pinning, final_pinning);
+                            lowered = self.lower(model, &mut xr, &PINNING, retries.path_pinning, final_pinning);
                         }
                     }
                     if let Err((source, reached)) = lowered {
@@ -875,7 +889,7 @@ impl Continuation {
                 }
                 at_stop(k, model, &xr, &self.stats);
                 model.physics.smoothing = path_smoothing;
-                model.set_pinning(path_pinning);
+                model.set_pinning(retries.path_pinning);
             } else {
                 at_stop(k, model, x, &self.stats);
             }
