@@ -137,9 +137,9 @@ pub struct Fit {
     /// Residual per point, mm, in profile order (for the figure).
     #[serde(skip)]
     pub residuals: Vec<f64>,
-    /// Elements per curve of the fitted model.
+    /// The fitted caps Γ1, Γ2 (units of ℓ, triple line at z = 0).
     #[serde(skip)]
-    pub elements: [usize; 3],
+    pub caps: [Vec<Point>; 2],
 }
 
 /// Why a fit failed.
@@ -343,7 +343,7 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
         solves,
         parameters,
         residuals: e,
-        elements: problem.elements,
+        caps: current,
     })
 }
 
@@ -430,13 +430,11 @@ pub fn write_outputs(
     crate::output::figures::fit_overlay(&out.join("fit"), fit, profile)
 }
 
-/// The fitted caps in mm (triple line at z = 0, offset applied to the
-/// data's frame), for the figure.
-pub fn fitted_caps_mm(fit: &Fit, elements: [usize; 3]) -> Option<[Vec<Point>; 2]> {
-    let s = reference::solve(&fit.parameters, &ReferenceOptions::new(elements)).ok()?;
+/// The fitted caps in mm, in the profile's frame (the offset applied), for the figure.
+pub fn fitted_caps_mm(fit: &Fit) -> [Vec<Point>; 2] {
     let offset = fit.estimates.last().map_or(0.0, |e| e.value);
     let ell = fit.length_unit_mm;
-    Some(caps(&s.shape()).map(|c| c.iter().map(|q| Point::new(ell * q.r, ell * (q.z - offset))).collect()))
+    fit.caps.clone().map(|c| c.iter().map(|q| Point::new(ell * q.r, ell * (q.z - offset))).collect())
 }
 
 /// JᵀJ and Jᵀe.

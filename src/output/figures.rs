@@ -362,9 +362,9 @@ fn draw_tensions<DB: DrawingBackend>(
 /// The fit figure: the profile's points (grey) and the fitted caps (blue),
 /// in mm on equal axes, both halves; the title gives the estimates.
 pub fn fit_overlay(base: &Path, fit: &crate::fit::Fit, profile: &crate::sideview::Profile) -> Result<(), OutputError> {
-    let caps = crate::fit::fitted_caps_mm(fit, fit.elements);
-    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_fit(area, fit, profile, caps.as_ref());
-    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_fit(area, fit, profile, caps.as_ref());
+    let caps = crate::fit::fitted_caps_mm(fit);
+    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_fit(area, fit, profile, &caps);
+    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_fit(area, fit, profile, &caps);
     render_both(base, (900, 640), draw, draw_png)
 }
 
@@ -372,7 +372,7 @@ fn draw_fit<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     fit: &crate::fit::Fit,
     profile: &crate::sideview::Profile,
-    caps: Option<&[Vec<Point>; 2]>,
+    caps: &[Vec<Point>; 2],
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
@@ -418,17 +418,15 @@ fn draw_fit<DB: DrawingBackend>(
         .map_err(|x| e(&x))?
         .label("extracted profile")
         .legend(move |(x, y)| Circle::new((x + 8, y), 3, grey.filled()));
-    if let Some(caps) = caps {
-        let blue = RGBColor(31, 119, 180);
-        for (k, cap) in caps.iter().enumerate() {
-            for sign in [-1.0, 1.0] {
-                let s = chart
-                    .draw_series(LineSeries::new(cap.iter().map(|q| (sign * q.r, q.z)), blue.stroke_width(2)))
-                    .map_err(|x| e(&x))?;
-                if k == 0 && sign > 0.0 {
-                    s.label("fitted reference state")
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], blue.stroke_width(2)));
-                }
+    let blue = RGBColor(31, 119, 180);
+    for (k, cap) in caps.iter().enumerate() {
+        for sign in [-1.0, 1.0] {
+            let s = chart
+                .draw_series(LineSeries::new(cap.iter().map(|q| (sign * q.r, q.z)), blue.stroke_width(2)))
+                .map_err(|x| e(&x))?;
+            if k == 0 && sign > 0.0 {
+                s.label("fitted reference state")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], blue.stroke_width(2)));
             }
         }
     }
