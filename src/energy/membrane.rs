@@ -140,16 +140,21 @@ impl Membrane {
                 y[i] = barrier_root(-exact.dw[i] - kab * y0[1 - i], k, eps);
             }
         }
+        // Divisions dominate this loop (it runs at every Gauss point of
+        // every evaluation): one reciprocal per unknown and one of the
+        // determinant per step.
         for _ in 0..100 {
             let g = self.dw(s[0] + y[0], s[1] + y[1]);
-            let r = [g[0] - eps / y[0], g[1] - eps / y[1]];
-            let (d0, d1) = (eps / (y[0] * y[0]), eps / (y[1] * y[1]));
-            let (a, b, c) = (k + d0, kab, k + d1);
-            let det = a * c - b * b;
-            let step = [-(c * r[0] - b * r[1]) / det, -(a * r[1] - b * r[0]) / det];
+            let inv = [1.0 / y[0], 1.0 / y[1]];
+            let barrier = [eps * inv[0], eps * inv[1]];
+            let r = [g[0] - barrier[0], g[1] - barrier[1]];
+            let (a, b, c) = (k + barrier[0] * inv[0], kab, k + barrier[1] * inv[1]);
+            let inv_det = 1.0 / (a * c - b * b);
+            let step = [-(c * r[0] - b * r[1]) * inv_det, -(a * r[1] - b * r[0]) * inv_det];
+            // Fraction to the boundary: only a step below −0.99 y is cut.
             let mut alpha: f64 = 1.0;
             for i in 0..2 {
-                if step[i] < 0.0 {
+                if step[i] < -0.99 * y[i] {
                     alpha = alpha.min(-0.99 * y[i] / step[i]);
                 }
             }
@@ -157,7 +162,7 @@ impl Membrane {
             y[1] += alpha * step[1];
             // Round-off level of r: terms of size k|strain| + γ.
             let noise = 1e-2 * (k + self.gamma);
-            let scale = [g[0].abs() + eps / y[0] + noise, g[1].abs() + eps / y[1] + noise];
+            let scale = [g[0].abs() + barrier[0] + noise, g[1].abs() + barrier[1] + noise];
             // A full Newton step of relative size ≤ 1e-7 leaves an error of
             // ~1e-14 relative (quadratic convergence): converged without
             // another iteration to confirm it.
@@ -171,10 +176,14 @@ impl Membrane {
         let (a, b) = (s[0] + y[0], s[1] + y[1]);
         let dw = [eps / y[0], eps / y[1]];
         // (H⁻¹ + D⁻¹)⁻¹ with H = [[k, kab], [kab, k]], D = diag(ε/y²).
-        let hdet = k * k - kab * kab;
-        let m = [[k / hdet + y[0] * y[0] / eps, -kab / hdet], [-kab / hdet, k / hdet + y[1] * y[1] / eps]];
-        let mdet = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-        let d2w = [[m[1][1] / mdet, -m[0][1] / mdet], [-m[1][0] / mdet, m[0][0] / mdet]];
+        let inv_hdet = 1.0 / (k * k - kab * kab);
+        let inv_eps = 1.0 / eps;
+        let m = [
+            [k * inv_hdet + y[0] * y[0] * inv_eps, -kab * inv_hdet],
+            [-kab * inv_hdet, k * inv_hdet + y[1] * y[1] * inv_eps],
+        ];
+        let inv_mdet = 1.0 / (m[0][0] * m[1][1] - m[0][1] * m[1][0]);
+        let d2w = [[m[1][1] * inv_mdet, -m[0][1] * inv_mdet], [-m[1][0] * inv_mdet, m[0][0] * inv_mdet]];
         Relaxed {
             // One logarithm: y ≥ ε/(τ + √(εk)) keeps the product far from underflow.
             w: self.w(a, b) - eps * (y[0] * y[1]).ln(),
