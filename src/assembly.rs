@@ -423,8 +423,11 @@ impl Model {
                     for &j in d.iter().filter(|&&j| j != FIXED) {
                         entries.push((i, j));
                     }
+                    // Only the volumes a curve bounds: Γ1 has no q column,
+                    // Γ3 no p column (fewer border columns per chain).
+                    let (sd, sl) = volume::curve_signs(c);
                     let mean = layout.mean_index(c);
-                    for m in [Some(p), Some(q), mean].into_iter().flatten() {
+                    for m in [(sd != 0.0).then_some(p), (sl != 0.0).then_some(q), mean].into_iter().flatten() {
                         entries.push((i, m));
                         entries.push((m, i));
                     }
@@ -454,6 +457,8 @@ impl Model {
                         dofs,
                         hess: std::array::from_fn(|k| slot(dofs[k / 4], dofs[k % 4])),
                         border: std::array::from_fn(|k| {
+                            let (sd, sl) = volume::curve_signs(c);
+                            let (p, q) = (if sd != 0.0 { p } else { FIXED }, if sl != 0.0 { q } else { FIXED });
                             [slot(dofs[k], p), slot(p, dofs[k]), slot(dofs[k], q), slot(q, dofs[k])]
                         }),
                         mean: std::array::from_fn(|k| [slot(dofs[k], m), slot(m, dofs[k])]),
@@ -914,10 +919,14 @@ impl Model {
                     }
                     if let Some(j) = jac.as_deref_mut() {
                         let [dp, pd, dq, qd] = s.border[k];
-                        j[dp] -= sd * v.grad[k];
-                        j[pd] -= sd * v.grad[k];
-                        j[dq] -= sl * v.grad[k];
-                        j[qd] -= sl * v.grad[k];
+                        if dp != FIXED {
+                            j[dp] -= sd * v.grad[k];
+                            j[pd] -= sd * v.grad[k];
+                        }
+                        if dq != FIXED {
+                            j[dq] -= sl * v.grad[k];
+                            j[qd] -= sl * v.grad[k];
+                        }
                     }
                 }
             }
