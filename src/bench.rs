@@ -1,7 +1,10 @@
-//! `floatdrop bench`: timings of the standard problems (SPEC §8), the same
-//! work as `cargo bench`. Each timing is the median of repeated runs on a
-//! warm process; the machine is named in the output because timings on
-//! shared machines are only comparable as ratios or on the same machine.
+//! `floatdrop bench`: timings of the standard problems (SPEC §8; the
+//! project's benchmarks live here, not in `cargo bench`). Each timing is
+//! the median of repeated runs on a
+//! warm process (the evaporation rows also give the best run, the figure
+//! that is reproducible on a shared machine); the machine is named in the
+//! output because timings on shared machines are only comparable as ratios
+//! or on the same machine.
 //!
 //! - Reference solve (analytic guess, θw and Bo continuation) of the worked
 //!   example at N = 100, 200, 400, 800 per curve: total time, Newton
@@ -84,8 +87,8 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
     writeln!(w, "\nevaporation path (D = 0.6, γ1 = 2.5, γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5):")?;
     writeln!(
         w,
-        "{:>6} {:>6} {:>8} {:>12} {:>8} {:>10} {:>14}",
-        "N", "to Ṽ", "contact", "total", "steps", "Newton its", "its per step"
+        "{:>6} {:>6} {:>8} {:>12} {:>12} {:>8} {:>10} {:>14}",
+        "N", "to Ṽ", "contact", "median", "best", "steps", "Newton its", "its per step"
     )?;
     let case = evaporation_case();
     let mut runs: Vec<(usize, f64, bool)> =
@@ -101,7 +104,13 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             contact: contact.then(evaporation::ContactOptions::default),
             ..EvaporationOptions::default()
         };
-        let reps = if quick || (n > 200 && contact) { 1 } else { 3 };
+        // The short paths are repeated more: on a shared machine the best
+        // of many runs is the reproducible figure, the median the typical.
+        let reps = match (quick, contact, n) {
+            (true, _, _) | (_, true, 400..) => 1,
+            (_, false, ..=200) => 20,
+            _ => 3,
+        };
         let mut times = Vec::new();
         let mut result = None;
         for _ in 0..reps {
@@ -114,8 +123,9 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
         match result.unwrap() {
             Ok(stats) => writeln!(
                 w,
-                "{n:>6} {target:>6} {on:>8} {:>12.3?} {:>8} {:>10} {:>14.1}",
-                median(times),
+                "{n:>6} {target:>6} {on:>8} {:>12.3?} {:>12.3?} {:>8} {:>10} {:>14.1}",
+                median(times.clone()),
+                times.iter().min().expect("at least one run"),
                 stats.steps,
                 stats.newton_iterations,
                 stats.newton_iterations as f64 / stats.steps.max(1) as f64
