@@ -415,19 +415,23 @@ impl Model {
         let layout = &self.layout;
         let n = layout.dim();
         let (p, q) = (layout.p_index(), layout.q_index());
+        // The multipliers of the volumes curve c bounds (FIXED for the
+        // other): Γ1 has no q column, Γ3 no p column (fewer border columns
+        // per chain).
+        let volume_multipliers = |c: usize| {
+            let (sd, sl) = volume::curve_signs(c);
+            [if sd != 0.0 { p } else { FIXED }, if sl != 0.0 { q } else { FIXED }]
+        };
         let mut entries = Vec::new();
         for c in 0..3 {
+            let border = volume_multipliers(c).into_iter().chain(layout.mean_index(c)).filter(|&m| m != FIXED);
             for e in 0..layout.elements[c] {
                 let d = self.seg_dofs(c, e);
                 for &i in d.iter().filter(|&&i| i != FIXED) {
                     for &j in d.iter().filter(|&&j| j != FIXED) {
                         entries.push((i, j));
                     }
-                    // Only the volumes a curve bounds: Γ1 has no q column,
-                    // Γ3 no p column (fewer border columns per chain).
-                    let (sd, sl) = volume::curve_signs(c);
-                    let mean = layout.mean_index(c);
-                    for m in [(sd != 0.0).then_some(p), (sl != 0.0).then_some(q), mean].into_iter().flatten() {
+                    for m in border.clone() {
                         entries.push((i, m));
                         entries.push((m, i));
                     }
@@ -453,12 +457,11 @@ impl Model {
                 .map(|e| {
                     let dofs = self.seg_dofs(c, e);
                     let m = self.layout.mean_index(c).unwrap_or(FIXED);
+                    let [p, q] = volume_multipliers(c);
                     SegmentSlots {
                         dofs,
                         hess: std::array::from_fn(|k| slot(dofs[k / 4], dofs[k % 4])),
                         border: std::array::from_fn(|k| {
-                            let (sd, sl) = volume::curve_signs(c);
-                            let (p, q) = (if sd != 0.0 { p } else { FIXED }, if sl != 0.0 { q } else { FIXED });
                             [slot(dofs[k], p), slot(p, dofs[k]), slot(dofs[k], q), slot(q, dofs[k])]
                         }),
                         mean: std::array::from_fn(|k| [slot(dofs[k], m), slot(m, dofs[k])]),

@@ -211,6 +211,15 @@ pub fn signed_distance(curve: &[Point], p: Point) -> f64 {
     best.1 * best.0.sqrt()
 }
 
+/// `base` with the `free` parameters set to `theta`.
+fn with_free(base: &Parameters, free: &[Free], theta: &[f64]) -> Parameters {
+    let mut p = base.clone();
+    for (f, v) in free.iter().zip(theta) {
+        f.set(&mut p, *v);
+    }
+    p
+}
+
 /// The caps of a reference state with the triple line at z = 0.
 fn caps(shape: &Shape) -> [Vec<Point>; 2] {
     let zt = shape.triple().z;
@@ -224,12 +233,8 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
     let opts = ReferenceOptions::new(problem.elements);
     let mut solves = 0;
     let mut shape_at = |theta: &[f64]| -> Option<[Vec<Point>; 2]> {
-        let mut p = problem.parameters.clone();
-        for (f, v) in free.iter().zip(theta) {
-            f.set(&mut p, *v);
-        }
         solves += 1;
-        reference::solve(&p, &opts).ok().map(|s| caps(&s.shape()))
+        reference::solve(&with_free(&problem.parameters, free, theta), &opts).ok().map(|s| caps(&s.shape()))
     };
     let residuals = |c: &[Vec<Point>; 2], offset: f64| -> Vec<f64> {
         points
@@ -329,10 +334,7 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
         };
         estimates.push(Estimate { name, value, standard_error: var.max(0.0).sqrt(), start });
     }
-    let mut parameters = problem.parameters.clone();
-    for (f, v) in free.iter().zip(&theta) {
-        f.set(&mut parameters, *v);
-    }
+    let parameters = with_free(&problem.parameters, free, &theta);
     Ok(Fit {
         estimates,
         length_unit_mm: ell,

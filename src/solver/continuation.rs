@@ -830,12 +830,12 @@ impl Continuation {
                                 Err(_) => {}
                             }
                         }
-                        if step < settings.min_step && retries.perturb(model, &mut self.stats) {
-                            log(|| format!("  path stalled at {t}: retried with path η × (1 + {PERTURBATION:e})"));
-                            (step, arc_tried, previous) = (settings.initial_step, false, None);
-                            continue;
-                        }
                         if step < settings.min_step {
+                            if retries.perturb(model, &mut self.stats) {
+                                log(|| format!("  path stalled at {t}: retried with path η × (1 + {PERTURBATION:e})"));
+                                (step, arc_tried, previous) = (settings.initial_step, false, None);
+                                continue;
+                            }
                             return Err(ContinuationError::Failed {
                                 parameter: param,
                                 reached: t,
@@ -852,8 +852,8 @@ impl Continuation {
                     [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, retries.path_pinning, final_pinning)]
                 {
                     let mut lowered = self.lower(model, &mut xr, reg, from, to);
-                    // Which regularisation a retry's failure is in.
-                    let mut failed = reg;
+                    // Which regularisation a retry's failure is in, and its target.
+                    let mut failed = (reg, to);
                     while lowered.is_err() && retries.perturb(model, &mut self.stats) {
                         // Re-solve the stop with the path pinning perturbed
                         // and lower again from there (ε first, then η).
@@ -861,7 +861,7 @@ impl Continuation {
                         model.physics.smoothing = path_smoothing;
                         xr.copy_from_slice(x);
                         self.prepare(model, &xr);
-                        failed = &SMOOTHING;
+                        failed = (&SMOOTHING, final_smoothing);
                         if let Err(e) = self.solve(model, &mut xr) {
                             // Report the path state, at the path values now in the model.
                             xr.copy_from_slice(x);
@@ -870,7 +870,7 @@ impl Continuation {
                         }
                         lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing);
                         if lowered.is_ok() && reg.name == PINNING.name {
-                            failed = &PINNING;
+                            failed = (&PINNING, final_pinning);
                             lowered = self.lower(model, &mut xr, &PINNING, retries.path_pinning, final_pinning);
                         }
                     }
@@ -880,9 +880,9 @@ impl Continuation {
                         return Err(ContinuationError::Sharpen {
                             parameter: param,
                             at: stop,
-                            regularisation: failed.name,
+                            regularisation: failed.0.name,
                             reached,
-                            target: if failed.name == SMOOTHING.name { final_smoothing } else { final_pinning },
+                            target: failed.1,
                             source,
                         });
                     }
