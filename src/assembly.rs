@@ -338,7 +338,7 @@ pub struct Model {
 pub struct ContactModel {
     /// The barrier.
     pub barrier: Barrier,
-    /// Extra search distance for candidates, and twice the travel allowed before a refresh.
+    /// Extra search distance for candidates.
     pub margin: f64,
     /// Distance within which pairs along one curve join the barrier
     /// candidates even without a fold (d̂ + near).
@@ -352,8 +352,6 @@ pub struct ContactModel {
     pub watched: Vec<Pair>,
     /// Watched pairs a step wanted to bring within d̂ (promoted at the next refresh).
     approaching: std::cell::RefCell<std::collections::BTreeSet<Pair>>,
-    /// The state the candidates were found at.
-    anchor: Vec<f64>,
     slots: Vec<PairSlots>,
 }
 
@@ -516,7 +514,6 @@ impl Model {
             candidates: Vec::new(),
             watched: Vec::new(),
             approaching: Default::default(),
-            anchor: x.to_vec(),
             slots: Vec::new(),
         });
         self.refresh_contact(x);
@@ -538,7 +535,6 @@ impl Model {
             !promote
         });
         candidates.sort();
-        cm.anchor = x.to_vec();
         cm.watched = watched;
         if candidates == cm.candidates {
             return false;
@@ -605,15 +601,17 @@ impl Model {
 
     /// Largest step fraction along `dx` from `x` that keeps the curves
     /// apart (0.8 of the first time of impact of a candidate pair), cap nodes
-    /// off the axis, and every node within margin/2 of where the candidates
-    /// were found (so no other pair can come within d̂).
+    /// off the axis, watched pairs and every pair outside the candidates
+    /// beyond d̂ (so the barrier misses none; see
+    /// [`crate::contact::unlisted_step`]).
     ///
     /// The last two limits are artefacts of a fixed candidate set, not of
     /// the physics: when one of them would cut the step below
     /// [`REFRESH_FRACTION`] and a refresh would lift it (a watched pair
-    /// that should join the barrier, a node that has travelled from its
-    /// anchor) on a step that moves no node further than margin/2, the limit is 0, which asks the caller to rebuild the
-    /// candidates around `x` ([`crate::solver::newton::NewtonError::Blocked`]).
+    /// that should join the barrier on a step that moves no node further
+    /// than margin/2, a pair that has come within the search radius), the
+    /// limit is 0, which asks the caller to rebuild the candidates around
+    /// `x` ([`crate::solver::newton::NewtonError::Blocked`]).
     pub fn contact_step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
         let Some(cm) = &self.contact else { return 1.0 };
         let geo = self.layout.geometric_dim();
@@ -628,10 +626,9 @@ impl Model {
                 }
             }
         }
-        let travel = 0.5 * cm.margin;
         // A step that moves some node further than the candidates reach is
         // an overshoot for the line search to cut, not a reason to refresh.
-        let moderate = dx[..geo].iter().all(|d| d.abs() <= travel);
+        let moderate = dx[..geo].iter().all(|d| d.abs() <= 0.5 * cm.margin);
         let (watched, limiting) = crate::contact::watched_step(&from, &step, &cm.watched, cm.barrier.d_hat);
         if watched < alpha {
             // Pairs that a step wanted to bring within d̂ join the barrier at the next refresh.
@@ -641,17 +638,19 @@ impl Model {
             }
             alpha = watched;
         }
-        let mut travelled = false;
-        for i in 0..geo {
-            let moved = (x[i] + alpha * dx[i] - cm.anchor[i]).abs();
-            if moved > travel && dx[i] != 0.0 {
-                let limit = ((travel - (x[i] - cm.anchor[i]).abs()).max(0.0) / dx[i].abs()).max(0.0);
-                travelled |= (x[i] - cm.anchor[i]).abs() > 0.5 * travel;
-                alpha = alpha.min(limit);
+        let (unlisted, refreshable) = crate::contact::unlisted_step(
+            &from,
+            &step,
+            &cm.candidates,
+            &cm.watched,
+            cm.barrier.d_hat,
+            cm.barrier.d_hat + cm.margin,
+        );
+        if unlisted < alpha {
+            if refreshable && unlisted < REFRESH_FRACTION * alpha {
+                return 0.0;
             }
-        }
-        if travelled && alpha < REFRESH_FRACTION {
-            return 0.0;
+            alpha = unlisted;
         }
         alpha
     }

@@ -1,9 +1,10 @@
 //! Contact bookkeeping for the non-penetration barrier of
-//! [`crate::energy::contact`]: candidate node–segment pairs (a sorted sweep
-//! over the segments' bounding boxes, O(N log N), not all pairs), the step
+//! [`crate::energy::contact`]: candidate node–segment pairs (a sort-and-sweep
+//! over node and segment bounding boxes, O(N log N), not all pairs), the step
 //! limit of the line search (continuous collision detection over the
-//! candidates plus a bound on how far nodes may travel from where the
-//! candidates were found), and the contact report of a converged state.
+//! candidates, and a broad phase of the step's swept boxes that keeps every
+//! pair outside the candidates beyond d̂), and the contact report of a
+//! converged state.
 
 use crate::energy::contact::{Barrier, time_of_impact};
 use crate::geometry::{CURVE_NAMES, Point, Shape};
@@ -56,32 +57,6 @@ fn shares_node(shape: &Shape, node: (usize, usize), seg: (usize, usize)) -> bool
 /// (collision check and step bound) but kept out of the barrier and the
 /// pattern until a fold brings them closer.
 pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair>) {
-    struct Seg {
-        id: (usize, usize),
-        lo: Point,
-        hi: Point,
-    }
-    let mut segs: Vec<Seg> = Vec::new();
-    for (c, pts) in shape.curves.iter().enumerate() {
-        for (i, w) in pts.windows(2).enumerate() {
-            segs.push(Seg {
-                id: (c, i),
-                lo: Point::new(w[0].r.min(w[1].r) - radius, w[0].z.min(w[1].z) - radius),
-                hi: Point::new(w[0].r.max(w[1].r) + radius, w[0].z.max(w[1].z) + radius),
-            });
-        }
-    }
-    segs.sort_by(|a, b| a.lo.z.total_cmp(&b.lo.z));
-    let mut nodes: Vec<((usize, usize), Point)> = Vec::new();
-    for (c, pts) in shape.curves.iter().enumerate() {
-        for (i, p) in pts.iter().enumerate() {
-            if c > 0 && is_triple(shape, (c, i)) {
-                continue;
-            }
-            nodes.push(((c, i), *p));
-        }
-    }
-    nodes.sort_by(|a, b| a.1.z.total_cmp(&b.1.z));
     let arc: Vec<Vec<f64>> = shape
         .curves
         .iter()
@@ -93,34 +68,101 @@ pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair
             s
         })
         .collect();
-    let folded = |node: (usize, usize), seg: (usize, usize), p: Point| {
+    let folded = |pair: &Pair| {
+        let (node, seg) = (pair.node, pair.segment);
         let c = node.0;
-        let (a, b) = (shape.curves[c][seg.1], shape.curves[c][seg.1 + 1]);
-        let (d, _) = crate::energy::contact::point_segment(p, a, b);
         let along = (arc[c][node.1] - arc[c][seg.1]).abs().min((arc[c][node.1] - arc[c][seg.1 + 1]).abs());
+        let d = pair.distance(shape);
         d < 0.9 * along || d < near
     };
-    // Sweep in z: segments whose box starts below the node and ends above it.
-    let (mut out, mut watched) = (Vec::new(), Vec::new());
-    let mut active: Vec<usize> = Vec::new();
-    let mut next = 0;
-    for &(id, p) in &nodes {
-        while next < segs.len() && segs[next].lo.z <= p.z {
-            active.push(next);
-            next += 1;
+    let mut near = near_pairs(shape, None, radius);
+    near.sort_unstable();
+    near.into_iter().partition(|p| p.node.0 != p.segment.0 || folded(p))
+}
+
+/// Pairs (no shared node) whose node comes within `radius` of the
+/// bounding box of the segment: boxes of the positions at `shape` and, when
+/// `dx` is given, at `shape` + `dx` too (the boxes swept along a step). A
+/// sort-and-sweep in r (the drops are wider than high) over the node and
+/// segment boxes.
+fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
+    struct Item {
+        id: (usize, usize),
+        segment: bool,
+        lo: Point,
+        hi: Point,
+    }
+    // A point at `shape` and, with a step, at `shape` + `dx`.
+    let ends = |c: usize, i: usize| {
+        let p = shape.curves[c][i];
+        let q = dx.map_or(p, |d| Point::new(p.r + d.curves[c][i].r, p.z + d.curves[c][i].z));
+        [p, q]
+    };
+    let boxed = |id, segment, pts: &[Point], pad: f64| {
+        let (mut lo, mut hi) = (pts[0], pts[0]);
+        for p in &pts[1..] {
+            lo = Point::new(lo.r.min(p.r), lo.z.min(p.z));
+            hi = Point::new(hi.r.max(p.r), hi.z.max(p.z));
         }
-        active.retain(|&k| segs[k].hi.z >= p.z);
-        for &k in &active {
-            let s = &segs[k];
-            if p.r >= s.lo.r && p.r <= s.hi.r && !shares_node(shape, id, s.id) {
-                let pair = Pair { node: id, segment: s.id };
-                if id.0 != s.id.0 || folded(id, s.id, p) { out.push(pair) } else { watched.push(pair) }
+        Item { id, segment, lo: Point::new(lo.r - pad, lo.z - pad), hi: Point::new(hi.r + pad, hi.z + pad) }
+    };
+    let mut items = Vec::with_capacity(2 * shape.curves.iter().map(Vec::len).sum::<usize>());
+    for (c, pts) in shape.curves.iter().enumerate() {
+        for i in 0..pts.len() {
+            let [p, q] = ends(c, i);
+            if !(c > 0 && is_triple(shape, (c, i))) {
+                items.push(boxed((c, i), false, &[p, q], radius));
+            }
+            if i + 1 < pts.len() {
+                let [a, b] = ends(c, i + 1);
+                items.push(boxed((c, i), true, &[p, q, a, b], 0.0));
             }
         }
     }
-    out.sort();
-    watched.sort();
-    (out, watched)
+    items.sort_by(|a, b| a.lo.r.total_cmp(&b.lo.r));
+    let mut out = Vec::new();
+    let (mut nodes, mut segs): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
+    for (k, it) in items.iter().enumerate() {
+        nodes.retain(|&j| items[j].hi.r >= it.lo.r);
+        segs.retain(|&j| items[j].hi.r >= it.lo.r);
+        let others = if it.segment { &nodes } else { &segs };
+        for &j in others {
+            let o = &items[j];
+            if it.lo.z <= o.hi.z && o.lo.z <= it.hi.z {
+                let (node, segment) = if it.segment { (o.id, it.id) } else { (it.id, o.id) };
+                if !shares_node(shape, node, segment) {
+                    out.push(Pair { node, segment });
+                }
+            }
+        }
+        if it.segment { segs.push(k) } else { nodes.push(k) }
+    }
+    out
+}
+
+/// Largest step fraction α ≤ 1 along `dx` for which no pair outside the
+/// sorted lists `candidates` and `watched` comes within `d_hat` (the bound
+/// of [`watched_step`] over the pairs a broad phase of the step finds), and
+/// whether a pair that limits it lies within `radius` at `from` — one that
+/// a refresh of the candidates would list. A fixed candidate set stays
+/// valid for a step of any length this way: only relative motion counts,
+/// so a drop that translates or shrinks as a whole keeps its candidates.
+pub fn unlisted_step(
+    from: &Shape,
+    dx: &Shape,
+    candidates: &[Pair],
+    watched: &[Pair],
+    d_hat: f64,
+    radius: f64,
+) -> (f64, bool) {
+    // Within d̂ at some α ∈ [0, 1]: the node's swept box comes within d̂
+    // (∞-norm ≤ Euclidean) of the segment's swept box.
+    let unlisted: Vec<Pair> = near_pairs(from, Some(dx), d_hat)
+        .into_iter()
+        .filter(|p| candidates.binary_search(p).is_err() && watched.binary_search(p).is_err())
+        .collect();
+    let (alpha, limiting) = watched_step(from, dx, &unlisted, d_hat);
+    (alpha, limiting.iter().any(|p| p.distance(from) < radius))
 }
 
 /// Largest step fraction α ≤ 1 along `dx` (per-node displacements of the
@@ -265,5 +307,67 @@ mod tests {
         assert_eq!(found, brute);
         assert!(found.iter().any(|p| p.node.0 == 0 && p.segment.0 == 1));
         assert!(!found.iter().any(|p| p.node.0 == 2 || p.segment.0 == 2));
+    }
+
+    /// Smallest distance over all pairs (no shared node) at `shape` + α `dx`.
+    fn min_distance(shape: &Shape, dx: &Shape, alpha: f64) -> f64 {
+        let moved = Shape {
+            curves: std::array::from_fn(|c| {
+                shape.curves[c]
+                    .iter()
+                    .zip(&dx.curves[c])
+                    .map(|(p, d)| Point::new(p.r + alpha * d.r, p.z + alpha * d.z))
+                    .collect()
+            }),
+        };
+        let mut d = f64::INFINITY;
+        for (nc, pts) in moved.curves.iter().enumerate() {
+            for ni in 0..pts.len() {
+                for (sc, spts) in moved.curves.iter().enumerate() {
+                    for si in 0..spts.len() - 1 {
+                        let pair = Pair { node: (nc, ni), segment: (sc, si) };
+                        if nc != sc && !shares_node(&moved, pair.node, pair.segment) {
+                            d = d.min(pair.distance(&moved));
+                        }
+                    }
+                }
+            }
+        }
+        d
+    }
+
+    fn uniform(shape: &Shape, f: impl Fn(usize) -> Point) -> Shape {
+        Shape { curves: std::array::from_fn(|c| vec![f(c); shape.curves[c].len()]) }
+    }
+
+    #[test]
+    fn steps_keep_every_unlisted_pair_beyond_d_hat_and_rigid_motion_is_free() {
+        let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 0.85, 0.15)] };
+        let (d_hat, radius) = (0.01, 0.06);
+        let (cands, watched) = candidates(&shape, radius, 0.0);
+        // The whole drop translating by far more than the search radius:
+        // nothing comes closer, nothing limits.
+        let shift = uniform(&shape, |_| Point::new(0.3, -0.2));
+        assert_eq!(unlisted_step(&shape, &shift, &[], &[], d_hat, radius), (1.0, false));
+        // Curve 2 falling through curve 1: its pairs are not listed, the step
+        // stops with every pair still beyond d̂, and no refresh would help
+        // (curve 2 starts far outside the search radius).
+        let fall = uniform(&shape, |c| Point::new(0.0, if c == 2 { -2.5 } else { 0.0 }));
+        let (alpha, refreshable) = unlisted_step(&shape, &fall, &cands, &watched, d_hat, radius);
+        assert!(alpha > 0.5 && alpha < 1.0 && !refreshable, "{alpha} {refreshable}");
+        for k in 0..=100 {
+            let d = min_distance(&shape, &fall, alpha * k as f64 / 100.0);
+            assert!(d >= d_hat * (1.0 - 1e-12), "pair within d̂ at α = {}: {d}", alpha * k as f64 / 100.0);
+        }
+        let crossed = (0..=100).any(|k| min_distance(&shape, &fall, alpha + (1.0 - alpha) * k as f64 / 100.0) < d_hat);
+        assert!(crossed, "the full step passes through curves 0 and 1");
+        // Curves 0 and 1 closing their 0.05 gap: those pairs are listed
+        // (the collision check of the candidates handles them), so the
+        // broad phase leaves the step alone; unlisted, they limit it, and a
+        // refresh would list them.
+        let close = uniform(&shape, |c| Point::new(0.0, if c == 0 { 0.045 } else { 0.0 }));
+        assert_eq!(unlisted_step(&shape, &close, &cands, &watched, d_hat, radius).0, 1.0);
+        let (alpha, refreshable) = unlisted_step(&shape, &close, &[], &watched, d_hat, radius);
+        assert!(alpha < 1.0 && refreshable, "{alpha} {refreshable}");
     }
 }

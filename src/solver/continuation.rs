@@ -234,6 +234,10 @@ fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
 /// path η only shapes the starting points: reported states are at the model's η.
 pub const PERTURBATIONS: usize = 2;
 
+/// Newton iterations a natural-continuation step aims at (the step length
+/// adapts by √(target / iterations)).
+const TARGET_ITERATIONS: f64 = 16.0;
+
 /// Relative perturbation of the path pinning per retry.
 const PERTURBATION: f64 = 1e-9;
 
@@ -474,10 +478,11 @@ impl Continuation {
     }
 
     /// Newton solve of `model` from `x`, in place. Contact candidates are
-    /// fixed during a Newton iteration and every node may travel only half
-    /// the search margin from where they were found; when an iterate gets
-    /// there ([`NewtonError::Blocked`]) the candidates are rebuilt around it
-    /// and the iteration resumes from it. Effort is counted in the stats.
+    /// fixed during a Newton iteration and no step may bring a pair outside
+    /// them within d̂; when such a pair, already within the search radius,
+    /// blocks the iteration ([`NewtonError::Blocked`]) the candidates are
+    /// rebuilt around the iterate and the iteration resumes from it. Effort
+    /// is counted in the stats.
     fn solve_with(
         &mut self,
         model: &mut Model,
@@ -798,8 +803,12 @@ impl Continuation {
                         self.stats.steps += 1;
                         model.update_consistency_weights(&xt);
                         previous = Some((std::mem::replace(x, xt), t));
-                        // Aim at about eight Newton iterations per step.
-                        let factor = (8.0 / rep.iterations.max(1) as f64).sqrt().clamp(0.5, 2.0);
+                        // Aim at about sixteen Newton iterations per step:
+                        // a step's fixed cost (predictor, 3–4 iterations even
+                        // when short) makes fewer, longer steps cheaper (8:
+                        // benchmark path 166 Newton iterations, three contact
+                        // sweeps 345k; 16: 149 and 200k).
+                        let factor = (TARGET_ITERATIONS / rep.iterations.max(1) as f64).sqrt().clamp(0.5, 2.0);
                         step = (step * factor).min(settings.max_step);
                     }
                     Err(e) => {
