@@ -999,7 +999,7 @@ impl Model {
             }
         }
         for pair in &cm.watched {
-            if pair.distance(shape) < cm.barrier.d_hat {
+            if pair.box_gap(shape) < cm.barrier.d_hat && pair.distance(shape) < cm.barrier.d_hat {
                 return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[pair.segment.0] });
             }
         }

@@ -25,6 +25,14 @@ impl Pair {
         [shape.curves[self.node.0][self.node.1], shape.curves[c][i], shape.curves[c][i + 1]]
     }
 
+    /// ∞-norm distance from the node to the segment's bounding box in
+    /// `shape`: a lower bound of [`Pair::distance`] without a square root.
+    pub fn box_gap(&self, shape: &Shape) -> f64 {
+        let [p, a, b] = self.points(shape);
+        let gap = |x: f64, u: f64, v: f64| (u.min(v) - x).max(x - u.max(v)).max(0.0);
+        gap(p.r, a.r, b.r).max(gap(p.z, a.z, b.z))
+    }
+
     /// Distance from the node to the segment in `shape`.
     pub fn distance(&self, shape: &Shape) -> f64 {
         let [p, a, b] = self.points(shape);
@@ -108,7 +116,11 @@ fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
     };
     let mut items = Vec::with_capacity(2 * shape.curves.iter().map(Vec::len).sum::<usize>());
     for (c, pts) in shape.curves.iter().enumerate() {
-        for i in 0..pts.len() {
+        // In order of increasing r along each curve where it is monotone (the
+        // caps from the axis, the meniscus from the triple line): the sort
+        // below then merges a few long runs.
+        let order: Vec<usize> = if c == 2 { (0..pts.len()).rev().collect() } else { (0..pts.len()).collect() };
+        for i in order {
             let [p, q] = ends(c, i);
             if !(c > 0 && is_triple(shape, (c, i))) {
                 items.push(boxed((c, i), false, &[p, q], radius));
@@ -190,15 +202,18 @@ pub fn max_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
 /// curve moving as a whole does not approach itself).
 pub fn watched_step(from: &Shape, dx: &Shape, pairs: &[Pair], d_hat: f64) -> (f64, Vec<Pair>) {
     let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
-    let len = |p: Point, q: Point| (p.r - q.r).hypot(p.z - q.z);
     let mut alpha: f64 = 1.0;
     let mut limiting = Vec::new();
     for pr in pairs {
         let (c, i) = pr.segment;
-        let d = pr.distance(from);
         let dp = at(dx, pr.node);
-        let speed = len(dp, dx.curves[c][i]).max(len(dp, dx.curves[c][i + 1]));
-        if speed > 0.0 && d - speed < d_hat {
+        let speed = dp.distance(dx.curves[c][i]).max(dp.distance(dx.curves[c][i + 1]));
+        // Most pairs are many d̂ apart: the box gap decides without the distance.
+        if speed == 0.0 || pr.box_gap(from) - speed >= d_hat {
+            continue;
+        }
+        let d = pr.distance(from);
+        if d - speed < d_hat {
             alpha = alpha.min(((d - d_hat) / speed).max(0.0));
             limiting.push(*pr);
         }

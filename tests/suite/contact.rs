@@ -131,7 +131,7 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
 
 #[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
-    // Ṽ = 0.1 is reached, deep in contact, but ε cannot be lowered there; the
+    // Deep in contact (Ṽ = 0.05; Ṽ = 0.1 is now reached and lowered) the path stops; the
     // state handed out for `last_converged` (index None) must evaluate with
     // the model it comes with (its candidates rebuilt around it), since the
     // CLI and the sweeps summarise it (a stale candidate set made that
@@ -140,13 +140,13 @@ fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let opts = with_contact(0.1);
     let mut handed_out = None;
-    let result = evaporate(&reference, laws(&p), &[0.1], &opts, |s| {
+    let result = evaporate(&reference, laws(&p), &[0.05], &opts, |s| {
         if s.index.is_none() {
             let mut f = vec![0.0; s.x.len()];
             handed_out = Some(s.model.evaluate(s.x, &mut f, None).map(|_| s.model.physics.drop_volume));
         }
     });
-    let e = result.expect_err("ε cannot be lowered at Ṽ = 0.1 (if it now can, pick a deeper target)");
+    let e = result.expect_err("the path cannot reach Ṽ = 0.05 (if it now can, pick a deeper target)");
     println!("stopped: {e}");
     let v = handed_out.expect("the stopped path hands out its last state").expect("that state evaluates");
     assert!(v < 1.0, "stopped at Ṽ = {v}");
