@@ -175,6 +175,31 @@ fn inactive_contact_changes_nothing() {
 }
 
 #[test]
+fn a_path_that_never_touches_costs_about_what_it_costs_without_contact() {
+    // Bo = 1, γ2 = 2.7 stays clear of contact down to Ṽ = 0.4, but its apex
+    // moves several segment lengths per path step: the candidate set must
+    // stay valid without cutting or blocking those steps (a travel bound on
+    // every node used to: 2× the Newton iterations at N = 200).
+    let p = params(2.7, 1.0, -PI / 25.0, 0.6);
+    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+    let run = |opts: &EvaporationOptions| {
+        let mut active = 0;
+        let stats = evaporate(&reference, laws(&p), &[0.4], opts, |s| {
+            if s.index.is_some() {
+                active = state::contact_report(s.model, s.x).map_or(0, |(r, _)| r.active_pairs);
+            }
+        })
+        .unwrap();
+        (stats.newton_iterations, active)
+    };
+    let (free, _) = run(&EvaporationOptions::default());
+    let (constrained, active) = run(&with_contact(0.1));
+    println!("Newton iterations: {free} without contact, {constrained} with");
+    assert_eq!(active, 0);
+    assert!(constrained as f64 <= 1.25 * free as f64, "{constrained} against {free}");
+}
+
+#[test]
 fn shapes_converge_as_the_barrier_distance_vanishes() {
     // At fixed mesh the barrier keeps pressed surfaces ~d̂ apart, so the
     // state converges to the contact-constrained one at first order in d̂.
