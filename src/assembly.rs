@@ -544,6 +544,16 @@ impl Model {
         true
     }
 
+    /// Whether the contact candidates hold every pair within d̂ at `x`
+    /// (true without contact). Along accepted Newton iterates the step limit
+    /// keeps it so; a state restored after a failed solve, whose refreshes
+    /// followed iterates that moved away, may not be.
+    pub fn contact_covers(&self, x: &[f64]) -> bool {
+        self.contact
+            .as_ref()
+            .is_none_or(|cm| crate::contact::covers(&self.layout.shape(x), &cm.candidates, cm.barrier.d_hat))
+    }
+
     /// What unknown `i` is, for messages: "r of node 7 of gamma2", "p", ….
     pub fn describe_unknown(&self, i: usize) -> String {
         let l = &self.layout;

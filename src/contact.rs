@@ -152,6 +152,12 @@ fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
     out
 }
 
+/// Whether every pair within `d_hat` at `shape` is among the sorted
+/// `candidates`, i.e. the barrier misses none there.
+pub fn covers(shape: &Shape, candidates: &[Pair], d_hat: f64) -> bool {
+    near_pairs(shape, None, d_hat).iter().all(|p| candidates.binary_search(p).is_ok() || p.distance(shape) >= d_hat)
+}
+
 /// Largest step fraction α ≤ 1 along `dx` for which no pair outside the
 /// sorted lists `candidates` and `watched` comes within `d_hat` (the bound
 /// of [`watched_step`] over the pairs a broad phase of the step finds), and
@@ -322,6 +328,21 @@ mod tests {
         assert_eq!(found, brute);
         assert!(found.iter().any(|p| p.node.0 == 0 && p.segment.0 == 1));
         assert!(!found.iter().any(|p| p.node.0 == 2 || p.segment.0 == 2));
+    }
+
+    #[test]
+    fn candidates_cover_the_pairs_within_d_hat_and_a_missing_one_is_noticed() {
+        let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 0.85, 0.15)] };
+        let d_hat = 0.055;
+        let (cands, _) = candidates(&shape, d_hat + 0.01, 0.0);
+        assert!(covers(&shape, &cands, d_hat));
+        // Drop one pair of curves 0 and 1 (0.05 apart, within d̂).
+        let k = cands.iter().position(|p| p.node.0 == 0 && p.segment.0 == 1 && p.distance(&shape) < d_hat).unwrap();
+        let mut missing = cands.clone();
+        missing.remove(k);
+        assert!(!covers(&shape, &missing, d_hat));
+        // Pairs beyond d̂ need not be listed.
+        assert!(covers(&shape, &[], 0.04));
     }
 
     /// Smallest distance over all pairs (no shared node) at `shape` + α `dx`.

@@ -457,13 +457,23 @@ impl Continuation {
     }
 
     /// Refresh the contact candidates of `model` at `x` and the solvers with
-    /// them. Only when a step is blocked: the step limit keeps every pair
-    /// outside the candidates beyond d̂ however far the iterates move, and a
-    /// refresh before every continuation step measured slower (two 12 × 12
+    /// them (a step is blocked). Not before every continuation step: along
+    /// accepted iterates the step limit keeps every pair outside the
+    /// candidates beyond d̂, and that refresh measured slower (two 12 × 12
     /// contact sweeps 181 → 155 CPU-s without it, 2 → 0 paths stopped).
     fn refresh(&mut self, model: &mut Model, x: &[f64]) {
         model.refresh_contact(x);
         self.sync(model);
+    }
+
+    /// Before iterating from a stored state (a retry, a rescue, a
+    /// pseudo-arclength corrector, a tangent after a retry): refresh the
+    /// candidates if they miss a pair within d̂ there — the refreshes of a
+    /// failed solve follow iterates that moved away from it.
+    fn restart(&mut self, model: &mut Model, x: &[f64]) {
+        if !model.contact_covers(x) {
+            self.refresh(model, x);
+        }
     }
 
     /// ‖F(x)‖₂ of `model` (infinity where it cannot be evaluated).
@@ -612,6 +622,7 @@ impl Continuation {
                     }
                 }
             }
+            self.restart(model, &here.x);
             match self.corrector(model, param, &here, ds) {
                 Err(e) => {
                     last_error = Some(e);
@@ -765,6 +776,9 @@ impl Continuation {
                         x.iter().zip(xp).map(|(x, xp)| x + s * (x - xp)).collect()
                     }
                     _ => {
+                        // Candidates around x (a retry restarts from a state
+                        // the last failed iterate had moved away from).
+                        self.restart(model, x);
                         model.parameter_derivative(&model.physics, param, x, &mut ft);
                         ft.iter_mut().for_each(|v| *v = -*v);
                         let fail = |source| ContinuationError::Tangent { parameter: param, at: t, source };
@@ -784,6 +798,7 @@ impl Continuation {
                     // source paper, a long H¹ gradient flow from the last state.
                     let rescue = self.rescue_settings(&settings.newton);
                     xt.copy_from_slice(x);
+                    self.restart(model, &xt);
                     log(|| format!("  rescue start: {}", model.worst_residual(&xt)));
                     result = self.solve_with(model, &mut xt, &rescue);
                 }
@@ -867,6 +882,7 @@ impl Continuation {
                         log(|| format!("  lowering failed: retried with path η × (1 + {PERTURBATION:e})"));
                         model.physics.smoothing = path_smoothing;
                         xr.copy_from_slice(x);
+                        self.restart(model, &xr);
                         failed = (&SMOOTHING, final_smoothing);
                         if let Err(e) = self.solve(model, &mut xr) {
                             // Report the path state, at the path values now in the model.
@@ -973,6 +989,7 @@ impl Continuation {
                 // from the last good state before the stage is shortened.
                 let rescue = self.rescue_settings(&settings);
                 x.copy_from_slice(&good);
+                self.restart(model, x);
                 r = self.solve_with(model, x, &rescue);
                 log(|| format!("  rescue: {:?}; end: {}", r.as_ref().map(|r| r.iterations), model.worst_residual(x)));
             }
@@ -989,6 +1006,7 @@ impl Continuation {
                 }
                 Err(e) => {
                     x.copy_from_slice(&good);
+                    self.restart(model, x);
                     set(model, value);
                     factor = factor.sqrt();
                     if factor < 1.1 {
@@ -1018,6 +1036,7 @@ impl Continuation {
                                             good = xl;
                                             before = None;
                                             x.copy_from_slice(&good);
+                                            self.restart(model, x);
                                             factor = 10.0;
                                             set(model, value);
                                             continue;
