@@ -870,7 +870,7 @@ impl Model {
                 match (&self.caps, c) {
                     (Caps::Membrane { laws, reference }, 0 | 1) => {
                         let (a0, b0) = (reference[c][e], reference[c][e + 1]);
-                        let j = laws[c].element(a, b, a0, b0, ph.smoothing);
+                        let j = laws[c].element_with_length(&len, a, b, a0, b0, ph.smoothing);
                         ev.energy += j.value;
                         lag.add_scaled(&j, 1.0);
                         let pin = pinning(ph.pinning, n, a, b);

@@ -73,10 +73,11 @@ impl SegmentJet {
 pub fn length(a: Point, b: Point) -> SegmentJet {
     let (dr, dz) = (b.r - a.r, b.z - a.z);
     let l = (dr * dr + dz * dz).sqrt();
-    let (tr, tz) = (dr / l, dz / l);
+    let inv = 1.0 / l;
+    let (tr, tz) = (dr * inv, dz * inv);
     let grad = [-tr, -tz, tr, tz];
     // ∇²L = [[P, −P], [−P, P]], P = (I − t tᵀ)/L.
-    let p = [[(1.0 - tr * tr) / l, -tr * tz / l], [-tr * tz / l, (1.0 - tz * tz) / l]];
+    let p = [[(1.0 - tr * tr) * inv, -tr * tz * inv], [-tr * tz * inv, (1.0 - tz * tz) * inv]];
     let mut hess = [[0.0; 4]; 4];
     for i in 0..2 {
         for j in 0..2 {

@@ -358,7 +358,18 @@ impl BandLu {
     /// Factor in place; returns the smallest |pivot| relative to the
     /// largest, and where it is.
     fn factor(&mut self) -> Result<(f64, usize), LinearError> {
-        let (n, kl, ku, ld) = (self.n, self.kl, self.ku, self.ldab());
+        // The curves' chains have half-bandwidth 3: a copy of the loop with
+        // the bounds known at compile time (unrolled, no bound checks).
+        match (self.kl, self.ku) {
+            (3, 3) => self.factor_with(3, 3),
+            (kl, ku) => self.factor_with(kl, ku),
+        }
+    }
+
+    #[inline(always)]
+    fn factor_with(&mut self, kl: usize, ku: usize) -> Result<(f64, usize), LinearError> {
+        let n = self.n;
+        let ld = 2 * kl + ku + 1;
         let kv = kl + ku;
         let mut ju = 0;
         let (mut pmin, mut pmax, mut at) = (f64::INFINITY, 0.0f64, 0);
@@ -417,8 +428,20 @@ impl BandLu {
     /// Solve in place for `k` right-hand sides stored row-major
     /// (entry (l, t) of the n × k block at l·k + t).
     fn solve_multi(&self, b: &mut [f64], k: usize) {
-        let (n, kl, ld) = (self.n, self.kl, self.ldab());
-        let kv = kl + self.ku;
+        match (self.kl, self.ku, k) {
+            (3, 3, 1) => self.solve_multi_with(b, 3, 3, 1),
+            (3, 3, 3) => self.solve_multi_with(b, 3, 3, 3),
+            (3, 3, 4) => self.solve_multi_with(b, 3, 3, 4),
+            (3, 3, 5) => self.solve_multi_with(b, 3, 3, 5),
+            (kl, ku, k) => self.solve_multi_with(b, kl, ku, k),
+        }
+    }
+
+    #[inline(always)]
+    fn solve_multi_with(&self, b: &mut [f64], kl: usize, ku: usize, k: usize) {
+        let n = self.n;
+        let ld = 2 * kl + ku + 1;
+        let kv = kl + ku;
         debug_assert_eq!(b.len(), n * k);
         for j in 0..n {
             let l = self.piv[j];

@@ -306,23 +306,41 @@ impl Membrane {
     /// end points `a0`, `b0`, smoothing `eps` (0: exact W*); two-point Gauss
     /// rule in ξ.
     pub fn element(&self, a: Point, b: Point, a0: Point, b0: Point, eps: f64) -> SegmentJet {
-        let k = Kinematics::new(a, b, a0, b0);
+        self.element_with_length(&length(a, b), a, b, a0, b0, eps)
+    }
+
+    /// [`Membrane::element`] from the segment's already computed length jet.
+    pub fn element_with_length(
+        &self,
+        len: &SegmentJet,
+        a: Point,
+        b: Point,
+        a0: Point,
+        b0: Point,
+        eps: f64,
+    ) -> SegmentJet {
+        let k = Kinematics::new(len, a, b, a0, b0);
         let mut out = SegmentJet::default();
         for g in &k.gauss {
             let w = self.density(k.ls, g.lt, eps);
             out.value += g.weight * w.w;
+            // H = W_s ∂²λs + Σ_pq W_pq ∂λp ⊗ ∂λq, through t_p = Σ_q W_pq ∂λq
+            // (the weight folded in), upper triangle then mirrored.
             let dl = [k.dls, g.dlt];
+            let t: [[f64; 4]; 2] = std::array::from_fn(|p| {
+                std::array::from_fn(|j| g.weight * (w.d2w[p][0] * dl[0][j] + w.d2w[p][1] * dl[1][j]))
+            });
+            let ws = g.weight * w.dw[0];
             for i in 0..4 {
-                out.grad[i] += g.weight * (w.dw[0] * k.dls[i] + w.dw[1] * g.dlt[i]);
-                for j in 0..4 {
-                    let mut h = w.dw[0] * k.d2ls[i][j];
-                    for p in 0..2 {
-                        for q in 0..2 {
-                            h += w.d2w[p][q] * dl[p][i] * dl[q][j];
-                        }
-                    }
-                    out.hess[i][j] += g.weight * h;
+                out.grad[i] += ws * k.dls[i] + g.weight * w.dw[1] * g.dlt[i];
+                for j in i..4 {
+                    out.hess[i][j] += ws * k.d2ls[i][j] + dl[0][i] * t[0][j] + dl[1][i] * t[1][j];
                 }
+            }
+        }
+        for i in 1..4 {
+            for j in 0..i {
+                out.hess[i][j] = out.hess[j][i];
             }
         }
         out
@@ -351,23 +369,24 @@ struct GaussPoint {
 }
 
 impl Kinematics {
-    fn new(a: Point, b: Point, a0: Point, b0: Point) -> Self {
+    fn new(len: &SegmentJet, a: Point, b: Point, a0: Point, b0: Point) -> Self {
         const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
-        let len = length(a, b);
         let l0 = a0.distance(b0);
         let gauss = XI.map(|xi| {
             let r = a.r * (1.0 - xi) + b.r * xi;
             let r0 = a0.r * (1.0 - xi) + b0.r * xi;
+            let inv_r0 = 1.0 / r0;
             GaussPoint {
-                lt: r / r0,
-                dlt: [(1.0 - xi) / r0, 0.0, xi / r0, 0.0],
+                lt: r * inv_r0,
+                dlt: [(1.0 - xi) * inv_r0, 0.0, xi * inv_r0, 0.0],
                 weight: 0.5 * 2.0 * std::f64::consts::PI * r0 * l0,
             }
         });
+        let inv_l0 = 1.0 / l0;
         Self {
-            ls: len.value / l0,
-            dls: std::array::from_fn(|i| len.grad[i] / l0),
-            d2ls: std::array::from_fn(|i| std::array::from_fn(|j| len.hess[i][j] / l0)),
+            ls: len.value * inv_l0,
+            dls: std::array::from_fn(|i| len.grad[i] * inv_l0),
+            d2ls: std::array::from_fn(|i| std::array::from_fn(|j| len.hess[i][j] * inv_l0)),
             gauss,
         }
     }

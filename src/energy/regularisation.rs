@@ -96,12 +96,13 @@ pub fn pinning(eta: f64, elements: usize, a: Point, b: Point) -> SegmentJet {
 pub fn compression_floor(weight: f64, a: Point, b: Point, a0: Point, b0: Point) -> Option<SegmentJet> {
     const FLOOR: f64 = 0.25;
     const ONSET: f64 = 0.5;
-    let len = length(a, b);
     let l0 = a0.distance(b0);
-    let ls = len.value / l0;
-    if ls >= ONSET {
+    // Inactive almost everywhere: decide before building the length jet.
+    if a.distance(b) >= ONSET * l0 {
         return None;
     }
+    let len = length(a, b);
+    let ls = len.value / l0;
     let (s, sh) = (ls - FLOOR, ONSET - FLOOR);
     if s <= 0.0 {
         return Some(SegmentJet { value: f64::INFINITY, ..Default::default() });
