@@ -789,8 +789,11 @@ impl Continuation {
                 model.physics.set(param, t_new);
                 let dxp: Vec<f64> = xt.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
                 let xt = contact_limited(model, x, &dxp);
-                // Keep the predictor only if it beats the previous state itself.
-                let mut xt = if self.residual_l2(model, &xt) <= self.residual_l2(model, x) { xt } else { x.clone() };
+                // Keep the predictor only if it beats the previous state
+                // itself. The previous state wins more often (benchmark
+                // path: 6 of 8 steps), so Newton reuses its evaluation.
+                let last = self.base.prime(&*model, x);
+                let mut xt = if self.residual_l2(model, &xt) <= last { xt } else { x.clone() };
                 log(|| format!("  start: {}", model.worst_residual(&xt)));
                 let mut result = self.solve(model, &mut xt);
                 if result.is_err() && step <= settings.rescue_step {

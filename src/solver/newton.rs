@@ -200,6 +200,8 @@ pub struct Newton {
     dx: Vec<f64>,
     x_trial: Vec<f64>,
     potential: Option<f64>,
+    /// The point of a [`Newton::prime`] evaluation held in `f` and `jac`.
+    primed: Option<(Vec<f64>, Eval)>,
 }
 
 impl Newton {
@@ -217,6 +219,26 @@ impl Newton {
             dx: vec![0.0; n],
             x_trial: vec![0.0; n],
             potential: None,
+            primed: None,
+        }
+    }
+
+    /// Evaluate `sys` at `x` (residual and Jacobian) and return ‖F(x)‖₂,
+    /// infinite where it cannot be evaluated. A [`Newton::solve`] of the same
+    /// system from the same `x` that follows starts from this evaluation
+    /// instead of repeating it (a continuation step compares its predictor
+    /// with the last state and iterates from the better one). The system
+    /// must not change in between.
+    pub fn prime(&mut self, sys: &impl System, x: &[f64]) -> f64 {
+        match sys.evaluate(x, &mut self.f, Some(&mut self.jac)) {
+            Ok(eval) => {
+                self.primed = Some((x.to_vec(), eval));
+                self.f.iter().map(|v| v * v).sum::<f64>().sqrt()
+            }
+            Err(_) => {
+                self.primed = None;
+                f64::INFINITY
+            }
         }
     }
 
@@ -228,7 +250,10 @@ impl Newton {
         x: &mut [f64],
         settings: &NewtonSettings,
     ) -> Result<Report, NewtonError> {
-        let first = sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        let first = match self.primed.take() {
+            Some((xp, eval)) if xp == x => eval,
+            _ => sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?,
+        };
         let mut floor = first.round_off;
         self.potential = first.potential;
         let mut res = sys.residual_norm(&self.f);
@@ -372,6 +397,7 @@ impl Newton {
 
     /// Factor J(x) and solve J y = rhs in place (tangents, predictors).
     pub fn solve_linearised(&mut self, sys: &impl System, x: &[f64], rhs: &mut [f64]) -> Result<(), NewtonError> {
+        self.primed = None;
         sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
         self.lu.factor(&self.jac).map_err(NewtonError::Linear)?;
         self.lu.solve(rhs).map_err(NewtonError::Linear)
@@ -391,6 +417,7 @@ mod tests {
     struct Cubic {
         pattern: Pattern,
         limit: f64,
+        evaluations: std::cell::Cell<usize>,
     }
 
     impl System for Cubic {
@@ -398,6 +425,7 @@ mod tests {
             &self.pattern
         }
         fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+            self.evaluations.set(self.evaluations.get() + 1);
             f[0] = x[0].powi(3) - 8.0;
             if let Some(j) = jac {
                 j[0] = 3.0 * x[0] * x[0];
@@ -417,7 +445,7 @@ mod tests {
 
     #[test]
     fn converges_quadratically_and_a_zero_step_limit_blocks_instead_of_accepting_nothing() {
-        let mut sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0 };
+        let mut sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into() };
         let mut newton = Newton::new(&sys);
         let mut x = [3.0];
         let report = newton.solve(&sys, &mut x, &NewtonSettings::default()).unwrap();
@@ -433,5 +461,24 @@ mod tests {
         let r = newton.solve(&sys, &mut x, &NewtonSettings::default());
         assert!(matches!(r, Err(NewtonError::Blocked { iteration: 1, .. })), "{r:?}");
         assert_eq!(x[0], 3.0, "a blocked solve keeps the last accepted iterate");
+    }
+
+    #[test]
+    fn a_primed_start_is_reused_only_from_the_same_point() {
+        let sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into() };
+        let mut newton = Newton::new(&sys);
+        let settings = NewtonSettings::default();
+        let (mut plain, mut primed, mut other) = ([3.0], [3.0], [3.0]);
+        newton.solve(&sys, &mut plain, &settings).unwrap();
+        let unprimed = sys.evaluations.replace(0);
+        assert_eq!(newton.prime(&sys, &primed), 19.0);
+        newton.solve(&sys, &mut primed, &settings).unwrap();
+        assert_eq!(sys.evaluations.replace(0), unprimed, "the priming evaluation is the solve's first");
+        assert_eq!(primed, plain);
+        // Primed elsewhere: the solve evaluates its own start.
+        newton.prime(&sys, &[2.5]);
+        newton.solve(&sys, &mut other, &settings).unwrap();
+        assert_eq!(sys.evaluations.get(), unprimed + 1);
+        assert_eq!(other, plain);
     }
 }
