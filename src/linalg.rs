@@ -339,11 +339,13 @@ struct BandLu {
     ku: usize,
     ab: Vec<f64>,
     piv: Vec<usize>,
+    /// 1/U_jj, so that the solves multiply.
+    inv_diag: Vec<f64>,
 }
 
 impl BandLu {
     fn new(n: usize, kl: usize, ku: usize) -> Self {
-        Self { n, kl, ku, ab: vec![0.0; (2 * kl + ku + 1) * n], piv: vec![0; n] }
+        Self { n, kl, ku, ab: vec![0.0; (2 * kl + ku + 1) * n], piv: vec![0; n], inv_diag: vec![0.0; n] }
     }
 
     fn ldab(&self) -> usize {
@@ -401,8 +403,9 @@ impl BandLu {
                     self.ab.swap(base + j - c, base + j + jp - c);
                 }
             }
+            let inv = 1.0 / self.ab[kv + col];
+            self.inv_diag[j] = inv;
             if km > 0 {
-                let inv = 1.0 / self.ab[kv + col];
                 for k in 1..=km {
                     self.ab[kv + k + col] *= inv;
                 }
@@ -461,7 +464,7 @@ impl BandLu {
         }
         for j in (0..n).rev() {
             let colbase = j * ld + kv;
-            let inv = 1.0 / self.ab[colbase];
+            let inv = self.inv_diag[j];
             let (head, tail) = b.split_at_mut(j * k);
             let bj = &mut tail[..k];
             bj.iter_mut().for_each(|v| *v *= inv);
