@@ -775,13 +775,15 @@ impl KktSolver {
 
     /// Factor the matrix with values `vals`.
     pub fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
-        if vals.iter().any(|v| !v.is_finite()) {
-            return Err(LinearError::Backend("non-finite matrix entry".into()));
-        }
-        self.vals.copy_from_slice(vals);
+        // One pass: copy, row sums of |a_ij| for ‖A‖∞, finiteness (a NaN or
+        // an infinity makes the sums non-finite).
         let mut rows = vec![0.0; self.pattern.dim()];
-        for (&i, v) in self.row_of.iter().zip(vals) {
+        for ((&i, v), out) in self.row_of.iter().zip(vals).zip(&mut self.vals) {
+            *out = *v;
             rows[i] += v.abs();
+        }
+        if rows.iter().any(|r| !r.is_finite()) {
+            return Err(LinearError::Backend("non-finite matrix entry".into()));
         }
         self.norm = rows.iter().fold(0.0, |a: f64, &b| a.max(b));
         self.use_general = match &mut self.chain {
@@ -863,6 +865,19 @@ impl KktSolver {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    #[test]
+    fn a_non_finite_entry_is_refused_before_factoring() {
+        let pattern = Pattern::new(2, [(0, 1), (1, 0)]);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut kkt = KktSolver::new(&pattern, None);
+            let mut vals = vec![1.0; pattern.nnz()];
+            vals[1] = bad;
+            assert!(matches!(kkt.factor(&vals), Err(LinearError::Backend(_))), "{bad} accepted");
+            vals[1] = 0.5;
+            assert!(kkt.factor(&vals).is_ok());
+        }
+    }
 
     #[test]
     fn solves_saddle_point_system_with_zero_diagonal() {
