@@ -792,6 +792,7 @@ impl Continuation {
                 // Keep the predictor only if it beats the previous state
                 // itself. The previous state wins more often (benchmark
                 // path: 6 of 8 steps), so Newton reuses its evaluation.
+                self.sync(model);
                 let last = self.base.prime(&*model, x);
                 let mut xt = if self.residual_l2(model, &xt) <= last { xt } else { x.clone() };
                 log(|| format!("  start: {}", model.worst_residual(&xt)));
