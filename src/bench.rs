@@ -97,6 +97,8 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
         runs.push((400, 0.4, true));
         runs.push((800, 0.4, false));
     }
+    // The N = 200 path without contact, for the contact ratio below.
+    let mut plain_200 = None;
     for (n, target, contact) in runs {
         let reference = reference::solve(&case, &ReferenceOptions::new([n; 3])).map_err(io::Error::other)?;
         let laws = evaporation::laws(&case);
@@ -120,6 +122,9 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             result = Some(r);
         }
         let on = if contact { "on" } else { "off" };
+        if (n, contact) == (200, false) {
+            plain_200 = Some(median(times.clone()));
+        }
         match result.unwrap() {
             Ok(stats) => writeln!(
                 w,
@@ -133,8 +138,10 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} failed after {:.3?}: {e}", median(times))?,
         }
     }
+    let more = if quick { "the full bench adds five draws" } else { "five draws below" };
+    writeln!(w, "(a contact row is one draw of an effort chaotic in the last digits: {more})")?;
     if !quick {
-        perturbed_contact_rows(w, &case)?;
+        perturbed_contact_rows(w, &case, plain_200)?;
     }
     sweep_rows(w, quick)?;
     extraction_rows(w, quick)?;
@@ -145,7 +152,7 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
 /// effort is chaotic (a barrier pair under a fold decides the lowering of ε
 /// at the stop), so one run is one draw; path η × (1 + k·10⁻⁹) changes the
 /// iterates at the 10⁻¹⁵ level and nothing physical (η is lowered at the stop).
-fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters) -> io::Result<()> {
+fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters, plain: Option<Duration>) -> io::Result<()> {
     const DRAWS: usize = 5;
     let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
     let laws = evaporation::laws(case);
@@ -169,7 +176,11 @@ fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters) -> io::Result<(
     its.sort_unstable();
     let summary = match (its.first(), its.last()) {
         (Some(lo), Some(hi)) => {
-            format!("Newton its {lo}…{hi} (median {}), median {:.3?}", its[its.len() / 2], median(times))
+            let t = median(times);
+            let ratio = plain.map_or(String::new(), |p| {
+                format!(" ({:.1}× the path without contact)", t.as_secs_f64() / p.as_secs_f64())
+            });
+            format!("Newton its {lo}…{hi} (median {}), median {t:.3?}{ratio}", its[its.len() / 2])
         }
         _ => "none complete".into(),
     };
