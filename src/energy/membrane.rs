@@ -85,12 +85,32 @@ pub struct Membrane {
     pub nu: f64,
     /// Surface tension γα of the cap.
     pub gamma: f64,
+    /// Constants of the law used at every Gauss point (set by
+    /// [`Membrane::new`]): the coupling kab = kν + γ of the Hessian
+    /// [[k, kab], [kab, k]], its Schur complement k − kab²/k, 1/det, γ/k
+    /// and the crumpled strain c.
+    kab: f64,
+    schur: f64,
+    inv_hdet: f64,
+    gamma_over_k: f64,
+    crumple: f64,
 }
 
 impl Membrane {
     /// Law with 2D Young modulus `young`, Poisson ratio `poisson`, tension `gamma`.
     pub fn new(young: f64, poisson: f64, gamma: f64) -> Self {
-        Self { k: young / (1.0 - poisson * poisson), nu: poisson, gamma }
+        let k = young / (1.0 - poisson * poisson);
+        let kab = k * poisson + gamma;
+        Self {
+            k,
+            nu: poisson,
+            gamma,
+            kab,
+            schur: k - kab * kab / k,
+            inv_hdet: 1.0 / (k * k - kab * kab),
+            gamma_over_k: gamma / k,
+            crumple: -gamma / (k * (1.0 + poisson) + gamma),
+        }
     }
 
     /// The energy density the solver minimises: W*_ε for smoothing ε > 0
@@ -119,7 +139,7 @@ impl Membrane {
     /// Reference: Nocedal & Wright, *Numerical Optimization* (2006), ch. 19.
     pub fn smoothed(&self, ls: f64, lt: f64, eps: f64) -> Relaxed {
         let exact = self.relaxed(ls, lt);
-        let (k, kab) = (self.k, self.k * self.nu + self.gamma);
+        let (k, kab) = (self.k, self.kab);
         let s = [ls - 1.0, lt - 1.0];
         // Start from each direction's one-dimensional barrier problem,
         // k_i y² − (k_i δ_i − τ_i) y − ε = 0 (δ_i the exact slack, τ_i the
@@ -128,7 +148,7 @@ impl Membrane {
         // 2.2 inner Newton steps on average along the benchmark path, 3.4
         // from the exact slack alone.
         let slack = [exact.mu[0] - ls, exact.mu[1] - lt];
-        let schur = k - kab * kab / k;
+        let schur = self.schur;
         let mut y = [0.0; 2];
         for i in 0..2 {
             let ki = if slack[1 - i] > 0.0 { schur } else { k };
@@ -176,7 +196,7 @@ impl Membrane {
         let (a, b) = (s[0] + y[0], s[1] + y[1]);
         let dw = [eps / y[0], eps / y[1]];
         // (H⁻¹ + D⁻¹)⁻¹ with H = [[k, kab], [kab, k]], D = diag(ε/y²).
-        let inv_hdet = 1.0 / (k * k - kab * kab);
+        let inv_hdet = self.inv_hdet;
         let inv_eps = 1.0 / eps;
         let m = [
             [k * inv_hdet + y[0] * y[0] * inv_eps, -kab * inv_hdet],
@@ -211,24 +231,23 @@ impl Membrane {
 
     /// Strain c of the stress-free (crumpled) state, −γ/(k(1 + ν) + γ).
     pub fn crumple_strain(&self) -> f64 {
-        -self.gamma / (self.k * (1.0 + self.nu) + self.gamma)
+        self.crumple
     }
 
     /// b*(εs): the hoop strain that zeroes τθ at meridional strain `es`.
     pub fn free_hoop_strain(&self, es: f64) -> f64 {
-        -self.nu * es - self.gamma * (1.0 + es) / self.k
+        -self.nu * es - self.gamma_over_k * (1.0 + es)
     }
 
     /// a*(εθ): the meridional strain that zeroes τs at hoop strain `et`.
     pub fn free_meridional_strain(&self, et: f64) -> f64 {
-        -self.nu * et - self.gamma * (1.0 + et) / self.k
+        -self.nu * et - self.gamma_over_k * (1.0 + et)
     }
 
     /// Closed-form relaxation W*(λs, λθ), SPEC §3 table.
     pub fn relaxed(&self, ls: f64, lt: f64) -> Relaxed {
         let (es, et) = (ls - 1.0, lt - 1.0);
-        let (k, g) = (self.k, self.gamma);
-        let kab = k * self.nu + g;
+        let (k, kab) = (self.k, self.kab);
         let g0 = self.dw(es, et);
         if g0[0] >= 0.0 && g0[1] >= 0.0 {
             return Relaxed {
@@ -239,7 +258,7 @@ impl Membrane {
                 mu: [ls, lt],
             };
         }
-        let schur = k - kab * kab / k;
+        let schur = self.schur;
         let b = self.free_hoop_strain(es);
         if b >= et {
             let ga = self.dw(es, b)[0];
