@@ -725,7 +725,7 @@ impl Model {
         for c in 0..2 {
             let Some(st) = self.midpoint_stretches(&shape, c) else { return };
             let ratio: Vec<f64> =
-                st.iter().map(|&(ls, lt)| (laws[c].tensions(ls, lt).0 / laws[c].gamma).clamp(0.0, 1.0)).collect();
+                st.iter().map(|&(ls, lt)| (laws[c].tensions(ls, lt).0 / laws[c].gamma()).clamp(0.0, 1.0)).collect();
             let n = ratio.len();
             for i in 0..n {
                 let wi = if i == 0 { ratio[0] } else { 0.5 * (ratio[i - 1] + ratio[i]) };

@@ -77,16 +77,18 @@ pub struct Relaxed {
 }
 
 /// Constitutive law of one cap: Hookean membrane plus surface tension.
+/// Built by [`Membrane::new`] only, so that the derived constants cannot
+/// fall out of step with k, ν, γ.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Membrane {
     /// Plane-stress modulus k = E/(1 − ν²).
-    pub k: f64,
+    k: f64,
     /// Poisson ratio ν.
-    pub nu: f64,
+    nu: f64,
     /// Surface tension γα of the cap.
-    pub gamma: f64,
-    /// Constants of the law used at every Gauss point (set by
-    /// [`Membrane::new`]): the coupling kab = kν + γ of the Hessian
+    gamma: f64,
+    /// Constants of the law used at every Gauss point: the coupling
+    /// kab = kν + γ of the Hessian
     /// [[k, kab], [kab, k]], its Schur complement k − kab²/k, 1/det, γ/k
     /// and the crumpled strain c.
     kab: f64,
@@ -111,6 +113,11 @@ impl Membrane {
             gamma_over_k: gamma / k,
             crumple: -gamma / (k * (1.0 + poisson) + gamma),
         }
+    }
+
+    /// Surface tension γα of the cap.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
     }
 
     /// The energy density the solver minimises: W*_ε for smoothing ε > 0

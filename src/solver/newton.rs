@@ -233,7 +233,7 @@ impl Newton {
         match sys.evaluate(x, &mut self.f, Some(&mut self.jac)) {
             Ok(eval) => {
                 self.primed = Some((x.to_vec(), eval));
-                self.f.iter().map(|v| v * v).sum::<f64>().sqrt()
+                l2(&self.f)
             }
             Err(_) => {
                 self.primed = None;
