@@ -616,12 +616,22 @@ impl Model {
     /// [`crate::contact::unlisted_step`]).
     ///
     /// The last two limits are artefacts of a fixed candidate set, not of
-    /// the physics: when one of them would cut the step below
-    /// [`REFRESH_FRACTION`] and a refresh would lift it (a watched pair
-    /// that should join the barrier on a step that moves no node further
-    /// than margin/2, a pair that has come within the search radius), the
-    /// limit is 0, which asks the caller to rebuild the candidates around
-    /// `x` ([`crate::solver::newton::NewtonError::Blocked`]).
+    /// the physics, and a refresh lifts them: the limit is then 0, which asks
+    /// the caller to rebuild the candidates around `x`
+    /// ([`crate::solver::newton::NewtonError::Blocked`]). A watched pair
+    /// that should join the barrier does so when it would cut the step
+    /// below [`REFRESH_FRACTION`] on a step that moves no node further than
+    /// margin/2; a pair outside both lists that has come within the search
+    /// radius whenever it limits the step at all. Its bound is linear in α,
+    /// so a pair that keeps limiting approaches d̂ geometrically and never
+    /// reaches the barrier: a Zeno sequence of steps cut to ≈ 0.49 with the
+    /// pseudo-time step halving each time (seen for 70 iterations at
+    /// d = d̂ (1 + 1e-9) in a benchmark draw), whereas listed it meets the
+    /// barrier's repulsion. Refreshing at once (rather than below 0.1) halves
+    /// the median benchmark draw with contact (40 draws: 1860 / 1524 →
+    /// 611 / 1025 Newton iterations over two sets of 20) and takes two
+    /// 12 × 12 contact sweeps from 109.9k / 103.3k to 76.7k / 92.9k
+    /// iterations, typical points unchanged (median ratio 1.00).
     pub fn contact_step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
         let Some(cm) = &self.contact else { return 1.0 };
         let geo = self.layout.geometric_dim();
@@ -657,7 +667,7 @@ impl Model {
             cm.barrier.d_hat + cm.margin,
         );
         if unlisted < alpha {
-            if refreshable && unlisted < REFRESH_FRACTION * alpha {
+            if refreshable {
                 return 0.0;
             }
             alpha = unlisted;
@@ -1242,6 +1252,47 @@ mod tests {
         println!("{} candidates, {active} active", cm.candidates.len());
         assert!(active >= 4);
         check_jacobian(&model, &x);
+    }
+
+    #[test]
+    fn a_step_limited_by_a_pair_a_refresh_would_list_asks_for_the_refresh() {
+        // Candidates listed at x; at x2 a node of the meniscus has come
+        // within the search radius of a far segment of its own curve, unlisted
+        // (the list is stale). A step carrying it onto that segment is bounded
+        // by the unlisted pair (linear in α: repeated, such cuts only approach
+        // d̂), so the limit must be 0, the request for a refresh; after the
+        // refresh the pair is a candidate and the collision check cuts the
+        // step short of impact instead.
+        let ph = physics();
+        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
+        let layout = Layout::new([12, 10, 14], [true; 3], 3.0);
+        let mut model = Model::new(layout, ph, Caps::Liquid, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
+        let x = perturbed(&model, &lens);
+        let (d_hat, margin) = (0.002, 0.02);
+        model.enable_contact(Barrier::new(d_hat, 1.0), margin, d_hat, &x);
+        let shape = model.layout.shape(&x);
+        let (a, b) = (shape.curves[2][10], shape.curves[2][11]);
+        let (t, len) = (Point::new(b.r - a.r, b.z - a.z), a.distance(b));
+        let normal = Point::new(-t.z / len, t.r / len);
+        let mid = Point::new(0.5 * (a.r + b.r), 0.5 * (a.z + b.z));
+        let [Some(kr), Some(kz)] = model.layout.node_dofs(2, 3) else { panic!("node 3 of Γ3 is free") };
+        let gap = 0.5 * (d_hat + margin);
+        let mut x2 = x.clone();
+        (x2[kr], x2[kz]) = (mid.r + gap * normal.r, mid.z + gap * normal.z);
+        let mut dx = vec![0.0; x.len()];
+        (dx[kr], dx[kz]) = (-2.0 * gap * normal.r, -2.0 * gap * normal.z);
+        let pair = Pair { node: (2, 3), segment: (2, 10) };
+        assert!(!model.contact().unwrap().candidates.contains(&pair), "listed at x already");
+        assert_eq!(
+            model.contact_step_limit(&x2, &dx),
+            0.0,
+            "an unlisted pair within the search radius bounded the step"
+        );
+        model.refresh_contact(&x2);
+        assert!(model.contact().unwrap().candidates.contains(&pair));
+        let alpha = model.contact_step_limit(&x2, &dx);
+        // Impact at α = 1/2: 0.8 of it.
+        assert!((alpha - 0.4).abs() < 1e-9, "collision check of the listed pair: α = {alpha}");
     }
 
     #[test]

@@ -107,23 +107,26 @@ fn contact_removes_the_crossings_of_the_paper_model() {
 
 #[test]
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
-    // Whether the lowering of ε at the folded N = 200 state succeeds depends
-    // on the last digits of the iterates: of six draws of the path pinning
-    // η × (1 + k·1e-9), k = 1…6, the sixth stopped at ε = 7.3e-6 (the log-ε
-    // branch folds there) before failures were retried. With retries it must
-    // reach Ṽ = 0.4, admissible.
-    let p = benchmark();
-    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
-    let mut opts = with_contact(0.1);
-    opts.continuation.path_pinning *= 1.0 + 6e-9;
+    // Whether a contact path passes its stalls depends on the last digits
+    // of the iterates, so a failure is retried with the path pinning
+    // η × (1 + 1e-9). The benchmark draw this test used to take needs no
+    // retry since the eighth session (none of forty draws does); this point
+    // of the 40 × 40 sweep (γ2 = 1.75, Bo = 1.169, N = 100) stalls on its
+    // first attempt and completes on the first retry. If a change of the
+    // solver lets it pass without one, pick another draw that needs one
+    // (the test must exercise the retry).
+    let p = params(1.75, 1.1692307692307693, -PI / 25.0, 0.6);
+    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+    let opts = with_contact(0.1);
     let mut last = None;
     let stats = evaporate(&reference, laws(&p), &[0.4], &opts, |s| {
         if s.index.is_some() {
             last = Some(s.model.layout.shape(s.x));
         }
     })
-    .unwrap_or_else(|e| panic!("the perturbed benchmark path stopped even with retries: {e}"));
+    .unwrap_or_else(|e| panic!("the path stopped even with retries: {e}"));
     println!("{} Newton iterations, {} retries", stats.newton_iterations, stats.retries);
+    assert!(stats.retries >= 1, "the path needed no retry: the test no longer exercises one");
     assert!(stats.retries <= floatdrop::solver::continuation::PERTURBATIONS);
     let shape = last.expect("the state at Ṽ = 0.4");
     assert_eq!(brute_force_crossings(&shape), 0);
