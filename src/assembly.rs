@@ -781,29 +781,22 @@ impl Model {
     /// Block structure of the KKT matrix: the three curves' unknowns are
     /// independent chains of half-bandwidth 3 (node i couples to nodes
     /// i ± 1); the triple-line node, the auxiliary unknowns and the
-    /// multipliers are the dense border; the nodes of candidate contact
-    /// pairs form a fourth chain (see [`Structure::with_chain`]).
+    /// multipliers are the dense border. With contact candidates the
+    /// structure is adaptive: the pairs' couplings are optional, and at each
+    /// factorisation the unknowns of the pairs within d̂ (nonzero couplings)
+    /// form a fourth chain in reverse Cuthill–McKee order (see
+    /// [`crate::linalg::KktSolver`]). Band LU costs ~4 n b² flops for n
+    /// unknowns of bandwidth b against 2n³/3 for the dense border; taking
+    /// every candidate's unknowns, as before, made that chain 212 unknowns
+    /// of bandwidth 51 at the N = 200 benchmark state, where the 1051
+    /// candidates within d̂ + margin have 58 unknowns in pairs within d̂
+    /// (bandwidth 19): factor 256 → 86 µs.
     pub fn structure(&self) -> Structure {
         let l = &self.layout;
         let ranges: Vec<_> = (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect();
-        let base = Structure::from_ranges(l.dim(), &ranges, 3);
-        match &self.contact {
-            Some(cm) if !cm.candidates.is_empty() => {
-                let mut dofs: Vec<usize> =
-                    cm.candidates.iter().flat_map(|p| self.pair_dofs(p)).filter(|&d| d != FIXED).collect();
-                dofs.sort_unstable();
-                dofs.dedup();
-                // The pairs' dofs as a chain of their own in reverse
-                // Cuthill–McKee order (band LU: ~4 n b² flops for n dofs of
-                // bandwidth b) rather than the dense border (2n³/3): a fold's
-                // dofs grow with N (n ≈ 70 / 120 / 250 at N = 100 / 200 / 400,
-                // b ≈ n/3 … n/7). Measured faster per iteration at every N
-                // even at b ≈ n/3; the dense border only beyond b > n/2.
-                let n = dofs.len();
-                base.with_chain(&self.pattern, &dofs, n / 2).unwrap_or_else(|| base.with_border(&dofs))
-            }
-            _ => base,
-        }
+        let mut base = Structure::from_ranges(l.dim(), &ranges, 3);
+        base.adaptive = self.contact.as_ref().is_some_and(|cm| !cm.candidates.is_empty());
+        base
     }
 
     /// Max-norm of a residual: nodal forces (the energy's gradient per

@@ -12,8 +12,9 @@
 //! The default solver ([`KktSolver`]) eliminates by blocks: band LU per
 //! chain A_cc, then the Schur complement S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB of
 //! the border (triple node, multipliers, auxiliary unknowns and, with
-//! contact, the candidate pairs' nodes), with A_Bc kept sparse and S
-//! factored densely (faer's blocked LU from 32 border unknowns on).
+//! contact, the neighbours of the fourth chain that the nodes of pairs
+//! within d̂ form), with A_Bc kept sparse and S factored densely (faer's
+//! blocked LU from 32 border unknowns on).
 
 use faer::Par;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -59,6 +60,11 @@ impl Pattern {
     /// Rows of the entries in column `col`.
     pub fn column(&self, col: usize) -> &[usize] {
         &self.row_idx[self.col_ptr[col]..self.col_ptr[col + 1]]
+    }
+
+    /// Rows and slots of the entries in column `col`.
+    fn column_slots(&self, col: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (self.col_ptr[col]..self.col_ptr[col + 1]).map(move |k| (self.row_idx[k], k))
     }
 
     /// Number of stored entries.
@@ -228,6 +234,11 @@ pub struct Structure {
     pub border: Vec<usize>,
     /// Half-bandwidth of each chain block.
     pub bandwidths: Vec<usize>,
+    /// Entries that do not fit the chains are optional couplings (contact
+    /// pairs, most of them beyond d̂ and exactly zero): the solver takes the
+    /// unknowns of the nonzero ones into a chain of their own at each
+    /// factorisation and skips the zero ones (see [`KktSolver`]).
+    pub adaptive: bool,
 }
 
 impl Structure {
@@ -237,7 +248,7 @@ impl Structure {
         let mut in_chain = vec![false; n];
         chains.iter().flatten().for_each(|&i| in_chain[i] = true);
         let bandwidths = vec![bandwidth; chains.len()];
-        Self { chains, border: (0..n).filter(|&i| !in_chain[i]).collect(), bandwidths }
+        Self { chains, border: (0..n).filter(|&i| !in_chain[i]).collect(), bandwidths, adaptive: false }
     }
 
     /// The same structure with `indices` moved from their chains to the border.
@@ -254,7 +265,7 @@ impl Structure {
         let chains = self.chains.iter().map(|c| c.iter().copied().filter(|&i| !moved[i]).collect()).collect();
         let mut border = self.border.clone();
         border.extend((0..n).filter(|&i| moved[i]));
-        Self { chains, border, bandwidths: self.bandwidths.clone() }
+        Self { chains, border, bandwidths: self.bandwidths.clone(), adaptive: self.adaptive }
     }
 
     /// The same structure with the chain indices `indices` taken out of
@@ -264,19 +275,32 @@ impl Structure {
     /// that chain's bandwidth exceeds `max_bandwidth` (the dense border is
     /// then cheaper).
     pub fn with_chain(&self, pattern: &Pattern, indices: &[usize], max_bandwidth: usize) -> Option<Self> {
+        self.with_chain_ignoring(pattern, indices, max_bandwidth, &[])
+    }
+
+    /// [`Structure::with_chain`] on `pattern` without the slots flagged in
+    /// `ignore` (all kept when it is empty).
+    fn with_chain_ignoring(
+        &self,
+        pattern: &Pattern,
+        indices: &[usize],
+        max_bandwidth: usize,
+        ignore: &[bool],
+    ) -> Option<Self> {
         let n = pattern.dim();
         let mut is_chain = vec![false; n];
         self.chains.iter().flatten().for_each(|&i| is_chain[i] = true);
         let mut member = vec![false; n];
         indices.iter().filter(|&&i| is_chain[i]).for_each(|&i| member[i] = true);
         let nodes: Vec<usize> = (0..n).filter(|&i| member[i]).collect();
-        let (order, bandwidth) = reverse_cuthill_mckee(pattern, &nodes, &member);
+        let (order, bandwidth) = reverse_cuthill_mckee(pattern, &nodes, &member, ignore);
         if order.is_empty() || bandwidth > max_bandwidth {
             return None;
         }
+        let kept = |k: usize| ignore.get(k).is_none_or(|&skip| !skip);
         let neighbours: Vec<usize> = nodes
             .iter()
-            .flat_map(|&j| pattern.column(j).iter().copied())
+            .flat_map(|&j| pattern.column_slots(j).filter(|&(_, k)| kept(k)).map(|(i, _)| i))
             .filter(|&i| is_chain[i] && !member[i])
             .collect();
         let mut out = self.with_border(&neighbours);
@@ -290,10 +314,14 @@ impl Structure {
 }
 
 /// Reverse Cuthill–McKee order of `nodes` (flagged in `member`) on the graph
-/// of `pattern` restricted to them, each connected component started from a
-/// node of least degree, and the half-bandwidth of that order.
-fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool]) -> (Vec<usize>, usize) {
-    let degree = |j: usize| pattern.column(j).iter().filter(|&&i| member[i] && i != j).count();
+/// of `pattern` restricted to them (without the slots flagged in `ignore`),
+/// each connected component started from a node of least degree, and the
+/// half-bandwidth of that order.
+fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool], ignore: &[bool]) -> (Vec<usize>, usize) {
+    let adjacent = |j: usize| {
+        pattern.column_slots(j).filter(|&(i, k)| member[i] && ignore.get(k).is_none_or(|&skip| !skip)).map(|(i, _)| i)
+    };
+    let degree = |j: usize| adjacent(j).filter(|&i| i != j).count();
     let mut seen = vec![false; member.len()];
     let mut order = Vec::with_capacity(nodes.len());
     let mut starts: Vec<usize> = nodes.to_vec();
@@ -308,7 +336,7 @@ fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool]) ->
         while head < order.len() {
             let j = order[head];
             head += 1;
-            let mut next: Vec<usize> = pattern.column(j).iter().copied().filter(|&i| member[i] && !seen[i]).collect();
+            let mut next: Vec<usize> = adjacent(j).filter(|&i| !seen[i]).collect();
             next.sort_by_key(|&i| degree(i));
             for i in next {
                 seen[i] = true;
@@ -320,13 +348,8 @@ fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool]) ->
     let mut position = vec![usize::MAX; member.len()];
     order.iter().enumerate().for_each(|(k, &i)| position[i] = k);
     let position = &position;
-    let bandwidth = order
-        .iter()
-        .flat_map(|&j| {
-            pattern.column(j).iter().filter(|&&i| member[i]).map(move |&i| position[i].abs_diff(position[j]))
-        })
-        .max()
-        .unwrap_or(0);
+    let bandwidth =
+        order.iter().flat_map(|&j| adjacent(j).map(move |i| position[i].abs_diff(position[j]))).max().unwrap_or(0);
     (order, bandwidth)
 }
 
@@ -512,6 +535,9 @@ struct ChainSolver {
     schur_lu: Option<PartialPivLu<f64>>,
     /// Smallest relative pivot of each chain's last factorisation, and where.
     pivots: Vec<(f64, usize)>,
+    /// Slots this solver does not represent (optional couplings that were
+    /// zero when it was built): they must be zero in the matrix it factors.
+    skipped: Vec<usize>,
 }
 
 #[derive(Clone, Copy)]
@@ -521,8 +547,9 @@ enum Pos {
 }
 
 impl ChainSolver {
-    /// `None` when `pattern` does not have `structure`.
-    fn new(pattern: &Pattern, structure: &Structure) -> Option<Self> {
+    /// `None` when `pattern` does not have `structure` (apart from the slots
+    /// flagged in `optional`, which are skipped where they do not fit).
+    fn new(pattern: &Pattern, structure: &Structure, optional: &[bool]) -> Option<Self> {
         let n = pattern.dim();
         let mut pos = vec![None; n];
         for (c, chain) in structure.chains.iter().enumerate() {
@@ -557,10 +584,15 @@ impl ChainSolver {
         let (mut to_band, mut to_cb, mut to_bc) =
             (vec![Vec::new(); nchains], vec![Vec::new(); nchains], vec![Vec::new(); nchains]);
         let mut to_schur = Vec::new();
+        let mut skipped = Vec::new();
         for (i, j, slot) in pattern.entries() {
             match (pos[i], pos[j]) {
                 (Pos::Chain(ci, li), Pos::Chain(cj, lj)) => {
                     if ci != cj || li.abs_diff(lj) > kb[ci] {
+                        if optional.get(slot).is_some_and(|&o| o) {
+                            skipped.push(slot);
+                            continue;
+                        }
                         return None;
                     }
                     to_band[ci].push((slot, lu[ci].at(li, lj)));
@@ -587,7 +619,13 @@ impl ChainSolver {
             schur_piv: vec![0; nb],
             schur_lu: None,
             pivots: vec![(1.0, 0); nchains],
+            skipped,
         })
+    }
+
+    /// Whether every slot this solver skips is zero in `vals`.
+    fn represents(&self, vals: &[f64]) -> bool {
+        self.skipped.iter().all(|&k| vals[k] == 0.0)
     }
 
     fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
@@ -679,6 +717,28 @@ impl ChainSolver {
     }
 }
 
+/// An entry of a pattern: (slot, row, column).
+type Coupling = (usize, usize, usize);
+
+/// The entries of `pattern` that do not fit the chains of `structure`
+/// (across chains or outside a chain's band).
+fn optional_couplings(pattern: &Pattern, structure: &Structure) -> Vec<Coupling> {
+    let mut at = vec![None; pattern.dim()];
+    for (c, chain) in structure.chains.iter().enumerate() {
+        for (l, &i) in chain.iter().enumerate() {
+            at[i] = Some((c, l));
+        }
+    }
+    pattern
+        .entries()
+        .filter(|&(i, j, _)| match (at[i], at[j]) {
+            (Some((ci, li)), Some((cj, lj))) => ci != cj || li.abs_diff(lj) > structure.bandwidths[ci],
+            _ => false,
+        })
+        .map(|(i, j, k)| (k, i, j))
+        .collect()
+}
+
 /// Border size from which the Schur complement is factored by faer's
 /// blocked, vectorised LU rather than [`dense_lu`] (≈ 100 with contact).
 const BLOCKED_BORDER: usize = 32;
@@ -738,10 +798,24 @@ fn dense_solve(a: &[f64], piv: &[usize], n: usize, b: &mut [f64]) {
 /// elimination loses accuracy although the whole KKT matrix is regular — the
 /// unknowns around its worst pivot move to the border and the factorisation
 /// is repeated (deflation, still O(N)); faer's sparse LU is the last resort.
+///
+/// With an adaptive [`Structure`] (contact candidates) the entries that do
+/// not fit its chains are optional couplings: a factorisation scans them,
+/// takes the unknowns of the nonzero ones into a chain of their own
+/// ([`Structure::with_chain`]) and skips the zero ones, and it rebuilds that
+/// block structure only when a skipped coupling has become nonzero (a pair
+/// came within d̂). Most candidates lie beyond d̂, where their barrier and
+/// its Hessian vanish exactly: at the N = 200 benchmark state 58 unknowns in
+/// a band of 19 instead of all 212 candidate unknowns in a band of 51.
 pub struct KktSolver {
     pattern: Pattern,
     row_of: Vec<usize>,
     structure: Option<Structure>,
+    /// For an adaptive structure: the structure without the optional
+    /// couplings, and those couplings.
+    optional: Option<(Structure, Vec<Coupling>)>,
+    /// The optional slots the current chain solver was built without.
+    ignored: Vec<bool>,
     chain: Option<ChainSolver>,
     general: Option<SparseLu>,
     vals: Vec<f64>,
@@ -755,11 +829,15 @@ const BACKWARD_TOLERANCE: f64 = 1e-11;
 impl KktSolver {
     /// Solver for `pattern`, exploiting `structure` when given and present.
     pub fn new(pattern: &Pattern, structure: Option<&Structure>) -> Self {
-        let chain = structure.and_then(|s| ChainSolver::new(pattern, s));
+        let optional = structure.filter(|s| s.adaptive).map(|s| (s.clone(), optional_couplings(pattern, s)));
+        // An adaptive structure is completed at the first factorisation.
+        let chain = structure.filter(|s| !s.adaptive).and_then(|s| ChainSolver::new(pattern, s, &[]));
         Self {
             pattern: pattern.clone(),
             row_of: pattern.row_idx.clone(),
             structure: structure.cloned(),
+            optional,
+            ignored: Vec::new(),
             chain,
             general: None,
             vals: vec![0.0; pattern.nnz()],
@@ -771,6 +849,34 @@ impl KktSolver {
     /// Whether the block elimination applies to this pattern.
     pub fn is_structured(&self) -> bool {
         self.chain.is_some()
+    }
+
+    /// Rebuild the chain solver of an adaptive structure around the
+    /// optional couplings that are nonzero in `vals`: their unknowns as a
+    /// chain of their own in reverse Cuthill–McKee order (the dense border
+    /// when its band would exceed half its size), the zero ones skipped.
+    fn adapt(&mut self, vals: &[f64]) {
+        let Some((base, optional)) = &self.optional else { return };
+        let mut ignored = vec![false; self.pattern.nnz()];
+        let mut dofs = Vec::new();
+        for &(k, i, j) in optional {
+            if vals[k] == 0.0 {
+                ignored[k] = true;
+            } else {
+                dofs.extend([i, j]);
+            }
+        }
+        dofs.sort_unstable();
+        dofs.dedup();
+        let structure = if dofs.is_empty() {
+            base.clone()
+        } else {
+            base.with_chain_ignoring(&self.pattern, &dofs, dofs.len() / 2, &ignored)
+                .unwrap_or_else(|| base.with_border(&dofs))
+        };
+        self.chain = ChainSolver::new(&self.pattern, &structure, &ignored);
+        self.structure = Some(structure);
+        self.ignored = ignored;
     }
 
     /// Factor the matrix with values `vals`.
@@ -786,6 +892,9 @@ impl KktSolver {
             return Err(LinearError::Backend("non-finite matrix entry".into()));
         }
         self.norm = rows.iter().fold(0.0, |a: f64, &b| a.max(b));
+        if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
+            self.adapt(vals);
+        }
         self.use_general = match &mut self.chain {
             Some(c) => c.factor(vals).is_err(),
             None => true,
@@ -829,7 +938,7 @@ impl KktSolver {
             // Deflate the worst chain block and try again.
             let moved = chain.worst_pivot_neighbourhood(2);
             let structure = self.structure.as_ref().unwrap().with_border(&moved);
-            let mut deflated = ChainSolver::new(&self.pattern, &structure);
+            let mut deflated = ChainSolver::new(&self.pattern, &structure, &self.ignored);
             match deflated.as_mut().map(|c| c.factor(&self.vals)) {
                 Some(Ok(())) => {
                     self.chain = deflated;
@@ -1069,7 +1178,7 @@ pub(crate) mod tests {
         }
         let pattern = Pattern::new(n, entries);
         let base = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
-        assert!(ChainSolver::new(&pattern, &base).is_none(), "the cross couplings break the two-chain structure");
+        assert!(ChainSolver::new(&pattern, &base, &[]).is_none(), "the cross couplings break the two-chain structure");
         let facing: Vec<usize> = (20..30).chain(50..60).collect();
         let structure = base.with_chain(&pattern, &facing, 10).expect("a narrow band");
         assert_eq!(structure.chains.len(), 3);
@@ -1092,6 +1201,80 @@ pub(crate) mod tests {
         let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.43).sin()).collect();
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "block elimination error {err}");
+    }
+
+    #[test]
+    fn an_adaptive_structure_chains_only_the_nonzero_optional_couplings() {
+        // Two chains whose ends may couple (node 8 + k of A to node 39 − k'
+        // of B for all k, k' < 12: the candidate pairs), of which only those
+        // with 6 ≤ k, k' and |k − k'| ≤ 1 are nonzero (the pairs within d̂,
+        // nodes 14–19 and 28–33), and a border of 2.
+        let (na, nb, nborder): (usize, usize, usize) = (20, 20, 2);
+        let n = na + nb + nborder;
+        let mut entries = Vec::new();
+        for (lo, hi) in [(0usize, na), (na, na + nb)] {
+            for i in lo..hi {
+                for j in lo..hi {
+                    if i.abs_diff(j) <= 3 {
+                        entries.push((i, j));
+                    }
+                }
+            }
+        }
+        let pair = |k: usize, kk: usize| (8 + k, na + nb - 1 - kk);
+        for k in 0..12usize {
+            for kk in 0..12usize {
+                let (a, b) = pair(k, kk);
+                entries.extend([(a, b), (b, a)]);
+            }
+        }
+        for b in na + nb..n {
+            for i in 0..n {
+                entries.extend([(i, b), (b, i)]);
+            }
+        }
+        let pattern = Pattern::new(n, entries);
+        let mut structure = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
+        structure.adaptive = true;
+        let value = |i: usize, j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let optional = a < na && b >= na && b < na + nb;
+            let within = a >= 14 && b <= 33 && (a - 8).abs_diff(na + nb - 1 - b) <= 1;
+            if i == j && i < na + nb {
+                8.0
+            } else if i == j || (optional && !within) {
+                0.0
+            } else {
+                ((a * 13 + b * 7) % 11) as f64 / 11.0 - 0.5
+            }
+        };
+        let mut vals = vec![0.0; pattern.nnz()];
+        for (i, j, k) in pattern.entries() {
+            vals[k] = value(i, j);
+        }
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.43).sin()).collect();
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        kkt.factor(&vals).unwrap();
+        assert!(kkt.is_structured(), "the zero couplings are skipped, not a reason for the general LU");
+        let chains = |kkt: &KktSolver| kkt.structure.as_ref().unwrap().chains.clone();
+        let mut contact = chains(&kkt)[2].clone();
+        contact.sort_unstable();
+        assert_eq!(contact, (14..20).chain(28..34).collect::<Vec<_>>(), "the unknowns of the nonzero couplings only");
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "block elimination error {err}");
+        // A pair far from the others comes within d̂: its coupling is no
+        // longer zero, and the solver rebuilds around it instead of ignoring
+        // it (a coupling among the border the contact chain's neighbours
+        // joined would need no rebuild).
+        let (a, b) = pair(0, 0);
+        vals[pattern.slot(a, b)] = 0.3;
+        vals[pattern.slot(b, a)] = 0.3;
+        kkt.factor(&vals).unwrap();
+        let mut contact = chains(&kkt)[2].clone();
+        contact.sort_unstable();
+        assert_eq!(contact, [8].into_iter().chain(14..20).chain(28..34).chain([39]).collect::<Vec<_>>());
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "block elimination error after the rebuild {err}");
     }
 
     #[test]

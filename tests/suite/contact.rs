@@ -111,11 +111,12 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // of the iterates, so a failure is retried with the path pinning
     // η × (1 + 1e-9). The benchmark draw this test used to take needs no
     // retry since the eighth session (none of forty draws does); this point
-    // of the 40 × 40 sweep (γ2 = 1.75, Bo = 1.169, N = 100) stalls on its
-    // first attempt and completes on the first retry. If a change of the
-    // solver lets it pass without one, pick another draw that needs one
-    // (the test must exercise the retry).
-    let p = params(1.75, 1.1692307692307693, -PI / 25.0, 0.6);
+    // of the 40 × 40 sweep (γ2 = 1.75, Bo = 1.031, N = 100) stalls on its
+    // first attempt and completes on the first retry. Which points need a
+    // retry moves with any change of the iterates' last digits: if one lets
+    // it pass without, pick another that needs one (the test must exercise
+    // the retry; the γ2 = 1.75 row of that sweep has one or two).
+    let p = params(1.75, 1.0307692307692307, -PI / 25.0, 0.6);
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let opts = with_contact(0.1);
     let mut last = None;
