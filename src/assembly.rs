@@ -627,11 +627,11 @@ impl Model {
     /// reaches the barrier: a Zeno sequence of steps cut to ≈ 0.49 with the
     /// pseudo-time step halving each time (seen for 70 iterations at
     /// d = d̂ (1 + 1e-9) in a benchmark draw), whereas listed it meets the
-    /// barrier's repulsion. Refreshing at once (rather than below 0.1) halves
-    /// the median benchmark draw with contact (40 draws: 1860 / 1524 →
-    /// 611 / 1025 Newton iterations over two sets of 20) and takes two
-    /// 12 × 12 contact sweeps from 109.9k / 103.3k to 76.7k / 92.9k
-    /// iterations, typical points unchanged (median ratio 1.00).
+    /// barrier's repulsion. Measured when introduced, refreshing at once
+    /// (rather than below 0.1) took the median benchmark draw with contact
+    /// from 1619 to 909 Newton iterations (40 draws) and two 12 × 12 contact
+    /// sweeps from 109.9k / 103.3k to 76.7k / 92.9k iterations, typical
+    /// points unchanged (median ratio 1.00).
     pub fn contact_step_limit(&self, x: &[f64], dx: &[f64]) -> f64 {
         let Some(cm) = &self.contact else { return 1.0 };
         let geo = self.layout.geometric_dim();
@@ -790,7 +790,7 @@ impl Model {
     /// every candidate's unknowns, as before, made that chain 212 unknowns
     /// of bandwidth 51 at the N = 200 benchmark state, where the 1051
     /// candidates within d̂ + margin have 58 unknowns in pairs within d̂
-    /// (bandwidth 19): factor 256 → 86 µs.
+    /// (bandwidth 19): factor 256 → 121 µs, solve 64 → 39 µs.
     pub fn structure(&self) -> Structure {
         let l = &self.layout;
         let ranges: Vec<_> = (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect();
