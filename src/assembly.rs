@@ -992,6 +992,10 @@ impl Model {
             if d <= 0.0 {
                 return Err(InvalidState::Penetration { curve: CURVE_NAMES[pair.node.0], node: pair.node.1 });
             }
+            // Most candidates lie beyond d̂: no barrier, and no second distance.
+            if d >= cm.barrier.d_hat {
+                continue;
+            }
             let Some(jet) = cm.barrier.pair(w, p, a, b) else { continue };
             ev.potential += jet.value;
             // Round-off of a barrier force: its terms are ~|∇| |x|/d.
