@@ -1233,15 +1233,21 @@ mod tests {
         check_jacobian(&model, &x);
     }
 
+    /// A coarse liquid model (uniform spacing) at a perturbed lens, for the contact tests.
+    fn coarse_lens_model() -> (Model, Vec<f64>) {
+        let ph = physics();
+        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
+        let layout = Layout::new([12, 10, 14], [true; 3], 3.0);
+        let model = Model::new(layout, ph, Caps::Liquid, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
+        let x = perturbed(&model, &lens);
+        (model, x)
+    }
+
     #[test]
     fn contact_jacobian_matches_finite_differences() {
         // A large barrier distance makes many node–segment pairs active,
         // across curves (near the triple line) and along one curve.
-        let ph = physics();
-        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
-        let layout = Layout::new([12, 10, 14], [true; 3], 3.0);
-        let mut model = Model::new(layout, ph, Caps::Liquid, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
-        let x = perturbed(&model, &lens);
+        let (mut model, x) = coarse_lens_model();
         model.enable_contact(Barrier::new(0.12, 1.0), 0.2, 0.12, &x);
         let cm = model.contact().unwrap();
         let shape = model.layout.shape(&x);
@@ -1260,11 +1266,7 @@ mod tests {
         // d̂), so the limit must be 0, the request for a refresh; after the
         // refresh the pair is a candidate and the collision check cuts the
         // step short of impact instead.
-        let ph = physics();
-        let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
-        let layout = Layout::new([12, 10, 14], [true; 3], 3.0);
-        let mut model = Model::new(layout, ph, Caps::Liquid, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
-        let x = perturbed(&model, &lens);
+        let (mut model, x) = coarse_lens_model();
         let (d_hat, margin) = (0.002, 0.02);
         model.enable_contact(Barrier::new(d_hat, 1.0), margin, d_hat, &x);
         let shape = model.layout.shape(&x);

@@ -1141,6 +1141,37 @@ pub(crate) mod tests {
         assert!(err < 1e-10, "block elimination error {err}");
     }
 
+    /// Pattern of two chains of `na` and `nb` unknowns (half-bandwidth 3),
+    /// the symmetric `couplings` between them, and `nborder` border
+    /// unknowns coupled to everything.
+    fn two_chains_and_border(
+        na: usize,
+        nb: usize,
+        nborder: usize,
+        couplings: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Pattern {
+        let n = na + nb + nborder;
+        let mut entries = Vec::new();
+        for (lo, hi) in [(0, na), (na, na + nb)] {
+            for i in lo..hi {
+                for j in lo..hi {
+                    if i.abs_diff(j) <= 3 {
+                        entries.push((i, j));
+                    }
+                }
+            }
+        }
+        for (a, b) in couplings {
+            entries.extend([(a, b), (b, a)]);
+        }
+        for b in na + nb..n {
+            for i in 0..n {
+                entries.extend([(i, b), (b, i)]);
+            }
+        }
+        Pattern::new(n, entries)
+    }
+
     #[test]
     fn contact_couplings_become_a_banded_chain() {
         // Two chains whose ends face each other (node 20 + k of A couples to
@@ -1151,32 +1182,9 @@ pub(crate) mod tests {
         // solves to round-off.
         let (na, nb, nborder): (usize, usize, usize) = (30, 30, 3);
         let n = na + nb + nborder;
-        let mut entries = Vec::new();
-        for (lo, hi) in [(0usize, na), (na, na + nb)] {
-            for i in lo..hi {
-                for j in lo..hi {
-                    if i.abs_diff(j) <= 3 {
-                        entries.push((i, j));
-                    }
-                }
-            }
-        }
-        for k in 0..10usize {
-            for kk in 0..10usize {
-                if k.abs_diff(kk) <= 2 {
-                    let (a, b) = (20 + k, na + nb - 1 - kk);
-                    entries.push((a, b));
-                    entries.push((b, a));
-                }
-            }
-        }
-        for b in na + nb..n {
-            for i in 0..n {
-                entries.push((i, b));
-                entries.push((b, i));
-            }
-        }
-        let pattern = Pattern::new(n, entries);
+        let arms =
+            (0..10usize).flat_map(|k| (0..10usize).filter(move |kk| k.abs_diff(*kk) <= 2).map(move |kk| (k, kk)));
+        let pattern = two_chains_and_border(na, nb, nborder, arms.map(|(k, kk)| (20 + k, na + nb - 1 - kk)));
         let base = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
         assert!(ChainSolver::new(&pattern, &base, &[]).is_none(), "the cross couplings break the two-chain structure");
         let facing: Vec<usize> = (20..30).chain(50..60).collect();
@@ -1211,29 +1219,8 @@ pub(crate) mod tests {
         // nodes 14–19 and 28–33), and a border of 2.
         let (na, nb, nborder): (usize, usize, usize) = (20, 20, 2);
         let n = na + nb + nborder;
-        let mut entries = Vec::new();
-        for (lo, hi) in [(0usize, na), (na, na + nb)] {
-            for i in lo..hi {
-                for j in lo..hi {
-                    if i.abs_diff(j) <= 3 {
-                        entries.push((i, j));
-                    }
-                }
-            }
-        }
         let pair = |k: usize, kk: usize| (8 + k, na + nb - 1 - kk);
-        for k in 0..12usize {
-            for kk in 0..12usize {
-                let (a, b) = pair(k, kk);
-                entries.extend([(a, b), (b, a)]);
-            }
-        }
-        for b in na + nb..n {
-            for i in 0..n {
-                entries.extend([(i, b), (b, i)]);
-            }
-        }
-        let pattern = Pattern::new(n, entries);
+        let pattern = two_chains_and_border(na, nb, nborder, (0..12).flat_map(|k| (0..12).map(move |kk| pair(k, kk))));
         let mut structure = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
         structure.adaptive = true;
         let value = |i: usize, j: usize| {
