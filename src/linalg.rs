@@ -5,7 +5,9 @@
 //! reused by every Newton step.
 //!
 //! The KKT matrix is symmetric indefinite (saddle point: zero diagonal on the
-//! multiplier rows), hence LU with pivoting rather than Cholesky. Its graph is
+//! multiplier rows), hence LU with pivoting rather than Cholesky; its
+//! inertia, asked for a converged state's stability, comes from the same
+//! block elimination with the chains factored as L D Lᵀ. Its graph is
 //! three chains (the curves) joined at the triple-line node, bordered by the
 //! two dense volume-constraint rows: the factor has O(N) fill.
 //!
@@ -354,7 +356,9 @@ fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool], ig
 }
 
 /// LU with partial pivoting of a band matrix (LAPACK `dgbtf2`/`dgbtrs`),
-/// column-major band storage with room for the pivoting fill.
+/// column-major band storage with room for the pivoting fill; or, when
+/// the inertia is wanted and the band is symmetric, L D Lᵀ without pivoting
+/// in its lower half (the signs of D are the band's inertia).
 #[derive(Clone, Debug)]
 struct BandLu {
     n: usize,
@@ -362,13 +366,78 @@ struct BandLu {
     ku: usize,
     ab: Vec<f64>,
     piv: Vec<usize>,
-    /// 1/U_jj, so that the solves multiply.
+    /// 1/U_jj (1/D_jj for L D Lᵀ), so that the solves multiply.
     inv_diag: Vec<f64>,
+    /// Whether the factors are L D Lᵀ.
+    ldl: bool,
 }
+
+/// Pivot of L D Lᵀ below which (relative to the band's largest entry) the
+/// band falls back to pivoted LU; the factors are then checked by the
+/// backward error of a solve.
+const LDL_PIVOT: f64 = 1e-13;
 
 impl BandLu {
     fn new(n: usize, kl: usize, ku: usize) -> Self {
-        Self { n, kl, ku, ab: vec![0.0; (2 * kl + ku + 1) * n], piv: vec![0; n], inv_diag: vec![0.0; n] }
+        Self { n, kl, ku, ab: vec![0.0; (2 * kl + ku + 1) * n], piv: vec![0; n], inv_diag: vec![0.0; n], ldl: false }
+    }
+
+    /// Whether the band holds a symmetric matrix (to rounding: the
+    /// assembled Hessians are symmetric by construction, AD jets to a few
+    /// ulps).
+    fn is_symmetric(&self) -> bool {
+        if self.kl != self.ku {
+            return false;
+        }
+        let ld = self.ldab();
+        let kv = self.kl + self.ku;
+        (0..self.n).all(|j| {
+            (1..=self.kl.min(self.n - 1 - j)).all(|k| {
+                // A(j + k, j) and A(j, j + k).
+                let (low, up) = (self.ab[kv + k + j * ld], self.ab[kv - k + (j + k) * ld]);
+                (low - up).abs() <= 1e-13 * (low.abs() + up.abs())
+            })
+        })
+    }
+
+    /// L D Lᵀ in place; `None` (the band overwritten) when a pivot is
+    /// below [`LDL_PIVOT`] relative to the largest entry, else the smallest
+    /// |pivot| relative to the largest and where it is.
+    fn factor_ldl(&mut self) -> Option<(f64, usize)> {
+        let (n, kl) = (self.n, self.kl);
+        let ld = 2 * kl + self.ku + 1;
+        let kv = kl + self.ku;
+        let scale = self.ab.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (mut pmin, mut pmax, mut at) = (f64::INFINITY, 0.0f64, 0);
+        for j in 0..n {
+            let m = kl.min(n - 1 - j);
+            let col = kv + j * ld;
+            let d = self.ab[col];
+            // NaN included (the entries were checked finite, d may not be).
+            if d.abs().is_nan() || d.abs() <= LDL_PIVOT * scale {
+                return None;
+            }
+            if d.abs() < pmin {
+                pmin = d.abs();
+                at = j;
+            }
+            pmax = pmax.max(d.abs());
+            let inv = 1.0 / d;
+            self.inv_diag[j] = inv;
+            // Trailing lower triangle: A(i, k) −= A(i, j) A(k, j) / d.
+            for k in 1..=m {
+                let lk = self.ab[col + k] * inv;
+                let ck = kv + (j + k) * ld;
+                for i in k..=m {
+                    self.ab[ck + i - k] -= self.ab[col + i] * lk;
+                }
+            }
+            for k in 1..=m {
+                self.ab[col + k] *= inv;
+            }
+        }
+        self.ldl = true;
+        Some((pmin / pmax, at))
     }
 
     fn ldab(&self) -> usize {
@@ -454,6 +523,9 @@ impl BandLu {
     /// Solve in place for `k` right-hand sides stored row-major
     /// (entry (l, t) of the n × k block at l·k + t).
     fn solve_multi(&self, b: &mut [f64], k: usize) {
+        if self.ldl {
+            return self.solve_ldl(b, k);
+        }
         match (self.kl, self.ku, k) {
             (3, 3, 1) => self.solve_multi_with(b, 3, 3, 1),
             (3, 3, 3) => self.solve_multi_with(b, 3, 3, 3),
@@ -504,6 +576,40 @@ impl BandLu {
     }
 }
 
+impl BandLu {
+    /// [`BandLu::solve_multi`] with L D Lᵀ factors.
+    fn solve_ldl(&self, b: &mut [f64], k: usize) {
+        let (n, kl) = (self.n, self.kl);
+        let ld = 2 * kl + self.ku + 1;
+        let kv = kl + self.ku;
+        debug_assert_eq!(b.len(), n * k);
+        // L y = b.
+        for j in 0..n {
+            let col = &self.ab[j * ld + kv + 1..j * ld + kv + 1 + kl.min(n - 1 - j)];
+            let (head, tail) = b.split_at_mut((j + 1) * k);
+            let bj = &head[j * k..];
+            for (l, rows) in col.iter().zip(tail.chunks_exact_mut(k)) {
+                for (r, v) in rows.iter_mut().zip(bj) {
+                    *r -= l * v;
+                }
+            }
+        }
+        // D z = y, Lᵀ x = z.
+        for j in (0..n).rev() {
+            let col = &self.ab[j * ld + kv + 1..j * ld + kv + 1 + kl.min(n - 1 - j)];
+            let inv = self.inv_diag[j];
+            let (head, tail) = b.split_at_mut((j + 1) * k);
+            let bj = &mut head[j * k..];
+            bj.iter_mut().for_each(|v| *v *= inv);
+            for (l, rows) in col.iter().zip(tail.chunks_exact(k)) {
+                for (v, r) in bj.iter_mut().zip(rows) {
+                    *v -= l * r;
+                }
+            }
+        }
+    }
+}
+
 /// (slot in the value array, position in the destination block).
 type Scatter = Vec<(usize, usize)>;
 
@@ -535,6 +641,11 @@ struct ChainSolver {
     schur_lu: Option<PartialPivLu<f64>>,
     /// Smallest relative pivot of each chain's last factorisation, and where.
     pivots: Vec<(f64, usize)>,
+    /// Whether a factorisation counts the negative eigenvalues.
+    inertia: bool,
+    /// That count for the last factorisation, when every chain was factored
+    /// by L D Lᵀ.
+    negative: Option<usize>,
     /// Slots this solver does not represent (optional couplings that were
     /// zero when it was built): they must be zero in the matrix it factors.
     skipped: Vec<usize>,
@@ -618,6 +729,8 @@ impl ChainSolver {
             schur: vec![0.0; nb * nb],
             schur_piv: vec![0; nb],
             schur_lu: None,
+            inertia: false,
+            negative: None,
             pivots: vec![(1.0, 0); nchains],
             skipped,
         })
@@ -646,7 +759,19 @@ impl ChainSolver {
         self.to_schur.iter().for_each(|&(k, p)| self.schur[p] = vals[k]);
         for c in 0..self.chains.len() {
             let k = self.cols[c].len();
-            self.pivots[c] = self.lu[c].factor()?;
+            self.lu[c].ldl = false;
+            let ldl = if self.inertia && self.lu[c].is_symmetric() { self.lu[c].factor_ldl() } else { None };
+            self.pivots[c] = match ldl {
+                Some(p) => p,
+                None => {
+                    // Refill the band the attempt overwrote; pivoted LU.
+                    let ab = &mut self.lu[c].ab;
+                    ab.fill(0.0);
+                    self.to_band[c].iter().for_each(|&(k, p)| ab[p] = vals[k]);
+                    self.lu[c].ldl = false;
+                    self.lu[c].factor()?
+                }
+            };
             if k == 0 {
                 continue;
             }
@@ -658,6 +783,14 @@ impl ChainSolver {
                 }
             }
         }
+        // Sylvester's law over the block elimination: the inertia of the
+        // matrix is the chains' (their L D Lᵀ pivots) plus the Schur
+        // complement's (the symmetric border block, small and dense).
+        self.negative = (self.inertia && self.lu.iter().all(|l| l.ldl)).then(|| {
+            let chains: usize = self.lu.iter().map(|l| l.inv_diag.iter().filter(|d| **d < 0.0).count()).sum();
+            let s = nalgebra::DMatrix::from_fn(nb, nb, |i, j| 0.5 * (self.schur[i + j * nb] + self.schur[j + i * nb]));
+            chains + s.symmetric_eigenvalues().iter().filter(|v| **v < 0.0).count()
+        });
         if nb < BLOCKED_BORDER {
             return dense_lu(&mut self.schur, &mut self.schur_piv, nb);
         }
@@ -821,6 +954,8 @@ pub struct KktSolver {
     vals: Vec<f64>,
     norm: f64,
     use_general: bool,
+    /// Whether the next factorisation counts negative eigenvalues.
+    count_inertia: bool,
 }
 
 /// Backward error above which the block elimination is not trusted.
@@ -843,7 +978,30 @@ impl KktSolver {
             vals: vec![0.0; pattern.nnz()],
             norm: 0.0,
             use_general: false,
+            count_inertia: false,
         }
+    }
+
+    /// Factor `vals` and count the matrix's negative eigenvalues (its
+    /// inertia, by Sylvester's law over the block elimination). `None` where
+    /// the factorisation cannot tell: a chain needed pivoted LU (not
+    /// symmetric, or a pivot too small for L D Lᵀ), the block elimination
+    /// was given up for the sparse LU, or its solve misses the backward
+    /// error (checked on the right-hand side A·1).
+    pub fn negative_eigenvalues(&mut self, vals: &[f64]) -> Result<Option<usize>, LinearError> {
+        self.count_inertia = true;
+        let factored = self.factor(vals);
+        self.count_inertia = false;
+        let negative = self.chain.as_mut().and_then(|c| c.negative.take());
+        factored?;
+        let Some(negative) = negative.filter(|_| !self.use_general) else { return Ok(None) };
+        let ones = vec![1.0; self.pattern.dim()];
+        let mut b = vec![0.0; ones.len()];
+        self.pattern.mul_add(&self.vals, &ones, &mut b);
+        let mut x = b.clone();
+        self.chain.as_ref().expect("structured").solve(&mut x);
+        let r = self.residual(&b, &x);
+        Ok((self.backward_error(&b, &x, &r) <= BACKWARD_TOLERANCE).then_some(negative))
     }
 
     /// Whether the block elimination applies to this pattern.
@@ -895,8 +1053,12 @@ impl KktSolver {
         if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
             self.adapt(vals);
         }
+        let inertia = self.count_inertia;
         self.use_general = match &mut self.chain {
-            Some(c) => c.factor(vals).is_err(),
+            Some(c) => {
+                c.inertia = inertia;
+                c.factor(vals).is_err()
+            }
             None => true,
         };
         if self.use_general {
@@ -1126,6 +1288,49 @@ pub(crate) mod tests {
         for i in 0..x.len() {
             assert!((b[i] - x[i]).abs() < 1e-10, "x[{i}] = {} vs {}", b[i], x[i]);
         }
+    }
+
+    #[test]
+    fn symmetric_chains_are_factored_by_ldlt_and_count_the_negative_eigenvalues() {
+        // A symmetric indefinite matrix of the KKT shape (three chains, a
+        // border of 5 coupled to every chain row): the chains must be
+        // factored by L D Lᵀ, solve to round-off, and the negative
+        // eigenvalues counted over the block elimination must equal a dense
+        // eigenvalue count; an unsymmetric entry sends the chain to LU, and
+        // the count is then unknown.
+        let (pattern, mut vals, structure) = structured(&[40, 31, 55], 5, 7, 1);
+        let n = pattern.dim();
+        let chain_rows = n - 5;
+        let value = |i: usize, j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let hash = ((a * 7919 + b * 104729) % 1000) as f64 / 1000.0 - 0.5;
+            match (a == b, a < chain_rows) {
+                (true, true) => [6.0, -5.0, 7.0, -6.5, 5.5][a % 5] + hash,
+                (true, false) => 2.0 * hash,
+                _ => 0.5 * hash,
+            }
+        };
+        for (i, j, k) in pattern.entries() {
+            vals[k] = value(i, j);
+        }
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        let negative = kkt.negative_eigenvalues(&vals).unwrap();
+        assert!(kkt.chain.as_ref().unwrap().lu.iter().all(|l| l.ldl), "symmetric chains must use L D Lᵀ");
+        let dense = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+            pattern.entries().find(|&(a, b, _)| a == i && b == j).map_or(0.0, |(_, _, k)| vals[k])
+        });
+        let exact = dense.symmetric_eigenvalues().iter().filter(|v| **v < 0.0).count();
+        assert_eq!(negative, Some(exact));
+        assert!(exact > 40, "the test matrix must be strongly indefinite ({exact} negative)");
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "L D Lᵀ block elimination error {err}");
+        let (_, _, k) = pattern.entries().find(|&(i, j, _)| i == 1 && j == 2).unwrap();
+        vals[k] += 1e-3;
+        assert_eq!(kkt.negative_eigenvalues(&vals).unwrap(), None, "an unsymmetric chain cannot tell its inertia");
+        assert!(!kkt.chain.as_ref().unwrap().lu[0].ldl);
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "LU fallback error {err}");
     }
 
     #[test]

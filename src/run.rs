@@ -201,8 +201,8 @@ fn progress_bar(show: bool, n: usize) -> indicatif::ProgressBar {
 /// A short text table of the states (Ṽ, p, q, triple line, regimes per cap).
 pub fn table(summary: &Summary) -> String {
     let mut out = format!(
-        "{:<10} {:>6} {:>10} {:>10} {:>8} {:>8}  {:<32} {:<32} {}\n",
-        "state", "Ṽ", "p", "q", "r_T", "z_T", "Γ1 regimes (s0)", "Γ2 regimes (s0)", "admissible"
+        "{:<10} {:>6} {:>10} {:>10} {:>8} {:>8}  {:<32} {:<32} {:<10} {}\n",
+        "state", "Ṽ", "p", "q", "r_T", "z_T", "Γ1 regimes (s0)", "Γ2 regimes (s0)", "admissible", "stable"
     );
     for s in &summary.states {
         let regimes = |cap: &str| -> String {
@@ -213,7 +213,7 @@ pub fn table(summary: &Summary) -> String {
                 .join(" ")
         };
         out += &format!(
-            "{:<10} {:>6.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {:<32} {:<32} {}\n",
+            "{:<10} {:>6.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {:<32} {:<32} {:<10} {}\n",
             match s.kind {
                 StateKind::Reference => "reference",
                 StateKind::Current => "current",
@@ -225,7 +225,12 @@ pub fn table(summary: &Summary) -> String {
             s.scalars.triple_line.z,
             regimes("gamma1"),
             regimes("gamma2"),
-            if s.admissible { "yes" } else { "NO (curves cross)" }
+            if s.admissible { "yes" } else { "NO (curves cross)" },
+            match s.unstable_modes {
+                Some(0) => "yes".to_string(),
+                Some(k) => format!("NO (saddle, {k} unstable)"),
+                None => "?".to_string(),
+            }
         );
     }
     out

@@ -124,6 +124,10 @@ pub struct StateRecord {
     pub admissible: bool,
     /// Where curves cross (empty when admissible).
     pub crossings: Vec<Crossing>,
+    /// Unstable modes of the state (0: a local minimum of the energy at
+    /// its volumes; null where the factorisation cannot tell), see
+    /// [`state::unstable_modes`].
+    pub unstable_modes: Option<usize>,
     /// Contact report (null when the run has no non-penetration).
     pub contact: Option<crate::state::ContactReport>,
     /// Regime intervals per cap (in s0).
@@ -195,6 +199,7 @@ impl StateOutput {
             scalars: sm,
             admissible: crossings.is_empty(),
             crossings,
+            unstable_modes: state::unstable_modes(model, x),
             contact: contact.map(|c| c.0),
             regimes,
             area_fraction,

@@ -374,6 +374,7 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     let r = &s.record;
     row.insert("volume_ratio".into(), r.volume_ratio.into());
     row.insert("admissible".into(), r.admissible.into());
+    row.insert("unstable_modes".into(), r.unstable_modes.into());
     let active = r.contact.as_ref().is_some_and(|c| c.active_pairs > 0);
     row.insert("contact_active".into(), active.into());
     row.insert("p".into(), r.scalars.p.into());
@@ -400,6 +401,7 @@ pub fn table_columns() -> Vec<String> {
         "status",
         "converged",
         "admissible",
+        "unstable_modes",
         "contact",
         "contact_active",
         "volume_ratio",

@@ -115,11 +115,23 @@ fn solve_writes_summary_nodes_elements_and_figures() {
     assert_eq!(summary["status"], "complete");
     let states = summary["states"].as_array().unwrap();
     assert_eq!(states.len(), 2);
-    for key in
-        ["p", "q", "triple_line", "apex_top", "apex_bottom", "wall_height", "regimes", "area_fraction", "admissible"]
-    {
+    for key in [
+        "p",
+        "q",
+        "triple_line",
+        "apex_top",
+        "apex_bottom",
+        "wall_height",
+        "regimes",
+        "area_fraction",
+        "admissible",
+        "unstable_modes",
+    ] {
         assert!(states[1].get(key).is_some(), "state lacks `{key}`");
     }
+    // Both states are stable minima (the stability count is in the
+    // reference suite); the table says so.
+    assert!(states.iter().all(|s| s["unstable_modes"] == 0), "{states:?}");
     let fractions = &states[1]["area_fraction"]["gamma2"];
     let total: f64 = ["taut", "circumferential_wrinkling", "meridional_wrinkling", "crumpled"]
         .iter()

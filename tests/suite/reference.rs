@@ -225,3 +225,41 @@ fn n200_is_within_1e_4_of_the_converged_limit() {
         assert!(rel.iter().all(|e| *e < 1e-4));
     }
 }
+
+#[test]
+fn the_branch_past_the_fold_is_unstable_and_the_floating_one_stable() {
+    // D = 2, γ2 = 1.8: below Bo* two floating states meet at the fold, the
+    // continued one and its mirror x* + a√δ φ on the far side. Near the fold
+    // x(Bo* − δ) ≈ x* − a√δ φ, so the two continued states at δ and 4δ give
+    // the far one as 3 x(δ) − 2 x(4δ); Newton converges there (a different
+    // equilibrium at the same parameters), and the stability count must
+    // see one unstable mode on it and none on the continued state.
+    use floatdrop::reference::ReferenceError;
+    use floatdrop::solver::continuation::{Continuation, ContinuationSettings};
+    use floatdrop::state::unstable_modes;
+    let p = params(1.8, 1.0, 0.0, 2.0);
+    let opts = ReferenceOptions::new([100; 3]);
+    let critical = match solve(&p, &opts) {
+        Err(ReferenceError::NoFloatingEquilibrium { critical }) => critical,
+        other => panic!("expected a fold, got {:?}", other.map(|s| s.shape().triple())),
+    };
+    let delta = 2e-3;
+    let at = |bond: f64| {
+        let mut pp = p.clone();
+        pp.bond = bond;
+        solve(&pp, &opts).expect("floating below the fold")
+    };
+    let (near, far) = (at(critical - delta), at(critical - 4.0 * delta));
+    let mut model = near.model.clone();
+    let mut x: Vec<f64> = near.x.iter().zip(&far.x).map(|(a, b)| 3.0 * a - 2.0 * b).collect();
+    let mut cont = Continuation::new(&model, ContinuationSettings::default());
+    cont.solve(&mut model, &mut x).expect("Newton converges onto the far branch");
+    let (stable, mirror) = (summary(&near.model, &near.x), summary(&model, &x));
+    let modes = (unstable_modes(&near.model, &near.x), unstable_modes(&model, &x));
+    println!(
+        "Bo* = {critical:.6}; at Bo* − {delta}: r_T = {:.6} ({:?} unstable modes), mirror r_T = {:.6} ({:?}), energies {:.8} / {:.8}",
+        stable.triple_line.r, modes.0, mirror.triple_line.r, modes.1, stable.energy, mirror.energy
+    );
+    assert!((stable.triple_line.r - mirror.triple_line.r).abs() > 1e-3, "Newton returned to the continued state");
+    assert_eq!(modes, (Some(0), Some(1)));
+}
