@@ -62,24 +62,8 @@ pub fn summary(model: &Model, x: &[f64]) -> Summary {
     }
 }
 
-/// Stability of a converged state: the number of unstable modes, the
-/// negative eigenvalues of the energy's Hessian on the volume constraints'
-/// tangent space. A KKT matrix [[H, A], [Aᵀ, 0]] whose m constraint rows are
-/// independent has inertia (n + k, m + k'): its negative eigenvalues are m
-/// plus those of the reduced Hessian Zᵀ H Z (Gould 1985), so the count is the
-/// KKT matrix's negative eigenvalues less the multipliers. Zero: a local
-/// minimum, the state the quasi-static path is meant to follow; one or
-/// more: a saddle, which a perturbation of the shape would leave. `None`
-/// where the factorisation cannot tell (a chain block too close to singular
-/// for L D Lᵀ, see [`crate::linalg::KktSolver::negative_eigenvalues`]).
-pub fn unstable_modes(model: &Model, x: &[f64]) -> Option<usize> {
-    let mut f = vec![0.0; x.len()];
-    let mut jac = vec![0.0; model.pattern().nnz()];
-    model.evaluate(x, &mut f, Some(&mut jac)).ok()?;
-    let mut kkt = crate::linalg::KktSolver::new(model.pattern(), Some(&model.structure()));
-    let negative = kkt.negative_eigenvalues(&jac).ok()??;
-    negative.checked_sub(model.multipliers().len())
-}
+/// Number of unstable modes of a converged state (0: a local minimum).
+pub use crate::solver::stability::unstable_modes;
 
 /// Unit tangent at the last node of `pts`, pointing back into the curve,
 /// from the parabola through the last three nodes (chord-length parameter).

@@ -913,6 +913,8 @@ impl Continuation {
                         });
                     }
                 }
+                // The lowering can end on a saddle of a fold's soft modes.
+                self.leave_saddle(model, &mut xr);
                 at_stop(k, model, &xr, &self.stats);
                 model.physics.smoothing = path_smoothing;
                 model.set_pinning(retries.path_pinning);
@@ -923,6 +925,74 @@ impl Continuation {
         model.physics.smoothing = final_smoothing;
         model.set_pinning(final_pinning);
         Ok(())
+    }
+
+    /// Move a converged state `x` that is a saddle off it, along its most
+    /// unstable mode ([`super::stability::modes`]): steps of
+    /// ±s along the mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest
+    /// node displacement) and a Newton solve from each; the first
+    /// equilibrium reached with no unstable mode and a lower potential is
+    /// kept (else the lowest with fewer modes), at most three times. Returns
+    /// the unstable modes left (`None`: unknown); `x` changes only to such
+    /// a state.
+    pub fn leave_saddle(&mut self, model: &mut Model, x: &mut Vec<f64>) -> Option<usize> {
+        let potential = |m: &Model, x: &[f64]| {
+            let mut f = vec![0.0; x.len()];
+            m.evaluate(x, &mut f, None).map_or(f64::INFINITY, |e| e.potential)
+        };
+        let shape = model.layout.shape(x);
+        let h = (0..2).map(|c| shape.curves[c].windows(2).map(|w| w[0].distance(w[1])).sum::<f64>()).sum::<f64>()
+            / (model.layout.elements[0] + model.layout.elements[1]) as f64;
+        for _ in 0..3 {
+            let found = super::stability::modes(model, x)?;
+            let (modes, Some((lambda, w))) = (Some(found.count), found.most_unstable) else { return Some(found.count) };
+            let before = potential(model, x);
+            let mut best: Option<(f64, usize, Vec<f64>)> = None;
+            'trials: for s in [1.0, 3.0, 0.3, 0.1] {
+                for sign in [1.0, -1.0] {
+                    let dx: Vec<f64> = w.iter().map(|v| sign * s * h * v).collect();
+                    let mut xt = contact_limited(model, x, &dx);
+                    self.restart(model, &xt);
+                    let r = self.solve(model, &mut xt);
+                    let (after, left) = (potential(model, &xt), super::stability::unstable_modes(model, &xt));
+                    log(|| {
+                        format!(
+                            "  saddle ({modes:?} modes, λ = {lambda:.3e}): step {:+.1} h → {:?}, potential {:+.3e}, {left:?} modes",
+                            sign * s,
+                            r.as_ref().map(|r| r.iterations),
+                            after - before
+                        )
+                    });
+                    // A minimum is taken unless its potential is above the
+                    // saddle's beyond round-off (the two can be that close
+                    // along a fold's soft mode); fewer modes must descend.
+                    let slack = 1e-13 * before.abs();
+                    let lower = if left == Some(0) { after < before + slack } else { after < before - slack };
+                    if r.is_ok() && lower && left.is_some_and(|l| modes.is_none_or(|m| l < m)) {
+                        if best.as_ref().is_none_or(|b| after < b.0) {
+                            best = Some((after, left.unwrap(), xt));
+                        }
+                        if left == Some(0) {
+                            break 'trials;
+                        }
+                    }
+                }
+            }
+            match best {
+                Some((_, left, xb)) => {
+                    *x = xb;
+                    self.restart(model, x);
+                    if left == 0 {
+                        return Some(0);
+                    }
+                }
+                None => {
+                    self.restart(model, x);
+                    return modes;
+                }
+            }
+        }
+        super::stability::unstable_modes(model, x)
     }
 
     /// Continuation of a regularisation `reg` of `model` from `from` down

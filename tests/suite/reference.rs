@@ -226,17 +226,13 @@ fn n200_is_within_1e_4_of_the_converged_limit() {
     }
 }
 
-#[test]
-fn the_branch_past_the_fold_is_unstable_and_the_floating_one_stable() {
-    // D = 2, γ2 = 1.8: below Bo* two floating states meet at the fold, the
-    // continued one and its mirror x* + a√δ φ on the far side. Near the fold
-    // x(Bo* − δ) ≈ x* − a√δ φ, so the two continued states at δ and 4δ give
-    // the far one as 3 x(δ) − 2 x(4δ); Newton converges there (a different
-    // equilibrium at the same parameters), and the stability count must
-    // see one unstable mode on it and none on the continued state.
+/// D = 2, γ2 = 1.8, N = 100, Bo = Bo* − 0.002: the continued floating
+/// state and its mirror across the fold (model and unknowns). Near the fold
+/// x(Bo* − δ) ≈ x* − a√δ φ, so the continued states at δ and 4δ give the
+/// far one as 3 x(δ) − 2 x(4δ), from where Newton converges onto it.
+fn fold_pair() -> (floatdrop::reference::ReferenceState, floatdrop::assembly::Model, Vec<f64>) {
     use floatdrop::reference::ReferenceError;
     use floatdrop::solver::continuation::{Continuation, ContinuationSettings};
-    use floatdrop::state::unstable_modes;
     let p = params(1.8, 1.0, 0.0, 2.0);
     let opts = ReferenceOptions::new([100; 3]);
     let critical = match solve(&p, &opts) {
@@ -254,12 +250,68 @@ fn the_branch_past_the_fold_is_unstable_and_the_floating_one_stable() {
     let mut x: Vec<f64> = near.x.iter().zip(&far.x).map(|(a, b)| 3.0 * a - 2.0 * b).collect();
     let mut cont = Continuation::new(&model, ContinuationSettings::default());
     cont.solve(&mut model, &mut x).expect("Newton converges onto the far branch");
+    (near, model, x)
+}
+
+#[test]
+fn the_branch_past_the_fold_is_unstable_and_the_floating_one_stable() {
+    // Below Bo* two floating states meet at the fold: the stability count
+    // must see one unstable mode on the mirror and none on the continued
+    // state, and the mirror's mode must be a direction of negative
+    // curvature of the Lagrangian that keeps both volumes (first order).
+    use floatdrop::solver::stability;
+    use floatdrop::state::unstable_modes;
+    let (near, model, x) = fold_pair();
     let (stable, mirror) = (summary(&near.model, &near.x), summary(&model, &x));
     let modes = (unstable_modes(&near.model, &near.x), unstable_modes(&model, &x));
     println!(
-        "Bo* = {critical:.6}; at Bo* − {delta}: r_T = {:.6} ({:?} unstable modes), mirror r_T = {:.6} ({:?}), energies {:.8} / {:.8}",
+        "r_T = {:.6} ({:?} unstable modes), mirror r_T = {:.6} ({:?}), energies {:.8} / {:.8}",
         stable.triple_line.r, modes.0, mirror.triple_line.r, modes.1, stable.energy, mirror.energy
     );
     assert!((stable.triple_line.r - mirror.triple_line.r).abs() > 1e-3, "Newton returned to the continued state");
     assert_eq!(modes, (Some(0), Some(1)));
+    let found = stability::modes(&near.model, &near.x).map(|m| (m.count, m.most_unstable.is_none()));
+    assert_eq!(found, Some((0, true)));
+    let (lambda, w) = stability::modes(&model, &x).and_then(|m| m.most_unstable).expect("the mirror's mode");
+    let (p, q) = (x[model.layout.p_index()], x[model.layout.q_index()]);
+    let along = |t: f64| {
+        let xt: Vec<f64> = x.iter().zip(&w).map(|(a, b)| a + t * b).collect();
+        let mut f = vec![0.0; xt.len()];
+        let e = model.evaluate(&xt, &mut f, None).unwrap();
+        // The Lagrangian at the state's multipliers, and the volumes.
+        (e.potential - p * e.drop_volume - q * e.oil_volume, e.drop_volume, e.oil_volume)
+    };
+    let t = 1e-3;
+    let (l0, l1, l2) = (along(0.0), along(t), along(-t));
+    let curvature = (l1.0 + l2.0 - 2.0 * l0.0) / (t * t);
+    // Central differences of the volumes at a smaller step (their O(t²) error).
+    let (v1, v2) = (along(1e-6), along(-1e-6));
+    let volume_rates = ((v1.1 - v2.1) / 2e-6, (v1.2 - v2.2) / 2e-6);
+    println!(
+        "λ = {lambda:.4e}; along the mode: Lagrangian curvature {curvature:.4e}, volume rates {:.1e} {:.1e}",
+        volume_rates.0, volume_rates.1
+    );
+    assert!(lambda < 0.0 && curvature < 0.0, "the mode must lower the energy at fixed volumes");
+    // A generic direction of unit node displacement changes them at O(1);
+    // 1e-7 is the round-off of the differences (V_ℓ ≈ 57, step 1e-6).
+    assert!(volume_rates.0.abs() < 1e-7 && volume_rates.1.abs() < 1e-7, "the mode must keep the volumes");
+}
+
+#[test]
+fn a_saddle_is_left_along_its_unstable_mode_for_the_minimum() {
+    // From the mirror state the continuation's saddle exit must reach the
+    // floating minimum (no unstable mode, lower energy): the continued state.
+    use floatdrop::solver::continuation::{Continuation, ContinuationSettings};
+    let (near, mut model, mut x) = fold_pair();
+    let before = summary(&model, &x).energy;
+    let mut cont = Continuation::new(&model, ContinuationSettings::default());
+    let left = cont.leave_saddle(&mut model, &mut x);
+    let (after, stable) = (summary(&model, &x), summary(&near.model, &near.x));
+    println!(
+        "left: {left:?} unstable modes, energy {before:.10} → {:.10} (minimum {:.10}), r_T {:.6} (minimum {:.6})",
+        after.energy, stable.energy, after.triple_line.r, stable.triple_line.r
+    );
+    assert_eq!(left, Some(0));
+    assert!(after.energy < before);
+    assert!((after.triple_line.r - stable.triple_line.r).abs() < 1e-8 && (after.energy - stable.energy).abs() < 1e-9);
 }
