@@ -96,7 +96,8 @@ pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f
     (model, x)
 }
 
-/// Mean reference segment length of the caps.
+/// Mean segment length of the caps of `shape` (the reference one sets the
+/// contact scales).
 pub fn mean_cap_segment(shape: &crate::geometry::Shape) -> f64 {
     let (mut total, mut count) = (0.0, 0);
     for pts in &shape.curves[..2] {

@@ -928,24 +928,22 @@ impl Continuation {
     }
 
     /// Move a converged state `x` that is a saddle off it, along its most
-    /// unstable mode ([`super::stability::modes`]): steps of
-    /// ±s along the mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest
-    /// node displacement) and a Newton solve from each; the first
-    /// equilibrium reached with no unstable mode and a lower potential is
-    /// kept (else the lowest with fewer modes), at most three times. Returns
-    /// the unstable modes left (`None`: unknown); `x` changes only to such
-    /// a state.
+    /// unstable mode ([`super::stability::modes`]): steps of ±s along the
+    /// mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest node
+    /// displacement) and a Newton solve from each; the first equilibrium
+    /// reached with no unstable mode whose potential is not above the
+    /// saddle's beyond round-off is kept (else the lowest one with fewer
+    /// modes, strictly below), at most three rounds. Returns the unstable
+    /// modes left (`None`: unknown); `x` changes only to such a state.
     pub fn leave_saddle(&mut self, model: &mut Model, x: &mut Vec<f64>) -> Option<usize> {
         let potential = |m: &Model, x: &[f64]| {
             let mut f = vec![0.0; x.len()];
             m.evaluate(x, &mut f, None).map_or(f64::INFINITY, |e| e.potential)
         };
-        let shape = model.layout.shape(x);
-        let h = (0..2).map(|c| shape.curves[c].windows(2).map(|w| w[0].distance(w[1])).sum::<f64>()).sum::<f64>()
-            / (model.layout.elements[0] + model.layout.elements[1]) as f64;
+        let h = crate::evaporation::mean_cap_segment(&model.layout.shape(x));
         for _ in 0..3 {
             let found = super::stability::modes(model, x)?;
-            let (modes, Some((lambda, w))) = (Some(found.count), found.most_unstable) else { return Some(found.count) };
+            let (modes, Some((lambda, w))) = (found.count, found.most_unstable) else { return Some(found.count) };
             let before = potential(model, x);
             let mut best: Option<(f64, usize, Vec<f64>)> = None;
             'trials: for s in [1.0, 3.0, 0.3, 0.1] {
@@ -957,7 +955,7 @@ impl Continuation {
                     let (after, left) = (potential(model, &xt), super::stability::unstable_modes(model, &xt));
                     log(|| {
                         format!(
-                            "  saddle ({modes:?} modes, λ = {lambda:.3e}): step {:+.1} h → {:?}, potential {:+.3e}, {left:?} modes",
+                            "  saddle ({modes} modes, λ = {lambda:.3e}): step {:+.1} h → {:?}, potential {:+.3e}, {left:?} modes",
                             sign * s,
                             r.as_ref().map(|r| r.iterations),
                             after - before
@@ -968,7 +966,7 @@ impl Continuation {
                     // along a fold's soft mode); fewer modes must descend.
                     let slack = 1e-13 * before.abs();
                     let lower = if left == Some(0) { after < before + slack } else { after < before - slack };
-                    if r.is_ok() && lower && left.is_some_and(|l| modes.is_none_or(|m| l < m)) {
+                    if r.is_ok() && lower && left.is_some_and(|l| l < modes) {
                         if best.as_ref().is_none_or(|b| after < b.0) {
                             best = Some((after, left.unwrap(), xt));
                         }
@@ -988,7 +986,7 @@ impl Continuation {
                 }
                 None => {
                     self.restart(model, x);
-                    return modes;
+                    return Some(modes);
                 }
             }
         }
