@@ -7,7 +7,8 @@
 //!
 //! Panels of failed points say why (no floating state, stopped, invalid);
 //! a stopped point shows its last converged state; states whose curves
-//! cross (the paper's model, `contact = false`) are marked NOT ADMISSIBLE.
+//! cross (the paper's model, `contact = false`) are marked NOT ADMISSIBLE,
+//! saddles (`unstable_modes` ≥ 1) SADDLE.
 //! Grids larger than 10 × 10 draw every k-th value in the panel grid (the
 //! regime map has every point).
 
@@ -206,6 +207,11 @@ fn draw_panel<DB: DrawingBackend>(
             }
             if !p.admissible {
                 title += " — NOT ADMISSIBLE";
+            }
+            // A saddle is an equilibrium but not a state the quasi-static
+            // path can hold: said as plainly as a crossing.
+            if let Some(k) = rec.row.get("unstable_modes").and_then(|v| v.as_u64()).filter(|k| *k > 0) {
+                title += &format!(" — SADDLE ({k} unstable)");
             }
             draw_profiles(area, &[p.panel()], radius, &title, false, Some(view))?;
         }
