@@ -95,6 +95,9 @@ fn contact_removes_the_crossings_of_the_paper_model() {
         println!("contact: {report:?}");
         assert!(report.active_pairs > 0, "the admissible state must press somewhere");
         assert!(!report.intervals["gamma2"].is_empty());
+        // A quasi-static state is a local minimum (a stop that lowers onto a
+        // saddle of the fold is moved off it).
+        assert_eq!(state::unstable_modes(&constrained[0].model, &constrained[0].x), Some(0));
         // Energy: the constrained minimum is not below the unconstrained one.
         let (ef, ec) = (
             state::summary(&free[0].model, &free[0].x).energy,
