@@ -641,10 +641,8 @@ struct ChainSolver {
     schur_lu: Option<PartialPivLu<f64>>,
     /// Smallest relative pivot of each chain's last factorisation, and where.
     pivots: Vec<(f64, usize)>,
-    /// Whether a factorisation counts the negative eigenvalues.
-    inertia: bool,
-    /// That count for the last factorisation, when every chain was factored
-    /// by L D Lᵀ.
+    /// Negative eigenvalues of the last factorisation, when it was asked
+    /// to count them and every chain was factored by L D Lᵀ.
     negative: Option<usize>,
     /// Slots this solver does not represent (optional couplings that were
     /// zero when it was built): they must be zero in the matrix it factors.
@@ -729,7 +727,6 @@ impl ChainSolver {
             schur: vec![0.0; nb * nb],
             schur_piv: vec![0; nb],
             schur_lu: None,
-            inertia: false,
             negative: None,
             pivots: vec![(1.0, 0); nchains],
             skipped,
@@ -741,7 +738,9 @@ impl ChainSolver {
         self.skipped.iter().all(|&k| vals[k] == 0.0)
     }
 
-    fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
+    /// Factor `vals`; with `inertia` the chains are tried as L D Lᵀ and the
+    /// negative eigenvalues counted.
+    fn factor(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
         let nb = self.border.len();
         for lu in &mut self.lu {
             lu.ab.fill(0.0);
@@ -760,7 +759,7 @@ impl ChainSolver {
         for c in 0..self.chains.len() {
             let k = self.cols[c].len();
             self.lu[c].ldl = false;
-            let ldl = if self.inertia && self.lu[c].is_symmetric() { self.lu[c].factor_ldl() } else { None };
+            let ldl = if inertia && self.lu[c].is_symmetric() { self.lu[c].factor_ldl() } else { None };
             self.pivots[c] = match ldl {
                 Some(p) => p,
                 None => {
@@ -786,7 +785,7 @@ impl ChainSolver {
         // Sylvester's law over the block elimination: the inertia of the
         // matrix is the chains' (their L D Lᵀ pivots) plus the Schur
         // complement's (the symmetric border block, small and dense).
-        self.negative = (self.inertia && self.lu.iter().all(|l| l.ldl)).then(|| {
+        self.negative = (inertia && self.lu.iter().all(|l| l.ldl)).then(|| {
             let chains: usize = self.lu.iter().map(|l| l.inv_diag.iter().filter(|d| **d < 0.0).count()).sum();
             let s = nalgebra::DMatrix::from_fn(nb, nb, |i, j| 0.5 * (self.schur[i + j * nb] + self.schur[j + i * nb]));
             chains + s.symmetric_eigenvalues().iter().filter(|v| **v < 0.0).count()
@@ -954,8 +953,6 @@ pub struct KktSolver {
     vals: Vec<f64>,
     norm: f64,
     use_general: bool,
-    /// Whether the next factorisation counts negative eigenvalues.
-    count_inertia: bool,
 }
 
 /// Backward error above which the block elimination is not trusted.
@@ -978,7 +975,6 @@ impl KktSolver {
             vals: vec![0.0; pattern.nnz()],
             norm: 0.0,
             use_general: false,
-            count_inertia: false,
         }
     }
 
@@ -989,9 +985,7 @@ impl KktSolver {
     /// was given up for the sparse LU, or its solve misses the backward
     /// error (checked on the right-hand side A·1).
     pub fn negative_eigenvalues(&mut self, vals: &[f64]) -> Result<Option<usize>, LinearError> {
-        self.count_inertia = true;
-        let factored = self.factor(vals);
-        self.count_inertia = false;
+        let factored = self.factor_counting(vals, true);
         let negative = self.chain.as_mut().and_then(|c| c.negative.take());
         factored?;
         let Some(negative) = negative.filter(|_| !self.use_general) else { return Ok(None) };
@@ -1039,6 +1033,12 @@ impl KktSolver {
 
     /// Factor the matrix with values `vals`.
     pub fn factor(&mut self, vals: &[f64]) -> Result<(), LinearError> {
+        self.factor_counting(vals, false)
+    }
+
+    /// [`KktSolver::factor`], counting the negative eigenvalues of the
+    /// block elimination when `inertia` is set.
+    fn factor_counting(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
         // One pass: copy, row sums of |a_ij| for ‖A‖∞, finiteness (a NaN or
         // an infinity makes the sums non-finite).
         let mut rows = vec![0.0; self.pattern.dim()];
@@ -1053,12 +1053,8 @@ impl KktSolver {
         if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
             self.adapt(vals);
         }
-        let inertia = self.count_inertia;
         self.use_general = match &mut self.chain {
-            Some(c) => {
-                c.inertia = inertia;
-                c.factor(vals).is_err()
-            }
+            Some(c) => c.factor(vals, inertia).is_err(),
             None => true,
         };
         if self.use_general {
@@ -1101,7 +1097,7 @@ impl KktSolver {
             let moved = chain.worst_pivot_neighbourhood(2);
             let structure = self.structure.as_ref().unwrap().with_border(&moved);
             let mut deflated = ChainSolver::new(&self.pattern, &structure, &self.ignored);
-            match deflated.as_mut().map(|c| c.factor(&self.vals)) {
+            match deflated.as_mut().map(|c| c.factor(&self.vals, false)) {
                 Some(Ok(())) => {
                     self.chain = deflated;
                     self.structure = Some(structure);
