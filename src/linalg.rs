@@ -548,14 +548,7 @@ impl BandLu {
                     b.swap(l * k + t, j * k + t);
                 }
             }
-            let col = &self.ab[j * ld + kv + 1..j * ld + kv + 1 + kl.min(n - 1 - j)];
-            let (head, tail) = b.split_at_mut((j + 1) * k);
-            let bj = &head[j * k..];
-            for (m, rows) in col.iter().zip(tail.chunks_exact_mut(k)) {
-                for (r, v) in rows.iter_mut().zip(bj) {
-                    *r -= m * v;
-                }
-            }
+            self.eliminate_below(b, j, kl, ld, kv, k);
         }
         for j in (0..n).rev() {
             let colbase = j * ld + kv;
@@ -574,9 +567,22 @@ impl BandLu {
             }
         }
     }
-}
 
-impl BandLu {
+    /// Row j of a unit lower-triangular forward solve, shared by LU (after
+    /// its interchange) and L D Lᵀ: b_i −= L(i, j) b_j for the band below j,
+    /// over the k right-hand sides stored row-major.
+    #[inline(always)]
+    fn eliminate_below(&self, b: &mut [f64], j: usize, kl: usize, ld: usize, kv: usize, k: usize) {
+        let col = &self.ab[j * ld + kv + 1..j * ld + kv + 1 + kl.min(self.n - 1 - j)];
+        let (head, tail) = b.split_at_mut((j + 1) * k);
+        let bj = &head[j * k..];
+        for (m, rows) in col.iter().zip(tail.chunks_exact_mut(k)) {
+            for (r, v) in rows.iter_mut().zip(bj) {
+                *r -= m * v;
+            }
+        }
+    }
+
     /// [`BandLu::solve_multi`] with L D Lᵀ factors.
     fn solve_ldl(&self, b: &mut [f64], k: usize) {
         let (n, kl) = (self.n, self.kl);
@@ -585,14 +591,7 @@ impl BandLu {
         debug_assert_eq!(b.len(), n * k);
         // L y = b.
         for j in 0..n {
-            let col = &self.ab[j * ld + kv + 1..j * ld + kv + 1 + kl.min(n - 1 - j)];
-            let (head, tail) = b.split_at_mut((j + 1) * k);
-            let bj = &head[j * k..];
-            for (l, rows) in col.iter().zip(tail.chunks_exact_mut(k)) {
-                for (r, v) in rows.iter_mut().zip(bj) {
-                    *r -= l * v;
-                }
-            }
+            self.eliminate_below(b, j, kl, ld, kv, k);
         }
         // D z = y, Lᵀ x = z.
         for j in (0..n).rev() {
