@@ -952,7 +952,9 @@ impl Continuation {
                     let mut xt = contact_limited(model, x, &dx);
                     self.restart(model, &xt);
                     let r = self.solve(model, &mut xt);
-                    let (after, left) = (potential(model, &xt), super::stability::unstable_modes(model, &xt));
+                    // The count (a factorisation) only for a converged trial.
+                    let left = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &xt));
+                    let after = potential(model, &xt);
                     log(|| {
                         format!(
                             "  saddle ({modes} modes, λ = {lambda:.3e}): step {:+.1} h → {:?}, potential {:+.3e}, {left:?} modes",
