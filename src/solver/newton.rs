@@ -25,19 +25,6 @@
 //! gradient flow. Systems without a potential (the pseudo-arclength
 //! corrector) backtrack on ‖F‖₂ only.
 //!
-//! Stall. An iteration without an acceptable step cuts Δt tenfold (from
-//! Newton's Δt = ∞ to the fallback step). After
-//! [`NewtonSettings::max_rejections`] = 4 such iterations in a row — a
-//! thousandfold cut with no acceptable step — the solve stops as stalled:
-//! what smaller steps could still gain is below the merit's round-off.
-//! Measured over the 7326 Newton solves of four contact sweeps (two 12 × 12
-//! grids at N = 100, paper-a, paper-c): a step was accepted after four or
-//! more rejections in a row in 3 solves, while the stalls that went on to
-//! Δt < 10⁻¹⁰ (eight more rejections of nine evaluations each) took 34 % of
-//! all evaluations. The callers' fallbacks (a shorter continuation step or
-//! lowering stage, a rescue) restart from the state before the failed
-//! solve, so stopping a solve that fails anyway changes only its cost.
-//!
 //! The energy of the membrane caps is C¹ and piecewise C² (see
 //! [`crate::energy::membrane`]); J is then the Hessian on the active face,
 //! which makes this a semismooth Newton method.
@@ -111,10 +98,6 @@ pub struct NewtonSettings {
     pub fallback_time_step: f64,
     /// Step halvings in the line search.
     pub max_backtracks: usize,
-    /// Consecutive rejected iterations (each cuts the pseudo-time step
-    /// tenfold, or from Newton to the fallback) after which the solve stops
-    /// as stalled (see the module documentation).
-    pub max_rejections: usize,
 }
 
 impl Default for NewtonSettings {
@@ -125,7 +108,6 @@ impl Default for NewtonSettings {
             initial_time_step: f64::INFINITY,
             fallback_time_step: 1.0,
             max_backtracks: 8,
-            max_rejections: 4,
         }
     }
 }
@@ -147,9 +129,6 @@ impl NewtonSettings {
         }
         if !(self.fallback_time_step > 0.0 && self.fallback_time_step.is_finite()) {
             return Err(format!("solver.fallback_time_step = {}: must be a positive number", self.fallback_time_step));
-        }
-        if self.max_rejections == 0 {
-            return Err("solver.max_rejections = 0: must be at least 1".into());
         }
         Ok(())
     }
@@ -281,7 +260,6 @@ impl Newton {
         let mut history = vec![res];
         let mut dt = settings.initial_time_step;
         let mut last_reason = String::new();
-        let mut rejections = 0;
         for it in 1..=settings.max_iterations {
             if res <= settings.tolerance.max(16.0 * floor) {
                 return Ok(Report { iterations: it - 1, residual: res, history });
@@ -309,7 +287,6 @@ impl Newton {
             };
             match accepted {
                 Some((res_new, eval, alpha)) => {
-                    rejections = 0;
                     floor = eval.round_off;
                     self.potential = eval.potential;
                     x.copy_from_slice(&self.x_trial);
@@ -331,9 +308,8 @@ impl Newton {
                     history.push(res);
                 }
                 None => {
-                    rejections += 1;
                     dt = if dt.is_finite() { dt * 0.1 } else { settings.fallback_time_step };
-                    if rejections >= settings.max_rejections || dt < 1e-10 {
+                    if dt < 1e-10 {
                         return Err(NewtonError::Stalled {
                             iteration: it,
                             residual: res,
@@ -485,57 +461,6 @@ mod tests {
         let r = newton.solve(&sys, &mut x, &NewtonSettings::default());
         assert!(matches!(r, Err(NewtonError::Blocked { iteration: 1, .. })), "{r:?}");
         assert_eq!(x[0], 3.0, "a blocked solve keeps the last accepted iterate");
-    }
-
-    /// A system that can be evaluated only at its start: every trial step fails.
-    struct Unreachable {
-        pattern: Pattern,
-        start: f64,
-        evaluations: std::cell::Cell<usize>,
-    }
-
-    impl System for Unreachable {
-        fn pattern(&self) -> &Pattern {
-            &self.pattern
-        }
-        fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
-            self.evaluations.set(self.evaluations.get() + 1);
-            if x[0] != self.start {
-                return Err(InvalidState::NonFinite);
-            }
-            f[0] = 1.0;
-            if let Some(j) = jac {
-                j[0] = 1.0;
-            }
-            Ok(Eval::default())
-        }
-        fn residual_norm(&self, f: &[f64]) -> f64 {
-            f[0].abs()
-        }
-        fn add_metric(&self, jac: &mut [f64], scale: f64) {
-            jac[0] += scale;
-        }
-    }
-
-    #[test]
-    fn a_solve_without_acceptable_steps_stops_after_max_rejections() {
-        let sys = Unreachable { pattern: Pattern::new(1, [(0, 0)]), start: 3.0, evaluations: 0.into() };
-        let mut newton = Newton::new(&sys);
-        for max_rejections in [1, 4, 7] {
-            let settings = NewtonSettings { max_rejections, ..NewtonSettings::default() };
-            sys.evaluations.set(0);
-            let mut x = [3.0];
-            let r = newton.solve(&sys, &mut x, &settings);
-            assert!(
-                matches!(r, Err(NewtonError::Stalled { iteration, .. }) if iteration == max_rejections),
-                "{max_rejections}: {r:?}"
-            );
-            // The start, then every backtrack of every rejected iteration.
-            assert_eq!(sys.evaluations.get(), 1 + max_rejections * (settings.max_backtracks + 1));
-            assert_eq!(x[0], 3.0);
-        }
-        let zero = NewtonSettings { max_rejections: 0, ..NewtonSettings::default() };
-        assert!(zero.validate().unwrap_err().contains("max_rejections"));
     }
 
     #[test]
