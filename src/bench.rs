@@ -56,8 +56,9 @@ pub fn machine() -> String {
 }
 
 /// Run the benchmarks, printing to `w`; `quick` runs fewer repetitions and
-/// skips the N = 400 (contact) and N = 800 evaporation paths.
-pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
+/// skips the N = 400 (contact) and N = 800 evaporation paths and the
+/// `draws` perturbed contact paths.
+pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
     writeln!(w, "floatdrop {} bench on {}", env!("CARGO_PKG_VERSION"), machine())?;
     writeln!(w, "\nreference solve, worked example (SPEC §6), from the analytic lens:")?;
     writeln!(w, "{:>6} {:>12} {:>10} {:>14}", "N", "total", "Newton its", "per iteration")?;
@@ -138,10 +139,10 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
             Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} failed after {:.3?}: {e}", median(times))?,
         }
     }
-    let more = if quick { "the full bench adds five draws" } else { "five draws below" };
+    let more = if quick { format!("the full bench adds {draws} draws") } else { format!("{draws} draws below") };
     writeln!(w, "(a contact row is one draw of an effort chaotic in the last digits: {more})")?;
     if !quick {
-        perturbed_contact_rows(w, &case, plain_200)?;
+        perturbed_contact_rows(w, &case, plain_200, draws)?;
     }
     sweep_rows(w, quick)?;
     extraction_rows(w, quick)?;
@@ -152,12 +153,17 @@ pub fn run(w: &mut impl Write, quick: bool) -> io::Result<()> {
 /// effort is chaotic (a barrier pair under a fold decides the lowering of ε
 /// at the stop), so one run is one draw; path η × (1 + k·10⁻⁹) changes the
 /// iterates at the 10⁻¹⁵ level and nothing physical (η is lowered at the stop).
-fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters, plain: Option<Duration>) -> io::Result<()> {
-    const DRAWS: usize = 5;
+/// The median and the mean are both printed: the effort is heavy-tailed.
+fn perturbed_contact_rows(
+    w: &mut impl Write,
+    case: &Parameters,
+    plain: Option<Duration>,
+    draws: usize,
+) -> io::Result<()> {
     let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
     let laws = evaporation::laws(case);
     let (mut times, mut its, mut failed, mut retries) = (Vec::new(), Vec::new(), 0, 0);
-    for k in 1..=DRAWS {
+    for k in 1..=draws {
         let mut opts = EvaporationOptions {
             contact: Some(evaporation::ContactOptions::default()),
             ..EvaporationOptions::default()
@@ -180,13 +186,14 @@ fn perturbed_contact_rows(w: &mut impl Write, case: &Parameters, plain: Option<D
             let ratio = plain.map_or(String::new(), |p| {
                 format!(" ({:.1}× the path without contact)", t.as_secs_f64() / p.as_secs_f64())
             });
-            format!("Newton its {lo}…{hi} (median {}), median {t:.3?}{ratio}", its[its.len() / 2])
+            let mean = its.iter().sum::<usize>() as f64 / its.len() as f64;
+            format!("Newton its {lo}…{hi} (median {}, mean {mean:.0}), median {t:.3?}{ratio}", its[its.len() / 2])
         }
         _ => "none complete".into(),
     };
     writeln!(
         w,
-        "contact, N = 200, to Ṽ = 0.4, {DRAWS} draws of path η × (1 + k·1e-9): {summary}, {retries} retries, {failed} stopped"
+        "contact, N = 200, to Ṽ = 0.4, {draws} draws of path η × (1 + k·1e-9): {summary}, {retries} retries, {failed} stopped"
     )
 }
 

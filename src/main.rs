@@ -134,6 +134,10 @@ enum Command {
         /// Fewer repetitions, smaller problems.
         #[arg(long)]
         quick: bool,
+        /// Draws of the contact path (its effort is chaotic: ranking two
+        /// builds takes tens of draws, see docs/method.md).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..))]
+        draws: u16,
     },
 }
 
@@ -274,8 +278,8 @@ fn run(command: Command) -> anyhow::Result<()> {
             sayln!("wrote {} (solve it to predict the deflated shapes)", out.join("fitted.toml").display());
             Ok(())
         }
-        Command::Bench { quick } => {
-            floatdrop::bench::run(&mut std::io::stdout().lock(), quick)?;
+        Command::Bench { quick, draws } => {
+            floatdrop::bench::run(&mut std::io::stdout().lock(), quick, draws.into())?;
             Ok(())
         }
     }

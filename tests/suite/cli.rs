@@ -34,6 +34,13 @@ fn rejected(path: &Path) -> String {
 }
 
 #[test]
+fn bench_refuses_zero_contact_draws() {
+    let (code, _, err) = floatdrop(&["bench", "--draws", "0"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--draws"), "the error must name the option: {err}");
+}
+
+#[test]
 fn paper_table_tensions_violate_neumann() {
     let dir = tempdir!();
     let path = dir.join("paper.toml");
