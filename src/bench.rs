@@ -14,6 +14,10 @@
 //!   Bo = 1, θw = −π/25, E = 18, ν = 0.5) with and without contact: to
 //!   Ṽ = 0.69 at N = 100 and to Ṽ = 0.4 at N = 200 (and, not with --quick,
 //!   400 with contact and 800 without).
+//! - The contact path at N = 200 to Ṽ = 0.4 under `draws` round-off-level
+//!   perturbations of the path pinning (not with --quick): range, median
+//!   and mean of the Newton iterations — the effort is chaotic in the last
+//!   digits and heavy-tailed, so one run is one draw.
 //! - Sweep `paper-a` (9 points to Ṽ = 0.4, N = 200): wall time on 1 and on all
 //!   cores, without contact and (not with --quick) with the preset's contact.
 //! - Profile extraction of a 1280 × 1024 side view (the worked example at
