@@ -5,14 +5,16 @@
 //! reused by every Newton step.
 //!
 //! The KKT matrix is symmetric indefinite (saddle point: zero diagonal on the
-//! multiplier rows), hence LU with pivoting rather than Cholesky; its
-//! inertia, asked for a converged state's stability, comes from the same
-//! block elimination with the chains factored as L D Lᵀ. Its graph is
+//! multiplier rows), hence no Cholesky: the chains are factored as L D Lᵀ
+//! without pivoting (their diagonal blocks are Hessians plus the
+//! pseudo-time metric), with pivoted band LU wherever a pivot is too small,
+//! and the border by dense LU with pivoting; the inertia, asked for a
+//! converged state's stability, comes from the same block elimination. Its graph is
 //! three chains (the curves) joined at the triple-line node, bordered by the
 //! two dense volume-constraint rows: the factor has O(N) fill.
 //!
-//! The default solver ([`KktSolver`]) eliminates by blocks: band LU per
-//! chain A_cc, then the Schur complement S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB of
+//! The default solver ([`KktSolver`]) eliminates by blocks: a band
+//! factorisation per chain A_cc, then the Schur complement S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB of
 //! the border (triple node, multipliers, auxiliary unknowns and, with
 //! contact, the neighbours of the fourth chain that the nodes of pairs
 //! within d̂ form), with A_Bc kept sparse and S factored densely (faer's
@@ -357,8 +359,8 @@ fn reverse_cuthill_mckee(pattern: &Pattern, nodes: &[usize], member: &[bool], ig
 
 /// LU with partial pivoting of a band matrix (LAPACK `dgbtf2`/`dgbtrs`),
 /// column-major band storage with room for the pivoting fill; or, when
-/// the inertia is wanted and the band is symmetric, L D Lᵀ without pivoting
-/// in its lower half (the signs of D are the band's inertia).
+/// the band is symmetric, L D Lᵀ without pivoting in its lower half (the
+/// signs of D are the band's inertia).
 #[derive(Clone, Debug)]
 struct BandLu {
     n: usize,
@@ -404,10 +406,20 @@ impl BandLu {
     /// below [`LDL_PIVOT`] relative to the largest entry, else the smallest
     /// |pivot| relative to the largest and where it is.
     fn factor_ldl(&mut self) -> Option<(f64, usize)> {
-        let (n, kl) = (self.n, self.kl);
-        let ld = 2 * kl + self.ku + 1;
-        let kv = kl + self.ku;
-        let scale = self.ab.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        match self.kl {
+            3 => self.factor_ldl_with(3),
+            kl => self.factor_ldl_with(kl),
+        }
+    }
+
+    #[inline(always)]
+    fn factor_ldl_with(&mut self, kl: usize) -> Option<(f64, usize)> {
+        let n = self.n;
+        let ld = 2 * kl + kl + 1;
+        let kv = kl + kl;
+        debug_assert_eq!((self.kl, self.ku), (kl, kl));
+        // The largest entry, over the diagonal and the lower band (symmetric).
+        let scale = self.ab.chunks_exact(ld).flat_map(|col| &col[kv..=kv + kl]).fold(0.0f64, |m, v| m.max(v.abs()));
         let (mut pmin, mut pmax, mut at) = (f64::INFINITY, 0.0f64, 0);
         for j in 0..n {
             let m = kl.min(n - 1 - j);
@@ -585,9 +597,20 @@ impl BandLu {
 
     /// [`BandLu::solve_multi`] with L D Lᵀ factors.
     fn solve_ldl(&self, b: &mut [f64], k: usize) {
-        let (n, kl) = (self.n, self.kl);
-        let ld = 2 * kl + self.ku + 1;
-        let kv = kl + self.ku;
+        match (self.kl, k) {
+            (3, 1) => self.solve_ldl_with(b, 3, 1),
+            (3, 3) => self.solve_ldl_with(b, 3, 3),
+            (3, 4) => self.solve_ldl_with(b, 3, 4),
+            (3, 5) => self.solve_ldl_with(b, 3, 5),
+            (kl, k) => self.solve_ldl_with(b, kl, k),
+        }
+    }
+
+    #[inline(always)]
+    fn solve_ldl_with(&self, b: &mut [f64], kl: usize, k: usize) {
+        let n = self.n;
+        let ld = 2 * kl + kl + 1;
+        let kv = kl + kl;
         debug_assert_eq!(b.len(), n * k);
         // L y = b.
         for j in 0..n {
@@ -737,8 +760,10 @@ impl ChainSolver {
         self.skipped.iter().all(|&k| vals[k] == 0.0)
     }
 
-    /// Factor `vals`; with `inertia` the chains are tried as L D Lᵀ and the
-    /// negative eigenvalues counted.
+    /// Factor `vals`: each symmetric chain by L D Lᵀ (no pivoting, about
+    /// half the work of pivoted band LU, whose U has bandwidth kl + ku),
+    /// pivoted LU where a chain is not symmetric or a pivot is below
+    /// [`LDL_PIVOT`]; with `inertia` the negative eigenvalues are counted.
     fn factor(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
         let nb = self.border.len();
         for lu in &mut self.lu {
@@ -758,7 +783,7 @@ impl ChainSolver {
         for c in 0..self.chains.len() {
             let k = self.cols[c].len();
             self.lu[c].ldl = false;
-            let ldl = if inertia && self.lu[c].is_symmetric() { self.lu[c].factor_ldl() } else { None };
+            let ldl = if self.lu[c].is_symmetric() { self.lu[c].factor_ldl() } else { None };
             self.pivots[c] = match ldl {
                 Some(p) => p,
                 None => {
@@ -1326,6 +1351,38 @@ pub(crate) mod tests {
         assert!(!kkt.chain.as_ref().unwrap().lu[0].ldl);
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "LU fallback error {err}");
+    }
+
+    #[test]
+    fn a_plain_factorisation_uses_ldlt_and_falls_back_to_pivoted_lu_at_a_zero_pivot() {
+        // Newton's factorisations (no inertia asked) take L D Lᵀ for
+        // symmetric chains; a zero leading diagonal entry, which L D Lᵀ
+        // cannot pivot around, must send that chain to pivoted LU with the
+        // same solution.
+        let (pattern, mut vals, structure) = structured(&[40, 31, 55], 5, 7, 1);
+        let n = pattern.dim();
+        let value = |i: usize, j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let hash = ((a * 7919 + b * 104729) % 1000) as f64 / 1000.0 - 0.5;
+            if a == b { [6.0, -5.0, 7.0, -6.5, 5.5][a % 5] + hash } else { 0.5 * hash }
+        };
+        for (i, j, k) in pattern.entries() {
+            vals[k] = value(i, j);
+        }
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        kkt.factor(&vals).unwrap();
+        assert!(kkt.chain.as_ref().unwrap().lu.iter().all(|l| l.ldl), "symmetric chains must use L D Lᵀ");
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "L D Lᵀ block elimination error {err}");
+        let first = structure.chains[0][0];
+        let (_, _, k) = pattern.entries().find(|&(i, j, _)| i == first && j == first).unwrap();
+        vals[k] = 0.0;
+        kkt.factor(&vals).unwrap();
+        let lu = &kkt.chain.as_ref().unwrap().lu;
+        assert!(!lu[0].ldl && lu[1].ldl && lu[2].ldl, "only the chain with the zero pivot leaves L D Lᵀ");
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "pivoted LU fallback error {err}");
     }
 
     #[test]
