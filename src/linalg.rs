@@ -415,8 +415,8 @@ impl BandLu {
     #[inline(always)]
     fn factor_ldl_with(&mut self, kl: usize) -> Option<(f64, usize)> {
         let n = self.n;
-        let ld = 2 * kl + kl + 1;
-        let kv = kl + kl;
+        // The band storage of kl = ku (a symmetric band).
+        let (ld, kv) = (3 * kl + 1, 2 * kl);
         debug_assert_eq!((self.kl, self.ku), (kl, kl));
         // The largest entry, over the diagonal and the lower band (symmetric).
         let scale = self.ab.chunks_exact(ld).flat_map(|col| &col[kv..=kv + kl]).fold(0.0f64, |m, v| m.max(v.abs()));
@@ -535,9 +535,6 @@ impl BandLu {
     /// Solve in place for `k` right-hand sides stored row-major
     /// (entry (l, t) of the n × k block at l·k + t).
     fn solve_multi(&self, b: &mut [f64], k: usize) {
-        if self.ldl {
-            return self.solve_ldl(b, k);
-        }
         match (self.kl, self.ku, k) {
             (3, 3, 1) => self.solve_multi_with(b, 3, 3, 1),
             (3, 3, 3) => self.solve_multi_with(b, 3, 3, 3),
@@ -549,6 +546,9 @@ impl BandLu {
 
     #[inline(always)]
     fn solve_multi_with(&self, b: &mut [f64], kl: usize, ku: usize, k: usize) {
+        if self.ldl {
+            return self.solve_ldl_with(b, kl, k);
+        }
         let n = self.n;
         let ld = 2 * kl + ku + 1;
         let kv = kl + ku;
@@ -595,22 +595,12 @@ impl BandLu {
         }
     }
 
-    /// [`BandLu::solve_multi`] with L D Lᵀ factors.
-    fn solve_ldl(&self, b: &mut [f64], k: usize) {
-        match (self.kl, k) {
-            (3, 1) => self.solve_ldl_with(b, 3, 1),
-            (3, 3) => self.solve_ldl_with(b, 3, 3),
-            (3, 4) => self.solve_ldl_with(b, 3, 4),
-            (3, 5) => self.solve_ldl_with(b, 3, 5),
-            (kl, k) => self.solve_ldl_with(b, kl, k),
-        }
-    }
-
+    /// [`BandLu::solve_multi`] with L D Lᵀ factors (ku = kl; dispatched
+    /// there with the bounds known at compile time).
     #[inline(always)]
     fn solve_ldl_with(&self, b: &mut [f64], kl: usize, k: usize) {
         let n = self.n;
-        let ld = 2 * kl + kl + 1;
-        let kv = kl + kl;
+        let (ld, kv) = (3 * kl + 1, 2 * kl);
         debug_assert_eq!(b.len(), n * k);
         // L y = b.
         for j in 0..n {
