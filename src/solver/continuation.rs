@@ -930,7 +930,8 @@ impl Continuation {
     /// Move a converged state `x` that is a saddle off it, along its most
     /// unstable mode ([`super::stability::modes`]): steps of ±s along the
     /// mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest node
-    /// displacement) and a Newton solve from each; the first equilibrium
+    /// displacement) and from each a descent (Newton steps accepted only
+    /// where they lower the merit), then Newton to convergence; the first equilibrium
     /// reached with no unstable mode whose potential is not above the
     /// saddle's beyond round-off is kept (else the lowest one with fewer
     /// modes, strictly below), at most three rounds. Returns the unstable
@@ -941,6 +942,7 @@ impl Continuation {
             m.evaluate(x, &mut f, None).map_or(f64::INFINITY, |e| e.potential)
         };
         let h = crate::evaporation::mean_cap_segment(&model.layout.shape(x));
+        let descent = NewtonSettings { descent_only: true, ..self.settings.newton.clone() };
         for _ in 0..3 {
             let found = super::stability::modes(model, x)?;
             let (modes, Some((lambda, w))) = (found.count, found.most_unstable) else { return Some(found.count) };
@@ -951,7 +953,13 @@ impl Continuation {
                     let dx: Vec<f64> = w.iter().map(|v| sign * s * h * v).collect();
                     let mut xt = contact_limited(model, x, &dx);
                     self.restart(model, &xt);
-                    let r = self.solve(model, &mut xt);
+                    // Downhill first (a Newton solve alone may climb back
+                    // over the saddle to a higher minimum), then Newton to
+                    // convergence from wherever the descent got.
+                    let r = match self.solve_with(model, &mut xt, &descent) {
+                        Ok(r) => Ok(r),
+                        Err(_) => self.solve(model, &mut xt),
+                    };
                     // The count (a factorisation) only for a converged trial.
                     let left = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &xt));
                     let after = potential(model, &xt);

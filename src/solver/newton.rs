@@ -20,7 +20,12 @@
 //! constraints), *or* when it reduces ‖F‖₂ by 1 %. The merit alone stalls
 //! at round-off (φ ~ 10², changes ~ |F|² ≪ ε φ) and blocks the full steps
 //! that move a membrane's regime front by many elements at once; the
-//! residual alone lets steps climb away from a minimum. A step that is no
+//! residual alone lets steps climb away from a minimum. When the first
+//! trial fails and has raised the constraint violation (their curvature
+//! along a step tangent to the linearised constraints: the Maratos effect),
+//! it is moved back onto them with the factors at hand and tested again
+//! (second-order correction, Nocedal & Wright, *Numerical Optimization*
+//! (2006), §15.6). A step that is no
 //! descent direction of φ (an indefinite Hessian) sends the iteration to the
 //! gradient flow. Systems without a potential (the pseudo-arclength
 //! corrector) backtrack on ‖F‖₂ only.
@@ -98,6 +103,11 @@ pub struct NewtonSettings {
     pub fallback_time_step: f64,
     /// Step halvings in the line search.
     pub max_backtracks: usize,
+    /// Accept a step only when it lowers the merit (a descent; not the
+    /// residual alternative of the filter), e.g. to leave a saddle
+    /// downhill. Ignored for systems without a potential.
+    #[serde(skip)]
+    pub descent_only: bool,
 }
 
 impl Default for NewtonSettings {
@@ -108,6 +118,7 @@ impl Default for NewtonSettings {
             initial_time_step: f64::INFINITY,
             fallback_time_step: 1.0,
             max_backtracks: 8,
+            descent_only: false,
         }
     }
 }
@@ -199,6 +210,8 @@ pub struct Newton {
     f_trial: Vec<f64>,
     dx: Vec<f64>,
     x_trial: Vec<f64>,
+    /// Second-order correction of a trial step.
+    soc: Vec<f64>,
     potential: Option<f64>,
     /// The point of a [`Newton::prime`] evaluation held in `f` and `jac`.
     primed: Option<(Vec<f64>, Eval)>,
@@ -218,6 +231,7 @@ impl Newton {
             f_trial: vec![0.0; n],
             dx: vec![0.0; n],
             x_trial: vec![0.0; n],
+            soc: vec![0.0; n],
             potential: None,
             primed: None,
         }
@@ -326,7 +340,8 @@ impl Newton {
         Err(NewtonError::MaximumIterations { iterations: settings.max_iterations, residual: res })
     }
 
-    /// Backtracking along `dx`; returns the accepted residual norm, the
+    /// Backtracking along `dx` (its first trial second-order corrected when
+    /// it raised the constraint violation); returns the accepted residual norm, the
     /// trial's evaluation and the step fraction, with the trial state, residual and Jacobian left in
     /// the `*_trial` buffers; `Err` when [`System::step_limit`] allows no
     /// motion at all.
@@ -360,32 +375,48 @@ impl Newton {
         if alpha <= 0.0 {
             return Err(());
         }
-        for _ in 0..=settings.max_backtracks {
+        let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
+        // Whether a trial passes the filter, and whether it raised Σ|c_k|.
+        let accepts = |f_trial: &[f64], eval: &Eval, alpha: f64, reason: &mut String| -> (bool, bool) {
+            let norm_new = l2(f_trial);
+            let ok = match (merit, eval.potential) {
+                (Some((mu, phi, slope)), Some(pot)) => {
+                    let violation_new: f64 = cons.iter().map(|&k| f_trial[k].abs()).sum();
+                    let phi_new = pot + mu * violation_new;
+                    *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
+                    (slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope)
+                        || (!settings.descent_only && norm_new <= 0.99 * norm)
+                }
+                _ => {
+                    *reason = format!("residual norm {norm_new:.3e} not below {norm:.3e}");
+                    // Newton must decrease ‖F‖ (Armijo); the gradient-flow
+                    // step may let it grow moderately.
+                    if dt.is_finite() { norm_new <= 2.0 * norm } else { norm_new <= (1.0 - 1e-4 * alpha) * norm }
+                }
+            };
+            let violation_grew = cons.iter().map(|&k| f_trial[k].abs()).sum::<f64>() > violation;
+            (ok && norm_new.is_finite(), violation_grew)
+        };
+        for trial in 0..=settings.max_backtracks {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
                 *t = xi + alpha * di;
             }
             match sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)) {
                 Err(e) => *reason = e.to_string(),
                 Ok(eval) => {
-                    let norm_new = l2(&self.f_trial);
-                    let ok = match (merit, eval.potential) {
-                        (Some((mu, phi, slope)), Some(pot)) => {
-                            let phi_new = pot + mu * cons.iter().map(|&k| self.f_trial[k].abs()).sum::<f64>();
-                            *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
-                            (slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope) || norm_new <= 0.99 * norm
-                        }
-                        _ => {
-                            *reason = format!("residual norm {norm_new:.3e} not below {norm:.3e}");
-                            // Newton must decrease ‖F‖ (Armijo); the gradient-flow
-                            // step may let it grow moderately.
-                            if dt.is_finite() {
-                                norm_new <= 2.0 * norm
-                            } else {
-                                norm_new <= (1.0 - 1e-4 * alpha) * norm
-                            }
-                        }
-                    };
-                    if ok && norm_new.is_finite() {
+                    let (ok, violation_grew) = accepts(&self.f_trial, &eval, alpha, reason);
+                    if ok {
+                        return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha)));
+                    }
+                    // Second-order correction (Nocedal & Wright, §15.6):
+                    // the constraints' curvature raised their violation
+                    // (the Maratos effect of the ℓ1 merit).
+                    if trial == 0
+                        && violation_grew
+                        && merit.is_some()
+                        && let Some(eval) = self.corrected_trial(sys, x, alpha)
+                        && accepts(&self.f_trial, &eval, alpha, &mut String::new()).0
+                    {
                         return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha)));
                     }
                 }
@@ -393,6 +424,26 @@ impl Newton {
             alpha *= 0.5;
         }
         Ok(None)
+    }
+
+    /// The trial x + αδ moved back onto the linearised constraints with the
+    /// factors at hand: x + αδ + s with J s = −(0, F_c(x + αδ)), evaluated
+    /// into the `*_trial` buffers; `None` where the solve fails, the step
+    /// limit cuts x + αδ + s or it cannot be evaluated.
+    fn corrected_trial(&mut self, sys: &impl System, x: &[f64], alpha: f64) -> Option<Eval> {
+        self.soc.fill(0.0);
+        for &k in sys.multipliers() {
+            self.soc[k] = -self.f_trial[k];
+        }
+        self.lu.solve(&mut self.soc).ok()?;
+        self.soc.iter_mut().zip(&self.dx).for_each(|(s, d)| *s += alpha * d);
+        if sys.step_limit(x, &self.soc) < 1.0 {
+            return None;
+        }
+        for ((t, xi), si) in self.x_trial.iter_mut().zip(x).zip(&self.soc) {
+            *t = xi + si;
+        }
+        sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)).ok()
     }
 
     /// Factor J(x) and solve J y = rhs in place (tangents, predictors).
@@ -480,5 +531,88 @@ mod tests {
         newton.solve(&sys, &mut other, &settings).unwrap();
         assert_eq!(sys.evaluations.get(), unprimed + 1);
         assert_eq!(other, plain);
+    }
+
+    /// Nocedal & Wright's Example 15.4, the Maratos effect: minimise
+    /// Π = 2(x₁² + x₂² − 1) − x₁ on the unit circle c = x₁² + x₂² − 1 = 0
+    /// (solution (1, 0), λ = 3/2). Unknowns (x₁, x₂, λ), F = (∇Π − λ∇c, −c).
+    struct Maratos {
+        pattern: Pattern,
+    }
+
+    impl Maratos {
+        fn residual(z: &[f64]) -> [f64; 3] {
+            let c = z[0] * z[0] + z[1] * z[1] - 1.0;
+            [4.0 * z[0] - 1.0 - 2.0 * z[2] * z[0], 4.0 * z[1] - 2.0 * z[2] * z[1], -c]
+        }
+        fn jacobian(z: &[f64]) -> nalgebra::Matrix3<f64> {
+            let h = 4.0 - 2.0 * z[2];
+            nalgebra::Matrix3::new(h, 0.0, -2.0 * z[0], 0.0, h, -2.0 * z[1], -2.0 * z[0], -2.0 * z[1], 0.0)
+        }
+        fn potential(z: &[f64]) -> f64 {
+            2.0 * (z[0] * z[0] + z[1] * z[1] - 1.0) - z[0]
+        }
+    }
+
+    impl System for Maratos {
+        fn pattern(&self) -> &Pattern {
+            &self.pattern
+        }
+        fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+            f.copy_from_slice(&Self::residual(x));
+            if let Some(j) = jac {
+                let m = Self::jacobian(x);
+                for r in 0..3 {
+                    for c in 0..3 {
+                        j[self.pattern.slot(r, c)] = m[(r, c)];
+                    }
+                }
+            }
+            Ok(Eval { round_off: 0.0, potential: Some(Self::potential(x)) })
+        }
+        fn multipliers(&self) -> &[usize] {
+            &[2]
+        }
+        fn residual_norm(&self, f: &[f64]) -> f64 {
+            l2(f)
+        }
+        fn add_metric(&self, jac: &mut [f64], scale: f64) {
+            jac[self.pattern.slot(0, 0)] += scale;
+            jac[self.pattern.slot(1, 1)] += scale;
+        }
+    }
+
+    #[test]
+    fn a_step_the_constraint_curvature_blocks_is_taken_with_its_second_order_correction() {
+        let sys = Maratos { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))) };
+        // On the circle at θ = 1.5 with the optimal multiplier, Newton's full
+        // step raises the ℓ1 merit (μ = 2|λ⁺| + 1) and barely lowers ‖F‖:
+        // both acceptance tests reject it.
+        let z0 = [1.5f64.cos(), 1.5f64.sin(), 1.5];
+        let lu = Maratos::jacobian(&z0).lu();
+        let f0 = nalgebra::Vector3::from(Maratos::residual(&z0));
+        let step = lu.solve(&-f0).unwrap();
+        let z1: Vec<f64> = z0.iter().zip(step.iter()).map(|(z, d)| z + d).collect();
+        let f1 = Maratos::residual(&z1);
+        let mu = 2.0 * z1[2].abs() + 1.0;
+        let merit = |z: &[f64], f: &[f64; 3]| Maratos::potential(z) + mu * f[2].abs();
+        assert!(merit(&z1, &f1) > merit(&z0, &Maratos::residual(&z0)) + 1.0);
+        assert!(l2(&f1) > 0.99 * f0.norm());
+        // The correction J s = −(0, 0, F_c(z1)) with the same matrix.
+        let soc = lu.solve(&nalgebra::Vector3::new(0.0, 0.0, -f1[2])).unwrap();
+        let z2: Vec<f64> = z1.iter().zip(soc.iter()).map(|(z, s)| z + s).collect();
+        assert!(l2(&Maratos::residual(&z2)) < 0.5 * f0.norm());
+
+        let mut newton = Newton::new(&sys);
+        let one = NewtonSettings { max_iterations: 1, tolerance: 1e-300, ..NewtonSettings::default() };
+        let mut z = z0.to_vec();
+        assert!(newton.solve(&sys, &mut z, &one).is_err());
+        for (a, b) in z.iter().zip(&z2) {
+            assert!((a - b).abs() < 1e-14, "first iterate {z:?}, corrected full step {z2:?}");
+        }
+        // And on to the solution, quadratically.
+        let report = newton.solve(&sys, &mut z, &NewtonSettings::default()).unwrap();
+        assert!((z[0] - 1.0).abs() < 1e-10 && z[1].abs() < 1e-10 && (z[2] - 1.5).abs() < 1e-10, "{z:?}");
+        assert!(report.iterations <= 6, "{report:?}");
     }
 }

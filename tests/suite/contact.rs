@@ -112,14 +112,14 @@ fn contact_removes_the_crossings_of_the_paper_model() {
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // Whether a contact path passes its stalls depends on the last digits
     // of the iterates, so a failure is retried with the path pinning
-    // η × (1 + 1e-9). The benchmark draw this test used to take needs no
-    // retry since the eighth session (none of forty draws does); this point
-    // of the 40 × 40 sweep (γ2 = 1.75, Bo = 1.031, N = 100) stalls on its
-    // first attempt and completes on the first retry. Which points need a
-    // retry moves with any change of the iterates' last digits: if one lets
-    // it pass without, pick another that needs one (the test must exercise
-    // the retry; the γ2 = 1.75 row of that sweep has one or two).
-    let p = params(1.75, 1.0307692307692307, -PI / 25.0, 0.6);
+    // η × (1 + 1e-9). This point of the 40 × 40 sweep (γ2 = 1.725,
+    // Bo = 1.25, N = 100) stalls on its first attempt and completes on the
+    // first retry (the twelfth session's second-order correction let the
+    // point used before, γ2 = 1.75, Bo = 1.031, pass without). Which points
+    // need a retry moves with any change of the iterates' last digits: if
+    // one lets it pass without, pick another that needs one (the test must
+    // exercise the retry; the γ2 ≤ 1.75 rows of that sweep have a few).
+    let p = params(1.725, 1.25, -PI / 25.0, 0.6);
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let opts = with_contact(0.1);
     let mut last = None;
@@ -138,14 +138,18 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
 
 #[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
-    // Deep in contact (Ṽ = 0.05; Ṽ = 0.1 is now reached and lowered) the path stops; the
+    // Deep in contact, with a tight budget of 30 Newton iterations per
+    // solve, the path stops (with the default budget Ṽ = 0.05 and even 0.01
+    // are now reached and lowered); the
     // state handed out for `last_converged` (index None) must evaluate with
     // the model it comes with (its candidates rebuilt around it), since the
     // CLI and the sweeps summarise it (a stale candidate set made that
     // summary panic after a failed tangent).
     let p = benchmark();
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
-    let opts = with_contact(0.1);
+    let mut opts = with_contact(0.1);
+    opts.continuation.newton.max_iterations = 30;
+    opts.continuation.rescue_iterations = 30;
     let mut handed_out = None;
     let result = evaporate(&reference, laws(&p), &[0.05], &opts, |s| {
         if s.index.is_none() {
@@ -153,7 +157,7 @@ fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
             handed_out = Some(s.model.evaluate(s.x, &mut f, None).map(|_| s.model.physics.drop_volume));
         }
     });
-    let e = result.expect_err("the path cannot reach Ṽ = 0.05 (if it now can, pick a deeper target)");
+    let e = result.expect_err("the path cannot reach Ṽ = 0.05 on 30 iterations (if it now can, tighten the budget)");
     println!("stopped: {e}");
     let v = handed_out.expect("the stopped path hands out its last state").expect("that state evaluates");
     assert!(v < 1.0, "stopped at Ṽ = {v}");
