@@ -414,7 +414,7 @@ impl Newton {
                     if trial == 0
                         && violation_grew
                         && merit.is_some()
-                        && let Some(eval) = self.corrected_trial(sys, x, alpha)
+                        && let Some(eval) = self.corrected_trial(sys, x, alpha, dt)
                         && accepts(&self.f_trial, &eval, alpha, &mut String::new()).0
                     {
                         return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha)));
@@ -429,13 +429,36 @@ impl Newton {
     /// The trial x + αδ moved back onto the linearised constraints with the
     /// factors at hand: x + αδ + s with J s = −(0, F_c(x + αδ)), evaluated
     /// into the `*_trial` buffers; `None` where the solve fails, the step
-    /// limit cuts x + αδ + s or it cannot be evaluated.
-    fn corrected_trial(&mut self, sys: &impl System, x: &[f64], alpha: f64) -> Option<Eval> {
+    /// limit cuts x + αδ + s or it cannot be evaluated. J has the exact
+    /// constraint rows also in a pseudo-time step, whose factored matrix
+    /// relaxes them by −(w/Δt) on the multipliers' diagonal (the relaxed
+    /// rows would restore only part of the violation): the relaxation is
+    /// removed by the Woodbury formula, m more solves for m constraints.
+    fn corrected_trial(&mut self, sys: &impl System, x: &[f64], alpha: f64, dt: f64) -> Option<Eval> {
+        let cons = sys.multipliers();
         self.soc.fill(0.0);
-        for &k in sys.multipliers() {
+        for &k in cons {
             self.soc[k] = -self.f_trial[k];
         }
         self.lu.solve(&mut self.soc).ok()?;
+        let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
+        if relax > 0.0 {
+            // (A + relax·UUᵀ)⁻¹ r = y − Z (I/relax + UᵀZ)⁻¹ Uᵀy with
+            // y = A⁻¹r, Z = A⁻¹U, U the multipliers' unit columns.
+            let m = cons.len();
+            let mut z = vec![vec![0.0; x.len()]; m];
+            for (zj, &k) in z.iter_mut().zip(cons) {
+                zj[k] = 1.0;
+                self.lu.solve(zj).ok()?;
+            }
+            let capacitance =
+                nalgebra::DMatrix::from_fn(m, m, |i, j| z[j][cons[i]] + if i == j { 1.0 / relax } else { 0.0 });
+            let uy = nalgebra::DVector::from_iterator(m, cons.iter().map(|&k| self.soc[k]));
+            let w = capacitance.lu().solve(&uy)?;
+            for (zj, wj) in z.iter().zip(w.iter()) {
+                self.soc.iter_mut().zip(zj).for_each(|(s, z)| *s -= wj * z);
+            }
+        }
         self.soc.iter_mut().zip(&self.dx).for_each(|(s, d)| *s += alpha * d);
         if sys.step_limit(x, &self.soc) < 1.0 {
             return None;
@@ -538,6 +561,8 @@ mod tests {
     /// (solution (1, 0), λ = 3/2). Unknowns (x₁, x₂, λ), F = (∇Π − λ∇c, −c).
     struct Maratos {
         pattern: Pattern,
+        /// Pseudo-time relaxation weight w of the multiplier's row.
+        relax: f64,
     }
 
     impl Maratos {
@@ -573,18 +598,22 @@ mod tests {
         fn multipliers(&self) -> &[usize] {
             &[2]
         }
+        fn multiplier_metric(&self) -> f64 {
+            self.relax
+        }
         fn residual_norm(&self, f: &[f64]) -> f64 {
             l2(f)
         }
         fn add_metric(&self, jac: &mut [f64], scale: f64) {
             jac[self.pattern.slot(0, 0)] += scale;
             jac[self.pattern.slot(1, 1)] += scale;
+            jac[self.pattern.slot(2, 2)] -= scale * self.relax;
         }
     }
 
     #[test]
     fn a_step_the_constraint_curvature_blocks_is_taken_with_its_second_order_correction() {
-        let sys = Maratos { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))) };
+        let sys = Maratos { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))), relax: 0.0 };
         // On the circle at θ = 1.5 with the optimal multiplier, Newton's full
         // step raises the ℓ1 merit (μ = 2|λ⁺| + 1) and barely lowers ‖F‖:
         // both acceptance tests reject it.
@@ -614,5 +643,39 @@ mod tests {
         let report = newton.solve(&sys, &mut z, &NewtonSettings::default()).unwrap();
         assert!((z[0] - 1.0).abs() < 1e-10 && z[1].abs() < 1e-10 && (z[2] - 1.5).abs() < 1e-10, "{z:?}");
         assert!(report.iterations <= 6, "{report:?}");
+    }
+
+    #[test]
+    fn a_pseudo_time_correction_solves_the_exact_constraint_rows() {
+        // In a pseudo-time step the factored matrix relaxes the constraint
+        // row by −w/Δt; the correction must still satisfy the exact row,
+        // −∇c·s = −F_c(x + αδ), with (H + M/Δt) s_x − ∇c s_λ = 0.
+        let sys = Maratos { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))), relax: 1.0 };
+        let (dt, alpha) = (0.5, 0.75);
+        let z0 = [1.5f64.cos(), 1.5f64.sin(), 1.5];
+        let mut newton = Newton::new(&sys);
+        let mut mat = vec![0.0; sys.pattern.nnz()];
+        sys.evaluate(&z0, &mut newton.f, Some(&mut mat)).unwrap();
+        sys.add_metric(&mut mat, 1.0 / dt);
+        newton.lu.factor(&mat).unwrap();
+        newton.dx = newton.f.iter().map(|f| -f).collect();
+        newton.lu.solve(&mut newton.dx).unwrap();
+        let trial: Vec<f64> = z0.iter().zip(&newton.dx).map(|(z, d)| z + alpha * d).collect();
+        let f_c = Maratos::residual(&trial)[2];
+        newton.f_trial = Maratos::residual(&trial).to_vec();
+        newton.corrected_trial(&sys, &z0, alpha, dt).expect("the corrected trial evaluates");
+        let s: Vec<f64> = newton.soc.iter().zip(&newton.dx).map(|(c, d)| c - alpha * d).collect();
+        let mut exact = Maratos::jacobian(&z0);
+        exact[(0, 0)] += 1.0 / dt;
+        exact[(1, 1)] += 1.0 / dt;
+        let lhs = exact * nalgebra::Vector3::from_column_slice(&s);
+        assert!(f_c.abs() > 1e-3, "the trial must violate the constraint ({f_c})");
+        assert!(lhs[0].abs() < 1e-12 && lhs[1].abs() < 1e-12, "{lhs:?}");
+        assert!((lhs[2] + f_c).abs() < 1e-12 * f_c.abs().max(1.0), "exact row {} against {}", lhs[2], -f_c);
+        // The relaxed rows alone would leave part of the violation.
+        let mut relaxed = vec![0.0, 0.0, -f_c];
+        newton.lu.solve(&mut relaxed).unwrap();
+        let partial = (exact * nalgebra::Vector3::from_column_slice(&relaxed))[2];
+        assert!((partial + f_c).abs() > 1e-3 * f_c.abs(), "{partial} against {}", -f_c);
     }
 }

@@ -112,14 +112,14 @@ fn contact_removes_the_crossings_of_the_paper_model() {
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // Whether a contact path passes its stalls depends on the last digits
     // of the iterates, so a failure is retried with the path pinning
-    // η × (1 + 1e-9). This point of the 40 × 40 sweep (γ2 = 1.725,
-    // Bo = 1.25, N = 100) stalls on its first attempt and completes on the
-    // first retry (the twelfth session's second-order correction let the
-    // point used before, γ2 = 1.75, Bo = 1.031, pass without). Which points
+    // η × (1 + 1e-9). This point of the 40 × 40 sweep (γ2 = 1.7, Bo = 1.9,
+    // N = 100) stalls on its first attempt and completes on the first retry
+    // (the twelfth session's second-order correction let the points used
+    // before, (1.75, 1.031) and (1.725, 1.25), pass without). Which points
     // need a retry moves with any change of the iterates' last digits: if
     // one lets it pass without, pick another that needs one (the test must
     // exercise the retry; the γ2 ≤ 1.75 rows of that sweep have a few).
-    let p = params(1.725, 1.25, -PI / 25.0, 0.6);
+    let p = params(1.7, 1.9, -PI / 25.0, 0.6);
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let opts = with_contact(0.1);
     let mut last = None;
