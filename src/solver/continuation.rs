@@ -930,11 +930,13 @@ impl Continuation {
     /// Move a converged state `x` that is a saddle off it, along its most
     /// unstable mode ([`super::stability::modes`]): steps of ±s along the
     /// mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest node
-    /// displacement) and from each a descent (Newton steps accepted only
-    /// where they lower the merit), then Newton to convergence; the first equilibrium
+    /// displacement), each start moved back onto the volume constraints,
+    /// and from each a descent (Newton steps accepted only where they lower
+    /// the merit), then Newton to convergence; the first equilibrium
     /// reached with no unstable mode whose potential is not above the
-    /// saddle's beyond round-off is kept (else the lowest one with fewer
-    /// modes, strictly below), at most three rounds. Returns the unstable
+    /// saddle's beyond round-off is kept (else the one with fewest modes,
+    /// no more than the saddle's, then lowest potential, strictly below),
+    /// at most three rounds. Returns the unstable
     /// modes left (`None`: unknown); `x` changes only to such a state.
     pub fn leave_saddle(&mut self, model: &mut Model, x: &mut Vec<f64>) -> Option<usize> {
         let potential = |m: &Model, x: &[f64]| {
@@ -953,6 +955,10 @@ impl Continuation {
                     let dx: Vec<f64> = w.iter().map(|v| sign * s * h * v).collect();
                     let mut xt = contact_limited(model, x, &dx);
                     self.restart(model, &xt);
+                    // The mode is tangent to the volume constraints only to
+                    // first order: restore them, or the merit the descent
+                    // follows may lie above the saddle's while Π lies below.
+                    self.onto_constraints(model, &mut xt);
                     // Downhill first (a Newton solve alone may climb back
                     // over the saddle to a higher minimum), then Newton to
                     // convergence from wherever the descent got.
@@ -976,8 +982,10 @@ impl Continuation {
                     // along a fold's soft mode); fewer modes must descend.
                     let slack = 1e-13 * before.abs();
                     let lower = if left == Some(0) { after < before + slack } else { after < before - slack };
-                    if r.is_ok() && lower && left.is_some_and(|l| l < modes) {
-                        if best.as_ref().is_none_or(|b| after < b.0) {
+                    // A lower saddle with as many modes is progress too (the
+                    // next round leaves it): fewer modes first, then lower Π.
+                    if r.is_ok() && lower && left.is_some_and(|l| l <= modes) {
+                        if best.as_ref().is_none_or(|b| (left.unwrap(), after) < (b.1, b.0)) {
                             best = Some((after, left.unwrap(), xt));
                         }
                         if left == Some(0) {
@@ -1001,6 +1009,24 @@ impl Continuation {
             }
         }
         super::stability::unstable_modes(model, x)
+    }
+
+    /// One Newton correction of the volume constraints alone at `x`
+    /// (J s = −(0, F_c(x)), cut by the collision check); `x` unchanged
+    /// where it cannot be evaluated or solved.
+    fn onto_constraints(&mut self, model: &mut Model, x: &mut Vec<f64>) {
+        let mut f = vec![0.0; x.len()];
+        if model.evaluate(x, &mut f, None).is_err() {
+            return;
+        }
+        let mut s = vec![0.0; x.len()];
+        for &k in model.multipliers() {
+            s[k] = -f[k];
+        }
+        if self.base.solve_linearised(&*model, x, &mut s).is_ok() {
+            *x = contact_limited(model, x, &s);
+            self.restart(model, x);
+        }
     }
 
     /// Continuation of a regularisation `reg` of `model` from `from` down

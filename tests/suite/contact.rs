@@ -109,6 +109,22 @@ fn contact_removes_the_crossings_of_the_paper_model() {
 }
 
 #[test]
+fn contact_states_that_end_on_saddles_leave_them_for_minima() {
+    // At N = 200 the benchmark's lowering to Ṽ = 0.69 ends on a saddle with
+    // two unstable modes: its exit needs the trial starts moved back onto
+    // the volume constraints (from the raw starts the descents return to
+    // the saddle). At (γ2, Bo) = (1.85, 1.6), Ṽ = 0.4 (a point of the 8 × 8
+    // sweep) every trial from the one-mode saddle reaches another one-mode
+    // saddle or none: the exit must pass through the lowest of them. Before
+    // both (twelfth session) the two states were reported as saddles.
+    for (p, v) in [(benchmark(), 0.69), (params(1.85, 1.6, -PI / 25.0, 0.6), 0.4)] {
+        let states = path(&p, 200, &[v], &with_contact(0.1));
+        let modes = state::unstable_modes(&states[0].model, &states[0].x);
+        assert_eq!(modes, Some(0), "γ2 = {}, Bo = {}, Ṽ = {v}", p.gamma2, p.bond);
+    }
+}
+
+#[test]
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // Whether a contact path passes its stalls depends on the last digits
     // of the iterates, so a failure is retried with the path pinning
