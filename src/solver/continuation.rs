@@ -944,7 +944,10 @@ impl Continuation {
             m.evaluate(x, &mut f, None).map_or(f64::INFINITY, |e| e.potential)
         };
         let h = crate::evaporation::mean_cap_segment(&model.layout.shape(x));
-        let descent = NewtonSettings { descent_only: true, ..self.settings.newton.clone() };
+        // A short descent: where it has not converged in 20 iterations,
+        // Newton from its end is cheaper (paper-c 4375 → 3491 iterations
+        // against 60, the same minima on the sweeps).
+        let descent = NewtonSettings { descent_only: true, max_iterations: 20, ..self.settings.newton.clone() };
         for _ in 0..3 {
             let found = super::stability::modes(model, x)?;
             let (modes, Some((lambda, w))) = (found.count, found.most_unstable) else { return Some(found.count) };
