@@ -1015,18 +1015,11 @@ impl Continuation {
     }
 
     /// One Newton correction of the volume constraints alone at `x`
-    /// (J s = −(0, F_c(x)), cut by the collision check); `x` unchanged
-    /// where it cannot be evaluated or solved.
+    /// ([`Newton::constraint_correction`], cut by the collision check); `x`
+    /// unchanged where it cannot be evaluated or solved.
     fn onto_constraints(&mut self, model: &mut Model, x: &mut Vec<f64>) {
-        let mut f = vec![0.0; x.len()];
-        if model.evaluate(x, &mut f, None).is_err() {
-            return;
-        }
         let mut s = vec![0.0; x.len()];
-        for &k in model.multipliers() {
-            s[k] = -f[k];
-        }
-        if self.base.solve_linearised(&*model, x, &mut s).is_ok() {
+        if self.base.constraint_correction(&*model, x, &mut s).is_ok() {
             *x = contact_limited(model, x, &s);
             self.restart(model, x);
         }

@@ -354,9 +354,9 @@ impl Newton {
         reason: &mut String,
     ) -> Result<Option<(f64, Eval, f64)>, ()> {
         let cons = sys.multipliers();
+        let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
         let merit = self.potential.filter(|_| !cons.is_empty()).map(|pot| {
             let mu = 2.0 * cons.iter().map(|&k| (x[k] + self.dx[k]).abs()).fold(0.0, f64::max) + 1.0;
-            let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
             let mut slope: f64 = self.f.iter().zip(&self.dx).map(|(f, d)| f * d).sum();
             // The linearised constraint rows: ∇c_k·δx = F_k − (w/Δt) δ_k
             // (the pseudo-time relaxation of the multipliers, zero for Newton).
@@ -375,13 +375,12 @@ impl Newton {
         if alpha <= 0.0 {
             return Err(());
         }
-        let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
         // Whether a trial passes the filter, and whether it raised Σ|c_k|.
         let accepts = |f_trial: &[f64], eval: &Eval, alpha: f64, reason: &mut String| -> (bool, bool) {
             let norm_new = l2(f_trial);
+            let violation_new: f64 = cons.iter().map(|&k| f_trial[k].abs()).sum();
             let ok = match (merit, eval.potential) {
                 (Some((mu, phi, slope)), Some(pot)) => {
-                    let violation_new: f64 = cons.iter().map(|&k| f_trial[k].abs()).sum();
                     let phi_new = pot + mu * violation_new;
                     *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
                     (slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope)
@@ -394,8 +393,7 @@ impl Newton {
                     if dt.is_finite() { norm_new <= 2.0 * norm } else { norm_new <= (1.0 - 1e-4 * alpha) * norm }
                 }
             };
-            let violation_grew = cons.iter().map(|&k| f_trial[k].abs()).sum::<f64>() > violation;
-            (ok && norm_new.is_finite(), violation_grew)
+            (ok && norm_new.is_finite(), violation_new > violation)
         };
         for trial in 0..=settings.max_backtracks {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
@@ -436,10 +434,7 @@ impl Newton {
     /// removed by the Woodbury formula, m more solves for m constraints.
     fn corrected_trial(&mut self, sys: &impl System, x: &[f64], alpha: f64, dt: f64) -> Option<Eval> {
         let cons = sys.multipliers();
-        self.soc.fill(0.0);
-        for &k in cons {
-            self.soc[k] = -self.f_trial[k];
-        }
+        constraint_rhs(&self.f_trial, cons, &mut self.soc);
         self.lu.solve(&mut self.soc).ok()?;
         let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
         if relax > 0.0 {
@@ -469,12 +464,31 @@ impl Newton {
         sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)).ok()
     }
 
+    /// The Newton correction of the constraints alone at `x`: s with
+    /// J(x) s = −(0, F_c(x)) (one evaluation and factorisation).
+    pub fn constraint_correction(&mut self, sys: &impl System, x: &[f64], s: &mut [f64]) -> Result<(), NewtonError> {
+        self.primed = None;
+        sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        self.lu.factor(&self.jac).map_err(NewtonError::Linear)?;
+        constraint_rhs(&self.f, sys.multipliers(), s);
+        self.lu.solve(s).map_err(NewtonError::Linear)
+    }
+
     /// Factor J(x) and solve J y = rhs in place (tangents, predictors).
     pub fn solve_linearised(&mut self, sys: &impl System, x: &[f64], rhs: &mut [f64]) -> Result<(), NewtonError> {
         self.primed = None;
         sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
         self.lu.factor(&self.jac).map_err(NewtonError::Linear)?;
         self.lu.solve(rhs).map_err(NewtonError::Linear)
+    }
+}
+
+/// The right-hand side (0, −F_c) of a constraints-only correction: −F at
+/// the constraint rows `cons`, zero elsewhere.
+fn constraint_rhs(f: &[f64], cons: &[usize], rhs: &mut [f64]) {
+    rhs.fill(0.0);
+    for &k in cons {
+        rhs[k] = -f[k];
     }
 }
 
@@ -566,6 +580,9 @@ mod tests {
     }
 
     impl Maratos {
+        fn new(relax: f64) -> Self {
+            Self { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))), relax }
+        }
         fn residual(z: &[f64]) -> [f64; 3] {
             let c = z[0] * z[0] + z[1] * z[1] - 1.0;
             [4.0 * z[0] - 1.0 - 2.0 * z[2] * z[0], 4.0 * z[1] - 2.0 * z[2] * z[1], -c]
@@ -613,7 +630,7 @@ mod tests {
 
     #[test]
     fn a_step_the_constraint_curvature_blocks_is_taken_with_its_second_order_correction() {
-        let sys = Maratos { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))), relax: 0.0 };
+        let sys = Maratos::new(0.0);
         // On the circle at θ = 1.5 with the optimal multiplier, Newton's full
         // step raises the ℓ1 merit (μ = 2|λ⁺| + 1) and barely lowers ‖F‖:
         // both acceptance tests reject it.
@@ -650,7 +667,7 @@ mod tests {
         // In a pseudo-time step the factored matrix relaxes the constraint
         // row by −w/Δt; the correction must still satisfy the exact row,
         // −∇c·s = −F_c(x + αδ), with (H + M/Δt) s_x − ∇c s_λ = 0.
-        let sys = Maratos { pattern: Pattern::new(3, (0..3).flat_map(|r| (0..3).map(move |c| (r, c)))), relax: 1.0 };
+        let sys = Maratos::new(1.0);
         let (dt, alpha) = (0.5, 0.75);
         let z0 = [1.5f64.cos(), 1.5f64.sin(), 1.5];
         let mut newton = Newton::new(&sys);
