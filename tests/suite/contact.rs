@@ -125,6 +125,47 @@ fn contact_states_that_end_on_saddles_leave_them_for_minima() {
 }
 
 #[test]
+fn contact_states_reached_along_different_paths_differ_by_less_than_the_mesh_error() {
+    // With contact a discrete state is one of several nearby equilibria (the
+    // fold's patch edges can settle an element apart), and which one a path
+    // reaches depends on its steps. At (γ2, Bo) = (1.85, 1.3), Ṽ = 0.4 (a
+    // point of the 8 × 8 sweep) the default steps and coarse ones (ΔṼ from
+    // 0.1, at most 0.2) reach states 2.9e-4 apart in p at N = 200, with
+    // different regime maps next to the contact, both 1.5e-4 from N = 400,
+    // where the two paths agree to 1e-5 (thirteenth session). The spread is
+    // a discretisation effect: it must stay below the coarser mesh's error
+    // and shrink under refinement. Which paths split moves with the last
+    // digits of the iterates; a failure here means the path dependence at
+    // N = 400 has grown to the size of the N = 200 error.
+    let p = params(1.85, 1.3, -PI / 25.0, 0.6);
+    let mut coarse = with_contact(0.1);
+    coarse.continuation.initial_step = 0.1;
+    coarse.continuation.max_step = 0.2;
+    let pressure = |n: usize, opts: &EvaporationOptions| {
+        let s = path(&p, n, &[0.4], opts);
+        assert_eq!(state::crossings(&s[0].shape()).len(), 0);
+        state::summary(&s[0].model, &s[0].x).p
+    };
+    let fine = [pressure(400, &with_contact(0.1)), pressure(400, &coarse)];
+    let mid = [pressure(200, &with_contact(0.1)), pressure(200, &coarse)];
+    let spread_fine = (fine[0] - fine[1]).abs();
+    let error_mid = mid.iter().map(|m| (m - fine[0]).abs()).fold(0.0, f64::max);
+    println!(
+        "p at N = 200: {:.8} / {:.8} (spread {:.2e}), N = 400: {:.8} / {:.8} (spread {spread_fine:.2e}); N = 200 error {error_mid:.2e}",
+        mid[0],
+        mid[1],
+        (mid[0] - mid[1]).abs(),
+        fine[0],
+        fine[1],
+    );
+    assert!(error_mid < 5e-4, "N = 200 states {error_mid:.2e} from N = 400");
+    assert!(
+        spread_fine < 0.25 * error_mid,
+        "the paths' spread at N = 400 ({spread_fine:.2e}) is not well below the N = 200 error ({error_mid:.2e})"
+    );
+}
+
+#[test]
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // Whether a contact path passes its stalls depends on the last digits
     // of the iterates, so a failure is retried with the path pinning
