@@ -613,7 +613,7 @@ impl Model {
     /// apart (0.8 of the first time of impact of a candidate pair), cap nodes
     /// off the axis, watched pairs and every pair outside the candidates
     /// beyond d̂ (so the barrier misses none; see
-    /// [`crate::contact::unlisted_step`]).
+    /// [`crate::contact::step_bounds`]).
     ///
     /// The last two limits are artefacts of a fixed candidate set, not of
     /// the physics, and a refresh lifts them: the limit is then 0, which asks
@@ -638,7 +638,9 @@ impl Model {
         let mut zero = vec![0.0; x.len()];
         zero[..geo].copy_from_slice(&dx[..geo]);
         let (from, step) = (self.layout.shape(x), self.displacement_shape(&zero));
-        let mut alpha = crate::contact::max_step(&from, &step, &cm.candidates).min(1.0);
+        let radius = cm.barrier.d_hat + cm.margin;
+        let bounds = crate::contact::step_bounds(&from, &step, &cm.candidates, &cm.watched, cm.barrier.d_hat, radius);
+        let mut alpha = bounds.impact.min(1.0);
         for c in 0..2 {
             for (p, d) in from.curves[c].iter().zip(&step.curves[c]).skip(1) {
                 if d.r < 0.0 {
@@ -649,28 +651,19 @@ impl Model {
         // A step that moves some node further than the candidates reach is
         // an overshoot for the line search to cut, not a reason to refresh.
         let moderate = dx[..geo].iter().all(|d| d.abs() <= 0.5 * cm.margin);
-        let (watched, limiting) = crate::contact::watched_step(&from, &step, &cm.watched, cm.barrier.d_hat);
-        if watched < alpha {
+        if bounds.watched < alpha {
             // Pairs that a step wanted to bring within d̂ join the barrier at the next refresh.
-            cm.approaching.borrow_mut().extend(limiting);
-            if moderate && watched < REFRESH_FRACTION * alpha {
+            cm.approaching.borrow_mut().extend(bounds.approaching);
+            if moderate && bounds.watched < REFRESH_FRACTION * alpha {
                 return 0.0;
             }
-            alpha = watched;
+            alpha = bounds.watched;
         }
-        let (unlisted, refreshable) = crate::contact::unlisted_step(
-            &from,
-            &step,
-            &cm.candidates,
-            &cm.watched,
-            cm.barrier.d_hat,
-            cm.barrier.d_hat + cm.margin,
-        );
-        if unlisted < alpha {
-            if refreshable {
+        if bounds.unlisted < alpha {
+            if bounds.refreshable {
                 return 0.0;
             }
-            alpha = unlisted;
+            alpha = bounds.unlisted;
         }
         alpha
     }
@@ -986,6 +979,11 @@ impl Model {
         ev: &mut Evaluation,
     ) -> Result<(), InvalidState> {
         for (pair, ps) in cm.candidates.iter().zip(&cm.slots) {
+            // Most candidates lie beyond d̂: the box gap (a lower bound of
+            // the distance) passes them without the distance.
+            if pair.box_gap(shape) >= cm.barrier.d_hat {
+                continue;
+            }
             let [p, a, b] = pair.points(shape);
             let w = cm.weights[pair.node.0][pair.node.1];
             let (d, _) = crate::energy::contact::point_segment(p, a, b);

@@ -158,35 +158,68 @@ pub fn covers(shape: &Shape, candidates: &[Pair], d_hat: f64) -> bool {
     near_pairs(shape, None, d_hat).iter().all(|p| candidates.binary_search(p).is_ok() || p.distance(shape) >= d_hat)
 }
 
-/// Largest step fraction α ≤ 1 along `dx` for which no pair outside the
-/// sorted lists `candidates` and `watched` comes within `d_hat` (the bound
-/// of [`watched_step`] over the pairs a broad phase of the step finds), and
-/// whether a pair that limits it lies within `radius` at `from` — one that
-/// a refresh of the candidates would list. A fixed candidate set stays
-/// valid for a step of any length this way: only relative motion counts,
-/// so a drop that translates or shrinks as a whole keeps its candidates.
-pub fn unlisted_step(
+/// Bounds on the fraction α ≤ 1 of a step `dx` (per-node displacements of
+/// the shape `from`) set by the contact lists (see [`step_bounds`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepBounds {
+    /// 0.8 of the first time of impact of a candidate pair.
+    pub impact: f64,
+    /// Largest α keeping every watched pair at least d̂ apart, by the bound
+    /// of [`distance_step`].
+    pub watched: f64,
+    /// The watched pairs that set `watched` (those a step wants within d̂).
+    pub approaching: Vec<Pair>,
+    /// Largest α keeping every pair outside both lists at least d̂ apart.
+    pub unlisted: f64,
+    /// Whether a pair that sets `unlisted` lies within the search radius at
+    /// `from` — one that a refresh of the lists would take in.
+    pub refreshable: bool,
+}
+
+/// The step fraction bounds of the sorted lists `candidates` and `watched`
+/// (made with search radius `radius`) along `dx`. One broad phase of the
+/// step's swept boxes finds the pairs that can come within `d_hat` along
+/// it (the node's swept box within d̂, in the ∞-norm, of the segment's):
+/// only those can collide, so the time of impact is sought among its
+/// candidates, and its pairs outside both lists are kept beyond d̂. A fixed
+/// candidate set stays valid for a step of any length this way: only
+/// relative motion counts, so a drop that translates or shrinks as a whole
+/// keeps its candidates. Every watched pair is bounded, found or not: the
+/// bound is conservative, and it damps the steps of a forming fold (bounding
+/// only the found ones took forty benchmark draws from 433 to ≈ 600
+/// Newton iterations at the median).
+pub fn step_bounds(
     from: &Shape,
     dx: &Shape,
     candidates: &[Pair],
     watched: &[Pair],
     d_hat: f64,
     radius: f64,
-) -> (f64, bool) {
-    // Within d̂ at some α ∈ [0, 1]: the node's swept box comes within d̂
-    // (∞-norm ≤ Euclidean) of the segment's swept box.
-    let unlisted: Vec<Pair> = near_pairs(from, Some(dx), d_hat)
-        .into_iter()
-        .filter(|p| candidates.binary_search(p).is_err() && watched.binary_search(p).is_err())
-        .collect();
-    let (alpha, limiting) = watched_step(from, dx, &unlisted, d_hat);
-    (alpha, limiting.iter().any(|p| p.distance(from) < radius))
+) -> StepBounds {
+    let (mut listed, mut unlisted) = (Vec::new(), Vec::new());
+    for p in near_pairs(from, Some(dx), d_hat) {
+        if candidates.binary_search(&p).is_ok() {
+            listed.push(p);
+        } else if watched.binary_search(&p).is_err() {
+            unlisted.push(p);
+        }
+    }
+    let speeds: [Vec<f64>; 3] =
+        std::array::from_fn(|c| dx.curves[c].iter().map(|d| (d.r * d.r + d.z * d.z).sqrt()).collect());
+    let (watched, approaching) = distance_step(from, dx, &speeds, watched, d_hat);
+    let (unlisted, limiting) = distance_step(from, dx, &speeds, &unlisted, d_hat);
+    StepBounds {
+        impact: impact_step(from, dx, &listed),
+        watched,
+        approaching,
+        unlisted,
+        refreshable: limiting.iter().any(|p| p.distance(from) < radius),
+    }
 }
 
-/// Largest step fraction α ≤ 1 along `dx` (per-node displacements of the
-/// shape `from`) keeping every candidate pair apart: 0.8 of the first time of
-/// impact.
-pub fn max_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
+/// Largest step fraction α ≤ 1 along `dx` keeping every pair apart: 0.8 of
+/// the first time of impact.
+fn impact_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
     let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
     let mut alpha: f64 = 1.0;
     for pr in pairs {
@@ -201,21 +234,29 @@ pub fn max_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
     alpha
 }
 
-/// Largest step fraction along `dx` keeping every watched pair at least
+/// Largest step fraction α ≤ 1 along `dx` keeping every pair at least
 /// `d_hat` apart, and the pairs that limited it. Bound: every point of the
 /// moved segment is a convex combination of its moved ends, so
 /// d(α) ≥ d(0) − α max(|δp − δa|, |δp − δb|) (relative motion only: a
-/// curve moving as a whole does not approach itself).
-pub fn watched_step(from: &Shape, dx: &Shape, pairs: &[Pair], d_hat: f64) -> (f64, Vec<Pair>) {
+/// curve moving as a whole does not approach itself). `speeds` holds |δ|
+/// per node: |δp| + max(|δa|, |δb|) bounds the relative speed, so most
+/// pairs are passed on their box gap alone.
+fn distance_step(from: &Shape, dx: &Shape, speeds: &[Vec<f64>; 3], pairs: &[Pair], d_hat: f64) -> (f64, Vec<Pair>) {
     let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
     let mut alpha: f64 = 1.0;
     let mut limiting = Vec::new();
     for pr in pairs {
         let (c, i) = pr.segment;
+        let bound = speeds[pr.node.0][pr.node.1] + speeds[c][i].max(speeds[c][i + 1]);
+        let gap = pr.box_gap(from);
+        // Most pairs are many d̂ apart: the box gap decides without the
+        // distance (the factor leaves room for the bound's round-off).
+        if gap - bound * (1.0 + 1e-12) >= d_hat {
+            continue;
+        }
         let dp = at(dx, pr.node);
         let speed = dp.distance(dx.curves[c][i]).max(dp.distance(dx.curves[c][i + 1]));
-        // Most pairs are many d̂ apart: the box gap decides without the distance.
-        if speed == 0.0 || pr.box_gap(from) - speed >= d_hat {
+        if speed == 0.0 || gap - speed >= d_hat {
             continue;
         }
         let d = pr.distance(from);
@@ -381,15 +422,20 @@ mod tests {
         let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 0.85, 0.15)] };
         let (d_hat, radius) = (0.01, 0.06);
         let (cands, watched) = candidates(&shape, radius, 0.0);
+        let unlisted = |dx: &Shape, cands: &[Pair]| {
+            let b = step_bounds(&shape, dx, cands, &watched, d_hat, radius);
+            (b.unlisted, b.refreshable)
+        };
         // The whole drop translating by far more than the search radius:
         // nothing comes closer, nothing limits.
         let shift = uniform(&shape, |_| Point::new(0.3, -0.2));
-        assert_eq!(unlisted_step(&shape, &shift, &[], &[], d_hat, radius), (1.0, false));
+        let b = step_bounds(&shape, &shift, &[], &[], d_hat, radius);
+        assert_eq!((b.impact, b.watched, b.unlisted, b.refreshable), (1.0, 1.0, 1.0, false));
         // Curve 2 falling through curve 1: its pairs are not listed, the step
         // stops with every pair still beyond d̂, and no refresh would help
         // (curve 2 starts far outside the search radius).
         let fall = uniform(&shape, |c| Point::new(0.0, if c == 2 { -2.5 } else { 0.0 }));
-        let (alpha, refreshable) = unlisted_step(&shape, &fall, &cands, &watched, d_hat, radius);
+        let (alpha, refreshable) = unlisted(&fall, &cands);
         assert!(alpha > 0.5 && alpha < 1.0 && !refreshable, "{alpha} {refreshable}");
         for k in 0..=100 {
             let d = min_distance(&shape, &fall, alpha * k as f64 / 100.0);
@@ -402,8 +448,62 @@ mod tests {
         // broad phase leaves the step alone; unlisted, they limit it, and a
         // refresh would list them.
         let close = uniform(&shape, |c| Point::new(0.0, if c == 0 { 0.045 } else { 0.0 }));
-        assert_eq!(unlisted_step(&shape, &close, &cands, &watched, d_hat, radius).0, 1.0);
-        let (alpha, refreshable) = unlisted_step(&shape, &close, &[], &watched, d_hat, radius);
+        assert_eq!(unlisted(&close, &cands).0, 1.0);
+        let (alpha, refreshable) = unlisted(&close, &[]);
         assert!(alpha < 1.0 && refreshable, "{alpha} {refreshable}");
+    }
+
+    /// The bound of [`distance_step`] with no prefilter.
+    fn every_distance_step(from: &Shape, dx: &Shape, pairs: &[Pair], d_hat: f64) -> (f64, Vec<Pair>) {
+        let (mut alpha, mut limiting) = (1.0f64, Vec::new());
+        for pr in pairs {
+            let (c, i) = pr.segment;
+            let dp = dx.curves[pr.node.0][pr.node.1];
+            let speed = dp.distance(dx.curves[c][i]).max(dp.distance(dx.curves[c][i + 1]));
+            let d = pr.distance(from);
+            if speed > 0.0 && d - speed < d_hat {
+                alpha = alpha.min(((d - d_hat) / speed).max(0.0));
+                limiting.push(*pr);
+            }
+        }
+        (alpha, limiting)
+    }
+
+    #[test]
+    fn the_step_bounds_are_those_of_every_pair_checked() {
+        // A cap folding onto itself: a hairpin whose legs are 0.03…0.05 apart,
+        // its watched pairs (along the arc) and candidates (across the fold).
+        let (d_hat, radius) = (0.01, 0.08);
+        let mut leg: Vec<Point> = (0..=20).map(|i| Point::new(0.05 * i as f64, 0.0)).collect();
+        leg.extend((0..=20).rev().map(|i| Point::new(0.05 * i as f64 + 0.002, 0.03 + 0.001 * i as f64)));
+        let shape = Shape { curves: [leg, line(10, 3.0, 0.5, 2.0), line(10, 3.0, 2.5, 2.0)] };
+        let (cands, watched) = candidates(&shape, radius, 0.0);
+        assert!(cands.len() > 20 && watched.len() > 20);
+        // Steps squeezing the legs together (through each other in the
+        // last), shearing them, wiggling every node, and both.
+        let (mut limited, mut colliding) = (false, false);
+        for (k, (sq, sh, wiggle)) in
+            [(0.6, 0.0, 0.0), (0.0, 0.2, 0.0), (0.8, 0.1, 0.004), (0.0, 0.0, 0.02), (1.5, 0.03, 0.0)]
+                .into_iter()
+                .enumerate()
+        {
+            let mut dx = uniform(&shape, |_| Point::new(0.0, 0.0));
+            for (i, d) in dx.curves[0].iter_mut().enumerate() {
+                let upper = if i > 20 { 1.0 } else { 0.0 };
+                let w = wiggle * ((7 * i) as f64).sin();
+                *d = Point::new(upper * sh + w, -upper * sq * 0.03 + w * ((3 * i) as f64).cos());
+            }
+            let b = step_bounds(&shape, &dx, &cands, &watched, d_hat, radius);
+            // The broad phase sees every candidate's collision, and the
+            // prefilter passes only pairs that cannot limit.
+            assert_eq!(b.impact, impact_step(&shape, &dx, &cands), "step {k}");
+            let (alpha, mut limiting) = every_distance_step(&shape, &dx, &watched, d_hat);
+            let mut approaching = b.approaching.clone();
+            approaching.sort();
+            limiting.sort();
+            assert_eq!((b.watched, approaching), (alpha, limiting), "step {k}");
+            (limited, colliding) = (limited || b.watched < 1.0, colliding || b.impact < 1.0);
+        }
+        assert!(limited && colliding, "the steps exercise both bounds");
     }
 }
