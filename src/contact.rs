@@ -503,6 +503,20 @@ mod tests {
             limiting.sort();
             assert_eq!((b.watched, approaching), (alpha, limiting), "step {k}");
             (limited, colliding) = (limited || b.watched < 1.0, colliding || b.impact < 1.0);
+            // What an admitted evaluation relies on (it skips the watched
+            // pairs' check): along the allowed step none comes within d̂.
+            let allowed = b.watched.min(b.impact);
+            for j in 0..=50 {
+                let t = allowed * j as f64 / 50.0;
+                let moved = Shape {
+                    curves: std::array::from_fn(|c| {
+                        let moved = shape.curves[c].iter().zip(&dx.curves[c]);
+                        moved.map(|(p, d)| Point::new(p.r + t * d.r, p.z + t * d.z)).collect()
+                    }),
+                };
+                let closest = watched.iter().map(|p| p.distance(&moved)).fold(f64::INFINITY, f64::min);
+                assert!(closest >= d_hat * (1.0 - 1e-12), "step {k}: a watched pair {closest} apart at α = {t}");
+            }
         }
         assert!(limited && colliding, "the steps exercise both bounds");
     }
