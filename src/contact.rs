@@ -1,10 +1,10 @@
 //! Contact bookkeeping for the non-penetration barrier of
 //! [`crate::energy::contact`]: candidate node–segment pairs (a sort-and-sweep
 //! over node and segment bounding boxes, O(N log N), not all pairs), the step
-//! limit of the line search (continuous collision detection over the
-//! candidates, and a broad phase of the step's swept boxes that keeps every
-//! pair outside the candidates beyond d̂), and the contact report of a
-//! converged state.
+//! limit of the line search ([`step_bounds`]: a broad phase of the step's
+//! swept boxes, continuous collision detection over the candidates it
+//! finds, the bound that keeps every watched pair and every pair outside
+//! the lists beyond d̂), and the contact report of a converged state.
 
 use crate::energy::contact::{Barrier, time_of_impact};
 use crate::geometry::{CURVE_NAMES, Point, Shape};
