@@ -165,7 +165,7 @@ pub struct StepBounds {
     /// 0.8 of the first time of impact of a candidate pair.
     pub impact: f64,
     /// Largest α keeping every watched pair at least d̂ apart, by the bound
-    /// of [`distance_step`].
+    /// d(α) ≥ d(0) − α max(|δp − δa|, |δp − δb|).
     pub watched: f64,
     /// The watched pairs that set `watched` (those a step wants within d̂).
     pub approaching: Vec<Pair>,
