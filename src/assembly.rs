@@ -831,31 +831,15 @@ impl Model {
         f: &mut [f64],
         jac: Option<&mut [f64]>,
     ) -> Result<Evaluation, InvalidState> {
-        self.assemble(ph, x, f, jac, true)
+        self.assemble(ph, x, f, jac)
     }
 
-    /// [`Model::evaluate`] at a point that [`Model::contact_step_limit`]
-    /// admitted from an evaluated iterate: every watched pair is then at
-    /// least d̂ apart by the limit's bound, and their check (≈ 3000 pairs
-    /// at the benchmark's folded state, 4 % of a contact run) is skipped.
-    pub fn evaluate_admitted(
-        &self,
-        x: &[f64],
-        f: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<Evaluation, InvalidState> {
-        self.assemble(&self.physics, x, f, jac, false)
-    }
-
-    /// The evaluation; `check_watched`: whether to check that no watched
-    /// contact pair has come within d̂.
     fn assemble(
         &self,
         ph: &Physics,
         x: &[f64],
         f: &mut [f64],
         mut jac: Option<&mut [f64]>,
-        check_watched: bool,
     ) -> Result<Evaluation, InvalidState> {
         let shape = self.layout.shape(x);
         self.check_points(&shape)?;
@@ -956,7 +940,7 @@ impl Model {
             }
         }
         if let Some(cm) = &self.contact {
-            self.add_contact(cm, &shape, f, jac.as_deref_mut(), &mut ev, check_watched)?;
+            self.add_contact(cm, &shape, f, jac.as_deref_mut(), &mut ev)?;
         }
         // Wall: wetting energy, the oil column's moment and volume.
         let zw_i = self.layout.wall_index();
@@ -993,7 +977,6 @@ impl Model {
         f: &mut [f64],
         mut jac: Option<&mut [f64]>,
         ev: &mut Evaluation,
-        check_watched: bool,
     ) -> Result<(), InvalidState> {
         for (pair, ps) in cm.candidates.iter().zip(&cm.slots) {
             // Most candidates lie beyond d̂: the box gap (a lower bound of
@@ -1030,7 +1013,7 @@ impl Model {
                 }
             }
         }
-        for pair in cm.watched.iter().filter(|_| check_watched) {
+        for pair in &cm.watched {
             if pair.box_gap(shape) < cm.barrier.d_hat && pair.distance(shape) < cm.barrier.d_hat {
                 return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[pair.segment.0] });
             }
@@ -1307,45 +1290,6 @@ mod tests {
         let alpha = model.contact_step_limit(&x2, &dx);
         // Impact at α = 1/2: 0.8 of it.
         assert!((alpha - 0.4).abs() < 1e-9, "collision check of the listed pair: α = {alpha}");
-    }
-
-    #[test]
-    fn a_watched_pair_within_d_hat_is_an_error_that_no_admitted_step_reaches() {
-        // A node of the meniscus carried within d̂ of a segment of its own
-        // curve that it is watched against (not a barrier candidate): a
-        // full evaluation there reports the stale lists; the step limit
-        // stops short of d̂, so the admitted evaluations, which skip that
-        // check, never meet such a state.
-        let (mut model, x) = coarse_lens_model();
-        let (d_hat, margin) = (0.002, 0.5);
-        model.enable_contact(Barrier::new(d_hat, 1.0), margin, d_hat, &x);
-        let shape = model.layout.shape(&x);
-        let cm = model.contact().unwrap();
-        let pair =
-            *cm.watched.iter().find(|p| p.node.0 == 2 && p.segment.0 == 2 && p.node.1 > 0).expect("a watched pair");
-        let (a, b) = (shape.curves[2][pair.segment.1], shape.curves[2][pair.segment.1 + 1]);
-        let [Some(kr), Some(kz)] = model.layout.node_dofs(2, pair.node.1) else { panic!("free node") };
-        let p = shape.curves[2][pair.node.1];
-        let mid = Point::new(0.5 * (a.r + b.r), 0.5 * (a.z + b.z));
-        // To a quarter of d̂ from the segment's midpoint, on the node's side.
-        let to = Point::new(
-            mid.r + 0.25 * d_hat * (p.r - mid.r) / p.distance(mid),
-            mid.z + 0.25 * d_hat * (p.z - mid.z) / p.distance(mid),
-        );
-        let mut dx = vec![0.0; x.len()];
-        (dx[kr], dx[kz]) = (to.r - p.r, to.z - p.z);
-        let x2: Vec<f64> = x.iter().zip(&dx).map(|(x, d)| x + d).collect();
-        let mut f = vec![0.0; x.len()];
-        assert!(
-            matches!(model.evaluate(&x2, &mut f, None), Err(InvalidState::StaleContacts { .. })),
-            "the full evaluation checks the watched pairs"
-        );
-        assert!(model.evaluate_admitted(&x2, &mut f, None).is_ok(), "an admitted one does not");
-        let alpha = model.contact_step_limit(&x, &dx);
-        assert!(alpha > 0.0 && alpha < 1.0, "α = {alpha}");
-        let x3: Vec<f64> = x.iter().zip(&dx).map(|(x, d)| x + alpha * d).collect();
-        assert!(pair.distance(&model.layout.shape(&x3)) >= d_hat);
-        assert!(model.evaluate(&x3, &mut f, None).is_ok(), "the admitted point passes the full check");
     }
 
     #[test]

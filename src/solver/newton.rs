@@ -77,12 +77,6 @@ pub trait System {
     fn step_limit(&self, _x: &[f64], _dx: &[f64]) -> f64 {
         1.0
     }
-    /// [`System::evaluate`] at x + s, reached from an evaluated iterate x
-    /// along a step s that [`System::step_limit`] admitted: a system may
-    /// skip the checks that the limit guarantees.
-    fn evaluate_admitted(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
-        self.evaluate(x, f, jac)
-    }
 }
 
 /// What an evaluation reports besides the residual.
@@ -405,7 +399,7 @@ impl Newton {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
                 *t = xi + alpha * di;
             }
-            match sys.evaluate_admitted(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)) {
+            match sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)) {
                 Err(e) => *reason = e.to_string(),
                 Ok(eval) => {
                     let (ok, violation_grew) = accepts(&self.f_trial, &eval, alpha, reason);
@@ -467,7 +461,7 @@ impl Newton {
         for ((t, xi), si) in self.x_trial.iter_mut().zip(x).zip(&self.soc) {
             *t = xi + si;
         }
-        sys.evaluate_admitted(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)).ok()
+        sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)).ok()
     }
 
     /// The Newton correction of the constraints alone at `x`: s with
