@@ -990,7 +990,7 @@ impl Model {
             if d <= 0.0 {
                 return Err(InvalidState::Penetration { curve: CURVE_NAMES[pair.node.0], node: pair.node.1 });
             }
-            // Most candidates lie beyond d̂: no barrier, and no second distance.
+            // Within d̂ of the segment's box, not of the segment: no barrier.
             if d >= cm.barrier.d_hat {
                 continue;
             }

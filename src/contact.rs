@@ -186,8 +186,8 @@ pub struct StepBounds {
 /// relative motion counts, so a drop that translates or shrinks as a whole
 /// keeps its candidates. Every watched pair is bounded, found or not: the
 /// bound is conservative, and it damps the steps of a forming fold (bounding
-/// only the found ones took forty benchmark draws from 433 to ≈ 600
-/// Newton iterations at the median).
+/// only the found ones took twenty benchmark draws from a median of 376 to
+/// 603 Newton iterations).
 pub fn step_bounds(
     from: &Shape,
     dx: &Shape,
