@@ -299,7 +299,6 @@ impl Newton {
                     Err(()) => return Err(NewtonError::Blocked { iteration: it, residual: res }),
                 },
             };
-            if std::env::var("NV").is_ok() { match &accepted { Some((r, e, a)) => eprintln!("    it {it} dt {dt:.2e} res {res:.3e} -> {r:.3e} alpha {a:.3e} pot {:?}", e.potential), None => eprintln!("    it {it} dt {dt:.2e} res {res:.3e} REJECTED {last_reason}") } }
             match accepted {
                 Some((res_new, eval, alpha)) => {
                     floor = eval.round_off;
