@@ -247,6 +247,24 @@ pub struct Evaluation {
     /// Π = energy + parametrisation terms (penalty, pinning): the function
     /// whose gradient is the residual's primal part at p = q = 0.
     pub potential: f64,
+    /// Neumaier compensations of `energy` and `potential` while summing.
+    compensation: [f64; 2],
+}
+
+/// `*sum += x` with Neumaier's compensation accumulated in `*comp`.
+fn compensated(sum: &mut f64, comp: &mut f64, x: f64) {
+    let t = *sum + x;
+    *comp += if sum.abs() >= x.abs() { (*sum - t) + x } else { (x - t) + *sum };
+    *sum = t;
+}
+
+impl Evaluation {
+    fn add_energy(&mut self, x: f64) {
+        compensated(&mut self.energy, &mut self.compensation[0], x);
+    }
+    fn add_potential(&mut self, x: f64) {
+        compensated(&mut self.potential, &mut self.compensation[1], x);
+    }
 }
 
 /// Why a state cannot be evaluated.
@@ -867,26 +885,27 @@ impl Model {
                     (Caps::Membrane { laws, reference }, 0 | 1) => {
                         let (a0, b0) = (reference[c][e], reference[c][e + 1]);
                         let j = laws[c].element_with_length(&len, a, b, a0, b0, ph.smoothing);
-                        ev.energy += j.value;
+                        ev.add_energy(j.value);
                         lag.add_scaled(&j, 1.0);
                         let pin = pinning(ph.pinning, n, a, b);
-                        ev.potential += pin.value;
+                        ev.add_potential(pin.value);
                         lag.add_scaled(&pin, 1.0);
                         if let Some(floor) = compression_floor(COMPRESSION_FLOOR_WEIGHT, a, b, a0, b0) {
                             if !floor.value.is_finite() {
                                 return Err(InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e });
                             }
-                            ev.potential += floor.value;
+                            ev.add_potential(floor.value);
                             lag.add_scaled(&floor, 1.0);
                         }
                     }
                     _ => {
                         let gamma = if c < 2 { ph.gamma[c] } else { 1.0 };
                         surface::add_segment(&mut lag, gamma, &len, a, b);
-                        ev.energy += lag.value;
+                        ev.add_energy(lag.value);
                     }
                 }
-                ev.energy += gravity::add_segment(&mut lag, weight, a, b);
+                let g = gravity::add_segment(&mut lag, weight, a, b);
+                ev.add_energy(g);
                 let v = crate::geometry::volume(a, b);
                 ev.drop_volume += sd * v.value;
                 ev.oil_volume += sl * v.value;
@@ -899,7 +918,7 @@ impl Model {
                 if let Some(mi) = self.layout.mean_index(c) {
                     let w = self.spacing[c].weight(e, n);
                     let (value, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
-                    ev.potential += value;
+                    ev.add_potential(value);
                     f[mi] += g[4];
                     for k in 0..4 {
                         if s.dofs[k] != FIXED {
@@ -948,7 +967,7 @@ impl Model {
         let [ew, dew] = wall::energy(ph.container_radius, ph.wall_angle, zw);
         let [mw, dmw, d2mw] = gravity::wall_column_moment(ph.container_radius, zw);
         let [vw, dvw] = volume::wall_column(ph.container_radius, zw);
-        ev.energy += ew + ph.bond * mw;
+        ev.add_energy(ew + ph.bond * mw);
         ev.oil_volume += vw;
         f[zw_i] += dew + ph.bond * dmw - q * dvw;
         if let Some(j) = jac {
@@ -958,14 +977,16 @@ impl Model {
         }
         f[pi] = -(ev.drop_volume - ph.drop_volume);
         f[qi] = -(ev.oil_volume - ph.oil_volume);
-        ev.potential += ev.energy;
+        ev.energy += ev.compensation[0];
+        ev.add_potential(ev.energy);
         if let Some(cl) = &self.consistency {
             for i in 0..self.layout.geometric_dim() {
                 let load = cl.w[i] * cl.g[i];
                 f[i] += load;
-                ev.potential += load * (x[i] - cl.x0[i]);
+                ev.add_potential(load * (x[i] - cl.x0[i]));
             }
         }
+        ev.potential += ev.compensation[1];
         Ok(ev)
     }
 
@@ -995,7 +1016,7 @@ impl Model {
                 continue;
             }
             let Some(jet) = cm.barrier.pair(w, p, a, b) else { continue };
-            ev.potential += jet.value;
+            ev.add_potential(jet.value);
             // Round-off of a barrier force: its terms are ~|∇| |x|/d.
             let gmax = jet.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
             let size = p.r.abs().max(p.z.abs()) + a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
@@ -1022,7 +1043,7 @@ impl Model {
             for (i, p) in shape.curves[c].iter().enumerate().skip(1) {
                 let Some([v, d, d2]) = cm.barrier.axis(cm.weights[c][i], p.r) else { continue };
                 let [Some(k), _] = self.layout.node_dofs(c, i) else { continue };
-                ev.potential += v;
+                ev.add_potential(v);
                 f[k] += d;
                 if let Some(j) = jac.as_deref_mut() {
                     j[self.pattern.slot(k, k)] += d2;
@@ -1290,6 +1311,21 @@ mod tests {
         let alpha = model.contact_step_limit(&x2, &dx);
         // Impact at α = 1/2: 0.8 of it.
         assert!((alpha - 0.4).abs() < 1e-9, "collision check of the listed pair: α = {alpha}");
+    }
+
+    #[test]
+    fn the_potential_is_summed_with_its_rounding_errors_compensated() {
+        // Terms whose naive sum loses the small ones entirely; the merit's
+        // differences at a stall are of the order of the total's last digit.
+        let terms = [1e16, 1.0, -1e16, 3.0, 1e-3, -1e-3];
+        let (mut sum, mut comp) = (0.0, 0.0);
+        terms.iter().for_each(|&t| compensated(&mut sum, &mut comp, t));
+        assert_eq!(terms.iter().sum::<f64>(), 3.0, "the naive sum drops the 1");
+        assert_eq!(sum + comp, 4.0);
+        // 98 plus a thousand terms of 1e-15 (each below half an ulp of 98).
+        let (mut sum, mut comp) = (98.0, 0.0);
+        (0..1000).for_each(|_| compensated(&mut sum, &mut comp, 1e-15));
+        assert!((sum + comp - (98.0 + 1e-12)).abs() < 2e-14, "{}", sum + comp - 98.0);
     }
 
     #[test]

@@ -195,9 +195,11 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
 
 #[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
-    // Deep in contact, with a tight budget of 30 Newton iterations per
+    // Deep in contact, with a tight budget of 5 Newton iterations per
     // solve, the path stops (with the default budget Ṽ = 0.05 and even 0.01
-    // are now reached and lowered); the
+    // are reached and lowered, and since the compensated sums of the
+    // potential (thirteenth session) even with 8 — the lowering at Ṽ = 0.05
+    // stops at ε ≈ 2e-5 with 5); the
     // state handed out for `last_converged` (index None) must evaluate with
     // the model it comes with (its candidates rebuilt around it), since the
     // CLI and the sweeps summarise it (a stale candidate set made that
@@ -205,8 +207,8 @@ fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     let p = benchmark();
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let mut opts = with_contact(0.1);
-    opts.continuation.newton.max_iterations = 30;
-    opts.continuation.rescue_iterations = 30;
+    opts.continuation.newton.max_iterations = 5;
+    opts.continuation.rescue_iterations = 5;
     let mut handed_out = None;
     let result = evaporate(&reference, laws(&p), &[0.05], &opts, |s| {
         if s.index.is_none() {
@@ -214,7 +216,7 @@ fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
             handed_out = Some(s.model.evaluate(s.x, &mut f, None).map(|_| s.model.physics.drop_volume));
         }
     });
-    let e = result.expect_err("the path cannot reach Ṽ = 0.05 on 30 iterations (if it now can, tighten the budget)");
+    let e = result.expect_err("the path cannot reach Ṽ = 0.05 on 5 iterations (if it now can, tighten the budget)");
     println!("stopped: {e}");
     let v = handed_out.expect("the stopped path hands out its last state").expect("that state evaluates");
     assert!(v < 1.0, "stopped at Ṽ = {v}");
