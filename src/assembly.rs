@@ -904,8 +904,7 @@ impl Model {
                         ev.add_energy(lag.value);
                     }
                 }
-                let g = gravity::add_segment(&mut lag, weight, a, b);
-                ev.add_energy(g);
+                ev.add_energy(gravity::add_segment(&mut lag, weight, a, b));
                 let v = crate::geometry::volume(a, b);
                 ev.drop_volume += sd * v.value;
                 ev.oil_volume += sl * v.value;

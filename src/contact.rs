@@ -386,9 +386,9 @@ mod tests {
         assert!(covers(&shape, &[], 0.04));
     }
 
-    /// Smallest distance over all pairs (no shared node) at `shape` + α `dx`.
-    fn min_distance(shape: &Shape, dx: &Shape, alpha: f64) -> f64 {
-        let moved = Shape {
+    /// `shape` + α `dx`.
+    fn moved(shape: &Shape, dx: &Shape, alpha: f64) -> Shape {
+        Shape {
             curves: std::array::from_fn(|c| {
                 shape.curves[c]
                     .iter()
@@ -396,7 +396,12 @@ mod tests {
                     .map(|(p, d)| Point::new(p.r + alpha * d.r, p.z + alpha * d.z))
                     .collect()
             }),
-        };
+        }
+    }
+
+    /// Smallest distance over all pairs (no shared node) at `shape` + α `dx`.
+    fn min_distance(shape: &Shape, dx: &Shape, alpha: f64) -> f64 {
+        let moved = moved(shape, dx, alpha);
         let mut d = f64::INFINITY;
         for (nc, pts) in moved.curves.iter().enumerate() {
             for ni in 0..pts.len() {
@@ -503,18 +508,13 @@ mod tests {
             limiting.sort();
             assert_eq!((b.watched, approaching), (alpha, limiting), "step {k}");
             (limited, colliding) = (limited || b.watched < 1.0, colliding || b.impact < 1.0);
-            // What an admitted evaluation relies on (it skips the watched
-            // pairs' check): along the allowed step none comes within d̂.
+            // What the lists rely on: along the allowed step no watched
+            // pair comes within d̂ (to round-off: the bound is tight).
             let allowed = b.watched.min(b.impact);
             for j in 0..=50 {
                 let t = allowed * j as f64 / 50.0;
-                let moved = Shape {
-                    curves: std::array::from_fn(|c| {
-                        let moved = shape.curves[c].iter().zip(&dx.curves[c]);
-                        moved.map(|(p, d)| Point::new(p.r + t * d.r, p.z + t * d.z)).collect()
-                    }),
-                };
-                let closest = watched.iter().map(|p| p.distance(&moved)).fold(f64::INFINITY, f64::min);
+                let at = moved(&shape, &dx, t);
+                let closest = watched.iter().map(|p| p.distance(&at)).fold(f64::INFINITY, f64::min);
                 assert!(closest >= d_hat * (1.0 - 1e-12), "step {k}: a watched pair {closest} apart at α = {t}");
             }
         }
