@@ -26,8 +26,7 @@
 //! step with regularisations above the model's — relaxation smoothing
 //! ε = `path_smoothing`, pinning η = `path_pinning` — and at every stop
 //! lower them to the model's values: natural
-//! continuation in log ε (η following it by the same factor per stage
-//! where no contact pair is near, else lowered after) with adaptive stage factors, a
+//! continuation in log ε (then log η) with adaptive stage factors, a
 //! gradient-flow retry per stage, and pseudo-arclength in log ε (log η)
 //! where the stages stall. Reported states are those of the model's ε and η; the
 //! path's are starting points only. A path step that still cannot pass, or
@@ -283,22 +282,6 @@ const SMOOTHING: Regularisation = Regularisation {
     set: |m, v| m.physics.smoothing = v,
     arclength: Parameter::LogSmoothing,
 };
-
-/// A second regularisation lowered in step with a first one
-/// ([`Continuation::lower`]): by the same factor per stage, from `from`
-/// (where the first one starts) down to `to`, then held there.
-struct Follower<'a> {
-    reg: &'a Regularisation,
-    from: f64,
-    to: f64,
-}
-
-impl Follower<'_> {
-    /// Its value where the leading regularisation, started at `lead_from`, is at `lead`.
-    fn at(&self, lead_from: f64, lead: f64) -> f64 {
-        (self.from * lead / lead_from).max(self.to)
-    }
-}
 
 /// The pinning η of the caps.
 const PINNING: Regularisation =
@@ -891,26 +874,15 @@ impl Continuation {
             }
             if path_smoothing > final_smoothing || retries.path_pinning > final_pinning {
                 let mut xr = x.clone();
-                // η follows ε down (the same factor per stage) to its target;
-                // what is left of it, if the ε stages end early or switch
-                // to pseudo-arclength, is lowered after. Not at a contact
-                // state, where the stiffer path η carries the fold through
-                // the ε stages.
-                let follows = model.contact().is_none_or(|c| c.candidates.is_empty());
-                let follower =
-                    |path_pinning| follows.then_some(Follower { reg: &PINNING, from: path_pinning, to: final_pinning });
-                for reg in [&SMOOTHING, &PINNING] {
-                    let (from, to, with) = if reg.name == SMOOTHING.name {
-                        (path_smoothing, final_smoothing, follower(retries.path_pinning))
-                    } else {
-                        (model.pinning().unwrap_or(final_pinning), final_pinning, None)
-                    };
-                    let mut lowered = self.lower(model, &mut xr, reg, from, to, with);
+                for (reg, from, to) in
+                    [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, retries.path_pinning, final_pinning)]
+                {
+                    let mut lowered = self.lower(model, &mut xr, reg, from, to);
                     // Which regularisation a retry's failure is in, and its target.
                     let mut failed = (reg, to);
                     while lowered.is_err() && retries.perturb(model, &mut self.stats) {
                         // Re-solve the stop with the path pinning perturbed
-                        // and lower again from there (ε, with η following or after).
+                        // and lower again from there (ε first, then η).
                         log(|| format!("  lowering failed: retried with path η × (1 + {PERTURBATION:e})"));
                         model.physics.smoothing = path_smoothing;
                         xr.copy_from_slice(x);
@@ -922,12 +894,10 @@ impl Continuation {
                             lowered = Err((e, path_smoothing));
                             break;
                         }
-                        let with = follower(retries.path_pinning);
-                        lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing, with);
+                        lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing);
                         if lowered.is_ok() && reg.name == PINNING.name {
                             failed = (&PINNING, final_pinning);
-                            let from = model.pinning().unwrap_or(final_pinning);
-                            lowered = self.lower(model, &mut xr, &PINNING, from, final_pinning, None);
+                            lowered = self.lower(model, &mut xr, &PINNING, retries.path_pinning, final_pinning);
                         }
                     }
                     if let Err((source, reached)) = lowered {
@@ -1055,22 +1025,6 @@ impl Continuation {
         }
     }
 
-    /// The first-order change of the state `x` (converged) when each
-    /// regularisation `param` (ε or η, a `Log…` parameter) changes by the
-    /// relative amount `rel`: −J⁻¹ Σ rel ∂F/∂ln v, with ∂F/∂log10 v by
-    /// central differences; `None` where J cannot be solved.
-    fn regularisation_tangent(&mut self, model: &Model, x: &[f64], moves: &[(Parameter, f64)]) -> Option<Vec<f64>> {
-        self.sync(model);
-        let (mut d, mut dp) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-        for &(param, rel) in moves {
-            model.parameter_derivative(&model.physics, param, x, &mut dp);
-            // Δv ∂F/∂v = (Δv / v) ∂F/∂log10 v / ln 10.
-            let w = rel / std::f64::consts::LN_10;
-            d.iter_mut().zip(&dp).for_each(|(d, v)| *d -= w * v);
-        }
-        self.base.solve_linearised(model, x, &mut d).ok().map(|_| d)
-    }
-
     /// Continuation of a regularisation `reg` of `model` from `from` down
     /// to `to` in its logarithm: tenfold stages, each a Newton solve from
     /// the last (then, if that fails, a long gradient flow from the last
@@ -1080,11 +1034,9 @@ impl Continuation {
     /// is followed by pseudo-arclength in the log of the parameter (folds
     /// of the branch, basins too small for natural steps), and natural
     /// stages resume from its last point if it stops short (at most four
-    /// such switches). A `follower` is lowered in step ([`Follower`]) until
-    /// the first such switch, and left where it is from then on. Nothing
-    /// to do when `from <= to`. On success the model holds `to`; on
-    /// failure the smallest value reached, which `x` is the state of, is
-    /// returned with the error and left in the model.
+    /// such switches). Nothing to do when `from <= to`. On success the model
+    /// holds `to`; on failure the smallest value reached, which `x` is the
+    /// state of, is returned with the error and left in the model.
     fn lower(
         &mut self,
         model: &mut Model,
@@ -1092,16 +1044,8 @@ impl Continuation {
         reg: &Regularisation,
         from: f64,
         to: f64,
-        mut follower: Option<Follower>,
     ) -> Result<Report, (NewtonError, f64)> {
-        let name = reg.name;
-        // Set the regularisation, and the follower with it.
-        let set = |model: &mut Model, follower: &Option<Follower>, v: f64| {
-            (reg.set)(model, v);
-            if let Some(f) = follower {
-                (f.reg.set)(model, f.at(from, v));
-            }
-        };
+        let (name, set) = (reg.name, reg.set);
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
@@ -1128,18 +1072,16 @@ impl Continuation {
                 // along their soft modes (40 × 40 contact sweep: 7 stops
                 // instead of 3, 18 % slower).
                 None if model.contact().is_none_or(|c| c.candidates.is_empty()) => {
-                    let mut moves = vec![(reg.arclength, next / value - 1.0)];
-                    if let Some(f) = &follower {
-                        let (a, b) = (f.at(from, value), f.at(from, next));
-                        if b < a {
-                            moves.push((f.reg.arclength, b / a - 1.0));
-                        }
-                    }
-                    self.regularisation_tangent(model, x, &moves)
+                    self.sync(model);
+                    let mut d = vec![0.0; x.len()];
+                    model.parameter_derivative(&model.physics, reg.arclength, x, &mut d);
+                    // ∂F/∂log10 ε: dx/dε = −J⁻¹ ∂F/∂log10 ε / (ε ln 10).
+                    let w = -(next - value) / (value * std::f64::consts::LN_10);
+                    self.base.solve_linearised(&*model, x, &mut d).ok().map(|_| d.iter().map(|v| w * v).collect())
                 }
                 None => None,
             };
-            set(model, &follower, next);
+            set(model, next);
             if let Some(dx) = dx {
                 let xp = contact_limited(model, x, &dx);
                 x.copy_from_slice(&xp);
@@ -1155,11 +1097,7 @@ impl Continuation {
                 r = self.solve_with(model, x, &rescue);
                 log(|| format!("  rescue: {:?}; end: {}", r.as_ref().map(|r| r.iterations), model.worst_residual(x)));
             }
-            log(|| {
-                let with =
-                    follower.as_ref().map_or(String::new(), |f| format!(" ({} {:.1e})", f.reg.name, f.at(from, next)));
-                format!("  {name} lowered to {next:.1e}{with}: {:?}", r.as_ref().map(|r| r.iterations))
-            });
+            log(|| format!("  {name} lowered to {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
             match r {
                 Ok(r) => {
                     total.iterations += r.iterations;
@@ -1173,16 +1111,14 @@ impl Continuation {
                 Err(e) => {
                     x.copy_from_slice(&good);
                     self.restart(model, x);
-                    set(model, &follower, value);
+                    set(model, value);
                     factor = factor.sqrt();
                     if factor < 1.1 {
                         if switches < 4 {
                             // Natural continuation is stuck: follow the
                             // branch by pseudo-arclength instead, and where
-                            // that stops go on naturally from its last point;
-                            // the follower stays where it is.
+                            // that stops go on naturally from its last point.
                             switches += 1;
-                            follower = None;
                             let r = self.arclength_to(model, reg.arclength, to.log10(), good.clone());
                             log(|| {
                                 format!(
@@ -1193,7 +1129,7 @@ impl Continuation {
                             match r {
                                 Ok(xa) => {
                                     x.copy_from_slice(&xa);
-                                    set(model, &follower, to);
+                                    set(model, to);
                                     return Ok(total);
                                 }
                                 Err(_) => {
@@ -1206,11 +1142,11 @@ impl Continuation {
                                             x.copy_from_slice(&good);
                                             self.restart(model, x);
                                             factor = 10.0;
-                                            set(model, &follower, value);
+                                            set(model, value);
                                             continue;
                                         }
                                     }
-                                    set(model, &follower, value);
+                                    set(model, value);
                                 }
                             }
                         }
@@ -1219,67 +1155,7 @@ impl Continuation {
                 }
             }
         }
-        set(model, &follower, to);
+        set(model, to);
         Ok(total)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::Problem;
-    use crate::evaporation::{self, EvaporationOptions};
-    use crate::reference::{self, ReferenceOptions};
-
-    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
-        a.iter().zip(b).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
-    }
-
-    #[test]
-    fn the_tangent_of_smoothing_and_pinning_lowered_together_is_first_order_exact() {
-        // At a stop without contact η follows ε down; the first stage's
-        // predictor is the joint tangent. At the worked example's crumpled
-        // state (Ṽ = 0.75, N = 40, ε = 1e-6, η = 1e-5) lowered by a factor
-        // 1 − h in both, the predicted state must miss the converged one by
-        // O(h²) (measured: 4.1e-7, 1.0e-7 at h = 0.1, 0.05); leaving out
-        // η's term leaves an O(h) error (8.5e-6, 4.3e-6: at ε = 1e-6 the
-        // crumpled patch's spacing is set by η).
-        let p = Problem::worked_example().parameters;
-        let reference = reference::solve(&p, &ReferenceOptions::new([40; 3])).unwrap();
-        let opts = EvaporationOptions::default();
-        let mut stop = None;
-        evaporation::evaporate(&reference, evaporation::laws(&p), &[0.75], &opts, |s| {
-            stop = Some((s.model.clone(), s.x.to_vec()))
-        })
-        .unwrap();
-        let (mut model, mut x0) = stop.unwrap();
-        let (eps0, eta0) = (1e-6, 1e-5);
-        model.physics.smoothing = eps0;
-        model.set_pinning(eta0);
-        let mut cont = Continuation::new(&model, opts.continuation.clone());
-        cont.solve(&mut model, &mut x0).unwrap();
-        let mut errors = Vec::new();
-        for h in [0.1, 0.05] {
-            let mut at = model.clone();
-            at.physics.smoothing = eps0 * (1.0 - h);
-            at.set_pinning(eta0 * (1.0 - h));
-            let mut xh = x0.clone();
-            cont.solve(&mut at, &mut xh).unwrap();
-            let mut miss = |moves: &[(Parameter, f64)]| {
-                let dx = cont.regularisation_tangent(&model, &x0, moves).unwrap();
-                let predicted: Vec<f64> = x0.iter().zip(&dx).map(|(x, d)| x + d).collect();
-                max_diff(&predicted, &xh)
-            };
-            let joint = miss(&[(Parameter::LogSmoothing, -h), (Parameter::LogPinning, -h)]);
-            let alone = miss(&[(Parameter::LogSmoothing, -h)]);
-            println!(
-                "h = {h}: step {:.2e}, joint tangent misses by {joint:.2e}, ε's alone by {alone:.2e}",
-                max_diff(&x0, &xh)
-            );
-            errors.push((joint, alone));
-        }
-        let [(j1, a1), (j2, a2)] = errors[..] else { unreachable!() };
-        assert!(j2 < 0.3 * j1, "joint tangent not second order: {j1:.2e} → {j2:.2e}");
-        assert!(a2 > 0.4 * a1 && j2 < 0.1 * a2, "η's term does not matter here: {a1:.2e} → {a2:.2e}, joint {j2:.2e}");
     }
 }
