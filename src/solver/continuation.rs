@@ -238,6 +238,10 @@ pub const PERTURBATIONS: usize = 2;
 /// adapts by √(target / iterations)).
 const TARGET_ITERATIONS: f64 = 16.0;
 
+/// Residual to which an intermediate stage of a lowering away from contact
+/// is solved ([`Continuation::lower`]).
+const INTERMEDIATE_TOLERANCE: f64 = 1e-7;
+
 /// Relative perturbation of the path pinning per retry.
 const PERTURBATION: f64 = 1e-9;
 
@@ -1057,6 +1061,8 @@ impl Continuation {
         while value > to {
             // Land on `to` exactly rather than a rounding error above it.
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
+            // No contact pair near: the stages need no care for folds.
+            let smooth = model.contact().is_none_or(|c| c.candidates.is_empty());
             // Predictor, linear in the regularisation itself (on the
             // barrier's central path x(ε) = x* + O(ε)): the tangent
             // −J⁻¹ ∂F/∂ε for the first stage, the secant through the last
@@ -1071,7 +1077,7 @@ impl Continuation {
                 // Not at a contact state: there the tangent moves the folds
                 // along their soft modes (40 × 40 contact sweep: 7 stops
                 // instead of 3, 18 % slower).
-                None if model.contact().is_none_or(|c| c.candidates.is_empty()) => {
+                None if smooth => {
                     self.sync(model);
                     let mut d = vec![0.0; x.len()];
                     model.parameter_derivative(&model.physics, reg.arclength, x, &mut d);
@@ -1086,7 +1092,17 @@ impl Continuation {
                 let xp = contact_limited(model, x, &dx);
                 x.copy_from_slice(&xp);
             }
-            let mut r = self.solve_with(model, x, &settings);
+            // An intermediate stage's state only starts the next one: away
+            // from contact it is solved to a residual of 1e-7, well below
+            // the next predictor's error (at contact states the looser
+            // starts moved the folds' chaotic efforts up: forty benchmark
+            // draws median 438 → 636 iterations).
+            let stage = if next > to && smooth {
+                &NewtonSettings { tolerance: settings.tolerance.max(INTERMEDIATE_TOLERANCE), ..settings.clone() }
+            } else {
+                &settings
+            };
+            let mut r = self.solve_with(model, x, stage);
             if r.is_err() {
                 log(|| format!("  {name} stage to {next:.1e} failed: {}", r.as_ref().unwrap_err()));
                 // As for a failed small path step: a long H¹ gradient flow
