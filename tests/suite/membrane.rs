@@ -167,6 +167,28 @@ fn signature(s: &Current, p: &floatdrop::config::Parameters) -> Signature {
 }
 
 #[test]
+fn the_lowering_at_a_stop_stays_on_the_branch_of_the_path() {
+    // A heavy drop (D = 2, Bo = 0.05, γ2 = 2.7) at Ṽ = 0.4 has two nearby
+    // minima: p = 0.28854 on the branch the path follows at the model's
+    // ε and η throughout, and p = 0.28984 with its wrinkling boundaries
+    // half an element away, 5.8e-6 lower in energy (the same at N = 200).
+    // Lowering ε with η = 1e-5 holding the crumpled patch's spacing, then
+    // η, stays on the branch; lowering η together with ε (measured, not
+    // kept) ends on the other minimum.
+    let mut p = worked();
+    (p.density_ratio, p.bond, p.gamma2, p.young) = (2.0, 0.05, 2.7, Some([18.0, 18.0]));
+    let base = EvaporationOptions::default();
+    let mut plain = base.clone();
+    plain.continuation.path_smoothing = base.smoothing;
+    plain.continuation.path_pinning = base.pinning;
+    let (fast, slow) = (&path(&p, 100, &[0.4], &base)[0], &path(&p, 100, &[0.4], &plain)[0]);
+    let (pf, ps) = (fast.x[fast.model.layout.p_index()], slow.x[slow.model.layout.p_index()]);
+    println!("p = {pf:.8} with the path regularisation lowered at the stop, {ps:.8} without it");
+    assert!((ps - 0.28854).abs() < 1e-4, "the path at the model's regularisation moved: p = {ps}");
+    assert!((pf - ps).abs() < 1e-5, "the lowering left the path's branch: p = {pf} against {ps}");
+}
+
+#[test]
 fn crumpled_patch_regularisation_changes_results_below_discretisation_error() {
     // Pinning η and relaxation smoothing ε changed tenfold against the
     // difference between N = 200 and N = 400.
