@@ -1033,9 +1033,9 @@ impl Continuation {
     /// to `to` in its logarithm: tenfold stages, each a Newton solve from
     /// the last (then, if that fails, a long gradient flow from the last
     /// good state), the intermediate ones away from contact to
-    /// [`INTERMEDIATE_TOLERANCE`] only; a failed stage is retried from the last good state with
-    /// the square root of its factor, and the factor regrows (squared, at
-    /// most 10) after a success. When the factor falls below 1.1 the branch
+    /// [`INTERMEDIATE_TOLERANCE`] only; a failed stage is retried from the
+    /// last good state with the square root of its factor, and the factor
+    /// regrows (squared, at most 10) after a success. When the factor falls below 1.1 the branch
     /// is followed by pseudo-arclength in the log of the parameter (folds
     /// of the branch, basins too small for natural steps), and natural
     /// stages resume from its last point if it stops short (at most four
