@@ -419,7 +419,7 @@ impl BandLu {
         let (ld, kv) = (3 * kl + 1, 2 * kl);
         debug_assert_eq!((self.kl, self.ku), (kl, kl));
         // The largest entry, over the diagonal and the lower band (symmetric).
-        let scale = self.ab.chunks_exact(ld).flat_map(|col| &col[kv..=kv + kl]).fold(0.0f64, |m, v| m.max(v.abs()));
+        let scale = abs_max(self.ab.chunks_exact(ld).map(|col| &col[kv..=kv + kl]));
         let (mut pmin, mut pmax, mut at) = (f64::INFINITY, 0.0f64, 0);
         for j in 0..n {
             let m = kl.min(n - 1 - j);
@@ -620,6 +620,22 @@ impl BandLu {
             }
         }
     }
+}
+
+/// max |v| over the entries of `slices` (0 when there are none; NaN when
+/// one is NaN), in four lanes by the entry's position in its slice: one
+/// running `f64::max` is a chain of dependent NaN-handling instructions,
+/// and it was a third of the band factorisation's time.
+fn abs_max<'a>(slices: impl Iterator<Item = &'a [f64]>) -> f64 {
+    // The larger of m and a, NaN once either is.
+    let larger = |m: f64, a: f64| if a > m || a.is_nan() { a } else { m };
+    let mut lanes = [0.0f64; 4];
+    for slice in slices {
+        for (k, v) in slice.iter().enumerate() {
+            lanes[k & 3] = larger(lanes[k & 3], v.abs());
+        }
+    }
+    lanes.into_iter().fold(0.0, larger)
 }
 
 /// (slot in the value array, position in the destination block).
@@ -1063,7 +1079,7 @@ impl KktSolver {
         if rows.iter().any(|r| !r.is_finite()) {
             return Err(LinearError::Backend("non-finite matrix entry".into()));
         }
-        self.norm = rows.iter().fold(0.0, |a: f64, &b| a.max(b));
+        self.norm = abs_max(rows.chunks(4));
         if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
             self.adapt(vals);
         }
@@ -1134,7 +1150,7 @@ impl KktSolver {
 
     /// ‖r‖∞ / (‖A‖∞ ‖x‖∞ + ‖b‖∞).
     fn backward_error(&self, b: &[f64], x: &[f64], r: &[f64]) -> f64 {
-        let inf = |v: &[f64]| v.iter().map(|a| a.abs()).fold(0.0, f64::max);
+        let inf = |v: &[f64]| abs_max(v.chunks(4));
         let rn = inf(r);
         if !rn.is_finite() {
             return f64::INFINITY;
@@ -1509,6 +1525,21 @@ pub(crate) mod tests {
         assert_eq!(contact, [8].into_iter().chain(14..20).chain(28..34).chain([39]).collect::<Vec<_>>());
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "block elimination error after the rebuild {err}");
+    }
+
+    #[test]
+    fn abs_max_is_the_largest_magnitude_and_keeps_a_nan() {
+        let v: Vec<f64> = (0..23).map(|i| ((i * 7919) % 23) as f64 - 11.5).collect();
+        let plain = v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        for width in [1, 3, 4, 7, 23] {
+            assert_eq!(abs_max(v.chunks(width)), plain);
+        }
+        assert_eq!(abs_max(std::iter::empty()), 0.0);
+        for at in [0, 5, 22] {
+            let mut w = v.clone();
+            w[at] = f64::NAN;
+            assert!(abs_max(w.chunks(4)).is_nan(), "NaN at {at} lost");
+        }
     }
 
     #[test]
