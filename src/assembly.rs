@@ -815,8 +815,10 @@ impl Model {
     /// defects. Not scaled by N: the round-off floor of the nodal forces,
     /// about 10 ε γ max|x| N from differencing node coordinates over segments of
     /// length ~1/N, stays near 1e-12 up to N ≈ 1000, below the default tolerance.
+    /// NaN when an entry is (`f64::max` would drop it, and a NaN residual
+    /// must never count as converged).
     pub fn residual_norm(&self, f: &[f64]) -> f64 {
-        f.iter().map(|v| v.abs()).fold(0.0, f64::max)
+        crate::linalg::abs_max(f.chunks(4))
     }
 
     /// Check that the nodes can be evaluated: finite, cap nodes off the far

@@ -626,7 +626,7 @@ impl BandLu {
 /// one is NaN), in four lanes by the entry's position in its slice: one
 /// running `f64::max` is a chain of dependent NaN-handling instructions,
 /// and it was a third of the band factorisation's time.
-fn abs_max<'a>(slices: impl Iterator<Item = &'a [f64]>) -> f64 {
+pub(crate) fn abs_max<'a>(slices: impl Iterator<Item = &'a [f64]>) -> f64 {
     // The larger of m and a, NaN once either is.
     let larger = |m: f64, a: f64| if a > m || a.is_nan() { a } else { m };
     let mut lanes = [0.0f64; 4];
