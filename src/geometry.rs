@@ -112,6 +112,7 @@ pub fn area_with_length(len: &SegmentJet, a: Point, b: Point) -> SegmentJet {
 
 /// `π Δz · P(r_a, r_b, z_a, z_b)` for a polynomial P given with its
 /// derivatives (in the local order); shared by the volume and the moment.
+#[inline(always)]
 fn pi_dz_times(a: Point, b: Point, p: f64, dp: [f64; 4], d2p: [[f64; 4]; 4]) -> SegmentJet {
     let pi = std::f64::consts::PI;
     let dz = b.z - a.z;

@@ -622,6 +622,54 @@ impl BandLu {
     }
 }
 
+impl BandLu {
+    /// L y = b in place for one right-hand side of the L D Lᵀ factors,
+    /// whose entries above row `from` are zero (skipped).
+    fn forward_ldl(&self, b: &mut [f64], from: usize) {
+        match self.kl {
+            3 => self.forward_ldl_with(b, from, 3),
+            kl => self.forward_ldl_with(b, from, kl),
+        }
+    }
+
+    #[inline(always)]
+    fn forward_ldl_with(&self, b: &mut [f64], from: usize, kl: usize) {
+        let n = self.n;
+        let (ld, kv) = (3 * kl + 1, 2 * kl);
+        for j in from..n {
+            let v = b[j];
+            let m = kl.min(n - 1 - j);
+            for (l, r) in self.ab[j * ld + kv + 1..j * ld + kv + 1 + m].iter().zip(&mut b[j + 1..j + 1 + m]) {
+                *r -= l * v;
+            }
+        }
+    }
+
+    /// D z = y, Lᵀ x = z in place for one right-hand side (the second half
+    /// of an L D Lᵀ solve).
+    fn backward_ldl(&self, b: &mut [f64]) {
+        match self.kl {
+            3 => self.backward_ldl_with(b, 3),
+            kl => self.backward_ldl_with(b, kl),
+        }
+    }
+
+    #[inline(always)]
+    fn backward_ldl_with(&self, b: &mut [f64], kl: usize) {
+        let n = self.n;
+        let (ld, kv) = (3 * kl + 1, 2 * kl);
+        for j in (0..n).rev() {
+            let m = kl.min(n - 1 - j);
+            let dot: f64 = self.ab[j * ld + kv + 1..j * ld + kv + 1 + m]
+                .iter()
+                .zip(&b[j + 1..j + 1 + m])
+                .map(|(l, r)| l * r)
+                .sum();
+            b[j] = b[j] * self.inv_diag[j] - dot;
+        }
+    }
+}
+
 /// max |v| over the entries of `slices` (0 when there are none; NaN when
 /// one is NaN), in four lanes by the entry's position in its slice: one
 /// running `f64::max` is a chain of dependent NaN-handling instructions,
@@ -662,6 +710,19 @@ struct ChainSolver {
     bc: Vec<Vec<f64>>,
     /// Border columns with an entry in chain c.
     cols: Vec<Vec<usize>>,
+    /// Per chain and local border column: the first chain row with an
+    /// entry of A_cB (the column is zero above it).
+    first: Vec<Vec<usize>>,
+    /// Per chain, when A_Bc has the transposed pattern of A_cB: for each
+    /// entry of A_Bc (in `to_bc` order) the position of its transpose in
+    /// `cb`.
+    partner: Vec<Option<Vec<usize>>>,
+    /// Per chain, whether the last factorisation eliminated it
+    /// symmetrically (L D Lᵀ and A_Bc = A_cBᵀ): then `w` holds
+    /// W_c = L_c⁻¹ A_cB and S −= W_cᵀ D_c⁻¹ W_c, else `cb` holds X_c.
+    symmetric: Vec<bool>,
+    /// W_c column-major, n_c × k_c (the rows above `first` unused).
+    w: Vec<Vec<f64>>,
     schur: Vec<f64>,
     schur_piv: Vec<usize>,
     /// faer's blocked LU of the Schur complement when the border is large
@@ -739,8 +800,31 @@ impl ChainSolver {
                 (Pos::Border(a), Pos::Border(b)) => to_schur.push((slot, a + b * nb)),
             }
         }
-        let cb = structure.chains.iter().zip(&cols).map(|(ch, c)| vec![0.0; ch.len() * c.len()]).collect();
+        let cb: Vec<Vec<f64>> =
+            structure.chains.iter().zip(&cols).map(|(ch, c)| vec![0.0; ch.len() * c.len()]).collect();
         let bc = to_bc.iter().map(|e| vec![0.0; e.len()]).collect();
+        let first: Vec<Vec<usize>> = (0..nchains)
+            .map(|c| {
+                let k = cols[c].len();
+                let mut f = vec![structure.chains[c].len(); k];
+                to_cb[c].iter().for_each(|&(_, p)| f[p % k] = f[p % k].min(p / k));
+                f
+            })
+            .collect();
+        let partner = (0..nchains)
+            .map(|c| {
+                let k = cols[c].len();
+                let present: std::collections::HashSet<usize> = to_cb[c].iter().map(|&(_, p)| p).collect();
+                let partners: Option<Vec<usize>> = to_bc[c]
+                    .iter()
+                    .map(|&(_, row, l)| {
+                        let t = local[c][row];
+                        (t != usize::MAX && present.contains(&(l * k + t))).then_some(l * k + t)
+                    })
+                    .collect();
+                partners.filter(|p| p.len() == present.len())
+            })
+            .collect();
         Some(Self {
             chains: structure.chains.clone(),
             border: structure.border.clone(),
@@ -749,9 +833,13 @@ impl ChainSolver {
             to_bc,
             to_schur,
             lu,
+            symmetric: vec![false; nchains],
+            w: cb.clone(),
             cb,
             bc,
             cols,
+            first,
+            partner,
             schur: vec![0.0; nb * nb],
             schur_piv: vec![0; nb],
             schur_lu: None,
@@ -804,6 +892,11 @@ impl ChainSolver {
             if k == 0 {
                 continue;
             }
+            self.symmetric[c] = self.lu[c].ldl && self.coupling_is_symmetric(c);
+            if self.symmetric[c] {
+                self.eliminate_symmetric(c);
+                continue;
+            }
             self.lu[c].solve_multi(&mut self.cb[c], k);
             // S −= A_Bc X_c, over the entries of A_Bc.
             for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
@@ -831,15 +924,66 @@ impl ChainSolver {
         Ok(())
     }
 
+    /// Whether A_Bc is A_cBᵀ (to the tolerance of [`BandLu::is_symmetric`]).
+    fn coupling_is_symmetric(&self, c: usize) -> bool {
+        self.partner[c].as_ref().is_some_and(|partner| {
+            self.bc[c].iter().zip(partner).all(|(&low, &p)| {
+                let up = self.cb[c][p];
+                (low - up).abs() <= 1e-13 * (low.abs() + up.abs())
+            })
+        })
+    }
+
+    /// Chain c's share of the Schur complement by symmetric elimination:
+    /// W = L⁻¹ A_cB, each column from its first nonzero row, and
+    /// S −= Wᵀ D⁻¹ W over the rows where both columns can be nonzero. The
+    /// couplings of contact and triple-line neighbours sit near the chain's
+    /// end, so this is cheaper than X = A_cc⁻¹ A_cB, whose back
+    /// substitution fills every column.
+    fn eliminate_symmetric(&mut self, c: usize) {
+        let (n, k, nb) = (self.chains[c].len(), self.cols[c].len(), self.border.len());
+        let (lu, first, cb, w) = (&self.lu[c], &self.first[c], &self.cb[c], &mut self.w[c]);
+        for t in 0..k {
+            let col = &mut w[t * n..(t + 1) * n];
+            for (l, v) in col.iter_mut().enumerate().skip(first[t]) {
+                *v = cb[l * k + t];
+            }
+            lu.forward_ldl(col, first[t]);
+        }
+        let inv_d = &lu.inv_diag;
+        for s in 0..k {
+            for t in s..k {
+                let from = first[s].max(first[t]);
+                let (ws, wt) = (&w[s * n + from..(s + 1) * n], &w[t * n + from..(t + 1) * n]);
+                let dot: f64 = ws.iter().zip(wt).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum();
+                let (i, j) = (self.cols[c][s], self.cols[c][t]);
+                self.schur[i + j * nb] -= dot;
+                if s != t {
+                    self.schur[j + i * nb] -= dot;
+                }
+            }
+        }
+    }
+
     fn solve(&self, b: &mut [f64]) {
         let nb = self.border.len();
         let mut g: Vec<f64> = self.border.iter().map(|&i| b[i]).collect();
         let mut ys: Vec<Vec<f64>> = Vec::with_capacity(self.chains.len());
         for (c, chain) in self.chains.iter().enumerate() {
             let mut y: Vec<f64> = chain.iter().map(|&i| b[i]).collect();
-            self.lu[c].solve(&mut y);
-            for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
-                g[row] -= a * y[l];
+            if self.symmetric[c] {
+                // z = L⁻¹ b_c; g −= Wᵀ D⁻¹ z.
+                let (n, inv_d) = (chain.len(), &self.lu[c].inv_diag);
+                self.lu[c].forward_ldl(&mut y, 0);
+                for (t, (&j, &from)) in self.cols[c].iter().zip(&self.first[c]).enumerate() {
+                    let wt = &self.w[c][t * n + from..(t + 1) * n];
+                    g[j] -= wt.iter().zip(&y[from..]).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum::<f64>();
+                }
+            } else {
+                self.lu[c].solve(&mut y);
+                for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
+                    g[row] -= a * y[l];
+                }
             }
             ys.push(y);
         }
@@ -852,7 +996,17 @@ impl ChainSolver {
         for (c, chain) in self.chains.iter().enumerate() {
             let k = self.cols[c].len();
             let y = &mut ys[c];
-            if k > 0 {
+            if self.symmetric[c] {
+                // y_c = L⁻ᵀ D⁻¹ (z − W g_B).
+                let n = chain.len();
+                for (t, (&j, &from)) in self.cols[c].iter().zip(&self.first[c]).enumerate() {
+                    let gj = g[j];
+                    for (v, a) in y[from..].iter_mut().zip(&self.w[c][t * n + from..(t + 1) * n]) {
+                        *v -= a * gj;
+                    }
+                }
+                self.lu[c].backward_ldl(y);
+            } else if k > 0 {
                 let xb: Vec<f64> = self.cols[c].iter().map(|&j| g[j]).collect();
                 for (yl, x) in y.iter_mut().zip(self.cb[c].chunks_exact(k)) {
                     *yl -= x.iter().zip(&xb).map(|(a, b)| a * b).sum::<f64>();
@@ -1357,6 +1511,63 @@ pub(crate) mod tests {
         assert!(!kkt.chain.as_ref().unwrap().lu[0].ldl);
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "LU fallback error {err}");
+    }
+
+    #[test]
+    fn symmetric_couplings_are_eliminated_through_w_and_others_through_x() {
+        // Three chains and a border of four: column 0 coupled to every chain
+        // row (a pressure), columns 1–3 only to each chain's last rows (the
+        // triple line, contact neighbours). Symmetric values take the
+        // W = L⁻¹ A_cB elimination from each column's first row; an
+        // unsymmetric coupling the X = A_cc⁻¹ A_cB one; both solve to
+        // round-off.
+        let (lens, nb) = ([40usize, 31, 55], 4);
+        let starts = [0, 40, 71];
+        let n = 126 + nb;
+        let mut entries = Vec::new();
+        for (c, &len) in lens.iter().enumerate() {
+            for i in starts[c]..starts[c] + len {
+                for j in starts[c]..starts[c] + len {
+                    if i.abs_diff(j) <= 3 {
+                        entries.push((i, j));
+                    }
+                }
+                let tail = i + 6 >= starts[c] + len;
+                for b in 126..n {
+                    if b == 126 || tail {
+                        entries.extend([(i, b), (b, i)]);
+                    }
+                }
+            }
+        }
+        for i in 126..n {
+            for j in 126..n {
+                entries.push((i, j));
+            }
+        }
+        let pattern = Pattern::new(n, entries);
+        let value = |i: usize, j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let hash = ((a * 7919 + b * 104729) % 1000) as f64 / 1000.0 - 0.5;
+            if a == b && a < 126 { [6.0, -5.0, 7.0, -6.5, 5.5][a % 5] + hash } else { 0.5 * hash }
+        };
+        let mut vals: Vec<f64> = pattern.entries().map(|(i, j, _)| value(i, j)).collect();
+        let ranges: Vec<_> = (0..3).map(|c| starts[c]..starts[c] + lens[c]).collect();
+        let structure = Structure::from_ranges(n, &ranges, 3);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let kkt = block_factored(&pattern, &structure, &vals);
+        let chain = kkt.chain.as_ref().unwrap();
+        assert_eq!(chain.symmetric, [true; 3]);
+        assert!(chain.first.iter().zip(&lens).all(|(f, &len)| f.iter().filter(|&&r| r + 6 == len).count() == 3));
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "symmetric elimination error {err}");
+        // A_Bc ≠ A_cBᵀ in chain 1 only.
+        let (_, _, k) = pattern.entries().find(|&(i, j, _)| i == 127 && j == 70).unwrap();
+        vals[k] += 1e-3;
+        let kkt = block_factored(&pattern, &structure, &vals);
+        assert_eq!(kkt.chain.as_ref().unwrap().symmetric, [true, false, true]);
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "mixed elimination error {err}");
     }
 
     #[test]
