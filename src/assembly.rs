@@ -20,7 +20,7 @@
 
 use crate::contact::Pair;
 use crate::energy::contact::Barrier;
-use crate::energy::membrane::{Membrane, Regime};
+use crate::energy::membrane::{Membrane, ReferenceElement, Regime};
 use crate::energy::regularisation::{Spacing, compression_floor, equidistribution_with_length, pinning};
 use crate::energy::{gravity, surface, volume, wall};
 use crate::geometry::{CURVE_NAMES, MENISCUS, Point, SegmentJet, Shape, length};
@@ -229,7 +229,18 @@ pub enum Caps {
         laws: [Membrane; 2],
         /// Reference polylines of Γ1 and Γ2.
         reference: [Vec<Point>; 2],
+        /// Their elements' fixed reference geometry ([`Caps::membrane`]).
+        elements: Box<[Vec<ReferenceElement>; 2]>,
     },
+}
+
+impl Caps {
+    /// Membrane caps with `laws` on the reference polylines of Γ1 and Γ2.
+    pub fn membrane(laws: [Membrane; 2], reference: [Vec<Point>; 2]) -> Self {
+        let elements =
+            Box::new([ReferenceElement::of_polyline(&reference[0]), ReferenceElement::of_polyline(&reference[1])]);
+        Caps::Membrane { laws, reference, elements }
+    }
 }
 
 /// Scalars of one evaluation.
@@ -884,9 +895,9 @@ impl Model {
                 }
                 let mut lag = SegmentJet::default();
                 match (&self.caps, c) {
-                    (Caps::Membrane { laws, reference }, 0 | 1) => {
+                    (Caps::Membrane { laws, reference, elements }, 0 | 1) => {
                         let (a0, b0) = (reference[c][e], reference[c][e + 1]);
-                        let j = laws[c].element_with_length(&len, a, b, a0, b0, ph.smoothing);
+                        let j = laws[c].element_with_length(&len, a, b, &elements[c][e], ph.smoothing);
                         ev.add_energy(j.value);
                         lag.add_scaled(&j, 1.0);
                         let pin = pinning(ph.pinning, n, a, b);
@@ -1336,7 +1347,7 @@ mod tests {
         let elements = [12, 10, 14];
         let reference = lens.shape(elements);
         let laws = [Membrane::new(18.0, 0.5, 2.5), Membrane::new(18.0, 0.5, 1.8)];
-        let caps = Caps::Membrane { laws, reference: [reference.curves[0].clone(), reference.curves[1].clone()] };
+        let caps = Caps::membrane(laws, [reference.curves[0].clone(), reference.curves[1].clone()]);
         let layout = Layout::new(elements, [false, false, true], 3.0);
         let model = Model::new(layout, ph, caps, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
         // Deflate the lens radially so that elements are taut, wrinkled and crumpled.

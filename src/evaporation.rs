@@ -78,7 +78,7 @@ pub fn current_model(reference: &ReferenceState, laws: [Membrane; 2], pinning: f
     let rm = &reference.model;
     let shape = reference.shape();
     let layout = Layout::new(rm.layout.elements, [false, false, true], rm.layout.container_radius);
-    let caps = Caps::Membrane { laws, reference: [shape.curves[EXPOSED].clone(), shape.curves[SUBMERGED].clone()] };
+    let caps = Caps::membrane(laws, [shape.curves[EXPOSED].clone(), shape.curves[SUBMERGED].clone()]);
     let spacing = [Spacing::Uniform, Spacing::Uniform, rm.spacing[2].clone()];
     let mut model = Model::new(layout, rm.physics.clone(), caps, spacing);
     let mut x = vec![0.0; model.layout.dim()];

@@ -332,20 +332,20 @@ impl Membrane {
     /// end points `a0`, `b0`, smoothing `eps` (0: exact W*); two-point Gauss
     /// rule in ξ.
     pub fn element(&self, a: Point, b: Point, a0: Point, b0: Point, eps: f64) -> SegmentJet {
-        self.element_with_length(&length(a, b), a, b, a0, b0, eps)
+        self.element_with_length(&length(a, b), a, b, &ReferenceElement::new(a0, b0), eps)
     }
 
-    /// [`Membrane::element`] from the segment's already computed length jet.
+    /// [`Membrane::element`] from the segment's already computed length jet
+    /// and its reference element.
     pub fn element_with_length(
         &self,
         len: &SegmentJet,
         a: Point,
         b: Point,
-        a0: Point,
-        b0: Point,
+        reference: &ReferenceElement,
         eps: f64,
     ) -> SegmentJet {
-        let k = Kinematics::new(len, a, b, a0, b0);
+        let k = Kinematics::new(len, a, b, reference);
         let mut out = SegmentJet::default();
         for g in &k.gauss {
             let w = self.density(k.ls, g.lt, eps);
@@ -379,6 +379,37 @@ fn barrier_root(a: f64, k: f64, eps: f64) -> f64 {
     if a >= 0.0 { (a + root) / (2.0 * k) } else { 2.0 * eps / (root - a) }
 }
 
+/// Gauss points of the element rule, in ξ ∈ [0, 1].
+const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
+
+/// The fixed reference geometry of one cap element (end points a0, b0):
+/// 1/L0 and, at each Gauss point, 1/r0 and the weight 2π r0 L0 w_g —
+/// computed once per path rather than at every evaluation (a square root
+/// and three divisions per element).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceElement {
+    inv_l0: f64,
+    /// (1/r0, weight) per Gauss point.
+    gauss: [(f64, f64); 2],
+}
+
+impl ReferenceElement {
+    /// The element with reference end points `a0`, `b0`.
+    pub fn new(a0: Point, b0: Point) -> Self {
+        let l0 = a0.distance(b0);
+        let gauss = XI.map(|xi| {
+            let r0 = a0.r * (1.0 - xi) + b0.r * xi;
+            (1.0 / r0, 0.5 * 2.0 * std::f64::consts::PI * r0 * l0)
+        });
+        Self { inv_l0: 1.0 / l0, gauss }
+    }
+
+    /// The elements of a reference polyline, in order.
+    pub fn of_polyline(points: &[Point]) -> Vec<Self> {
+        points.windows(2).map(|w| Self::new(w[0], w[1])).collect()
+    }
+}
+
 /// Kinematics of one cap element: λs and its derivatives, and at each
 /// Gauss point λθ, ∂λθ/∂x and the weight 2π r0 L0 w_g.
 struct Kinematics {
@@ -395,20 +426,13 @@ struct GaussPoint {
 }
 
 impl Kinematics {
-    fn new(len: &SegmentJet, a: Point, b: Point, a0: Point, b0: Point) -> Self {
-        const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
-        let l0 = a0.distance(b0);
-        let gauss = XI.map(|xi| {
+    fn new(len: &SegmentJet, a: Point, b: Point, reference: &ReferenceElement) -> Self {
+        let gauss = std::array::from_fn(|g| {
+            let (xi, (inv_r0, weight)) = (XI[g], reference.gauss[g]);
             let r = a.r * (1.0 - xi) + b.r * xi;
-            let r0 = a0.r * (1.0 - xi) + b0.r * xi;
-            let inv_r0 = 1.0 / r0;
-            GaussPoint {
-                lt: r * inv_r0,
-                dlt: [(1.0 - xi) * inv_r0, 0.0, xi * inv_r0, 0.0],
-                weight: 0.5 * 2.0 * std::f64::consts::PI * r0 * l0,
-            }
+            GaussPoint { lt: r * inv_r0, dlt: [(1.0 - xi) * inv_r0, 0.0, xi * inv_r0, 0.0], weight }
         });
-        let inv_l0 = 1.0 / l0;
+        let inv_l0 = reference.inv_l0;
         Self {
             ls: len.value * inv_l0,
             dls: std::array::from_fn(|i| len.grad[i] * inv_l0),
