@@ -21,7 +21,7 @@
 use crate::contact::Pair;
 use crate::energy::contact::Barrier;
 use crate::energy::membrane::{Membrane, ReferenceElement, Regime};
-use crate::energy::regularisation::{Spacing, compression_floor, equidistribution_with_length, pinning};
+use crate::energy::regularisation::{Spacing, compression_floor_with_length, equidistribution_with_length, pinning};
 use crate::energy::{gravity, surface, volume, wall};
 use crate::geometry::{CURVE_NAMES, MENISCUS, Point, SegmentJet, Shape, length};
 use crate::linalg::{Pattern, Structure};
@@ -903,7 +903,13 @@ impl Model {
                         let pin = pinning(ph.pinning, n, a, b);
                         ev.add_potential(pin.value);
                         lag.add_scaled(&pin, 1.0);
-                        if let Some(floor) = compression_floor(COMPRESSION_FLOOR_WEIGHT, a, b, a0, b0) {
+                        if let Some(floor) = compression_floor_with_length(
+                            COMPRESSION_FLOOR_WEIGHT,
+                            &len,
+                            a0,
+                            b0,
+                            elements[c][e].length(),
+                        ) {
                             if !floor.value.is_finite() {
                                 return Err(InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e });
                             }

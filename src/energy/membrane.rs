@@ -388,6 +388,7 @@ const XI: [f64; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812
 /// and three divisions per element).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReferenceElement {
+    l0: f64,
     inv_l0: f64,
     /// (1/r0, weight) per Gauss point.
     gauss: [(f64, f64); 2],
@@ -401,7 +402,12 @@ impl ReferenceElement {
             let r0 = a0.r * (1.0 - xi) + b0.r * xi;
             (1.0 / r0, 0.5 * 2.0 * std::f64::consts::PI * r0 * l0)
         });
-        Self { inv_l0: 1.0 / l0, gauss }
+        Self { l0, inv_l0: 1.0 / l0, gauss }
+    }
+
+    /// Reference length L0 = |b0 − a0|.
+    pub fn length(&self) -> f64 {
+        self.l0
     }
 
     /// The elements of a reference polyline, in order.

@@ -94,14 +94,24 @@ pub fn pinning(eta: f64, elements: usize, a: Point, b: Point) -> SegmentJet {
 /// Compression floor of one cap element (see the module docs): `None`
 /// where λs ≥ 0.5.
 pub fn compression_floor(weight: f64, a: Point, b: Point, a0: Point, b0: Point) -> Option<SegmentJet> {
+    compression_floor_with_length(weight, &length(a, b), a0, b0, a0.distance(b0))
+}
+
+/// [`compression_floor`] from the segment's length jet `len` and its
+/// reference length `l0` = |b0 − a0|, both already at hand in the assembly.
+pub fn compression_floor_with_length(
+    weight: f64,
+    len: &SegmentJet,
+    a0: Point,
+    b0: Point,
+    l0: f64,
+) -> Option<SegmentJet> {
     const FLOOR: f64 = 0.25;
     const ONSET: f64 = 0.5;
-    let l0 = a0.distance(b0);
-    // Inactive almost everywhere: decide before building the length jet.
-    if a.distance(b) >= ONSET * l0 {
+    // Inactive almost everywhere.
+    if len.value >= ONSET * l0 {
         return None;
     }
-    let len = length(a, b);
     let ls = len.value / l0;
     let (s, sh) = (ls - FLOOR, ONSET - FLOOR);
     if s <= 0.0 {
