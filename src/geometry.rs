@@ -96,6 +96,7 @@ pub fn area(a: Point, b: Point) -> SegmentJet {
 }
 
 /// [`area`] from the segment's already computed length jet.
+#[inline]
 pub fn area_with_length(len: &SegmentJet, a: Point, b: Point) -> SegmentJet {
     let s = a.r + b.r;
     let ds = [1.0, 0.0, 1.0, 0.0];
@@ -128,6 +129,7 @@ fn pi_dz_times(a: Point, b: Point, p: f64, dp: [f64; 4], d2p: [[f64; 4]; 4]) -> 
 }
 
 /// Signed volume swept by the segment, ∫ π r² dz.
+#[inline]
 pub fn volume(a: Point, b: Point) -> SegmentJet {
     let (ra, rb) = (a.r, b.r);
     let p = (ra * ra + ra * rb + rb * rb) / 3.0;
@@ -141,6 +143,7 @@ pub fn volume(a: Point, b: Point) -> SegmentJet {
 }
 
 /// Signed first moment swept by the segment, ∫ π r² z dz.
+#[inline]
 pub fn moment(a: Point, b: Point) -> SegmentJet {
     let (ra, za, rb, zb) = (a.r, a.z, b.r, b.z);
     let c = 1.0 / 12.0;
