@@ -620,9 +620,7 @@ impl BandLu {
             }
         }
     }
-}
 
-impl BandLu {
     /// L y = b in place for one right-hand side of the L D Lᵀ factors,
     /// whose entries above row `from` are zero (skipped).
     fn forward_ldl(&self, b: &mut [f64], from: usize) {
