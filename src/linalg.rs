@@ -632,14 +632,9 @@ impl BandLu {
 
     #[inline(always)]
     fn forward_ldl_with(&self, b: &mut [f64], from: usize, kl: usize) {
-        let n = self.n;
         let (ld, kv) = (3 * kl + 1, 2 * kl);
-        for j in from..n {
-            let v = b[j];
-            let m = kl.min(n - 1 - j);
-            for (l, r) in self.ab[j * ld + kv + 1..j * ld + kv + 1 + m].iter().zip(&mut b[j + 1..j + 1 + m]) {
-                *r -= l * v;
-            }
+        for j in from..self.n {
+            self.eliminate_below(b, j, kl, ld, kv, 1);
         }
     }
 
