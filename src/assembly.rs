@@ -25,6 +25,7 @@ use crate::energy::regularisation::{Spacing, compression_floor_with_length, equi
 use crate::energy::{gravity, surface, volume, wall};
 use crate::geometry::{CURVE_NAMES, MENISCUS, Point, SegmentJet, Shape, length};
 use crate::linalg::{Pattern, Structure};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 const FIXED: usize = usize::MAX;
 
@@ -278,6 +279,84 @@ impl Evaluation {
     }
 }
 
+/// The totals one segment adds to an [`Evaluation`], kept so that they are
+/// summed in segment order after a split loop.
+#[derive(Clone, Copy, Default)]
+struct SegmentTotals {
+    /// The energy term and gravity, in that order.
+    energy: [f64; 2],
+    /// Pinning, compression floor, equidistribution: the ones present.
+    potential: [f64; 3],
+    potentials: usize,
+    drop_volume: f64,
+    oil_volume: f64,
+    round_off: f64,
+}
+
+impl SegmentTotals {
+    fn add_potential(&mut self, x: f64) {
+        self.potential[self.potentials] = x;
+        self.potentials += 1;
+    }
+}
+
+/// The residual and the KKT values as cells that both halves of the
+/// segment loop write at once: relaxed atomic loads and stores (plain moves
+/// on x86-64), never to the same slot from two threads (the halves share no
+/// slot, see [`Model::evaluate_with`]).
+struct Sink<'a> {
+    f: &'a [AtomicU64],
+    jac: Option<&'a [AtomicU64]>,
+}
+
+/// `x` as cells, for the duration of its borrow.
+fn cells(x: &mut [f64]) -> &[AtomicU64] {
+    const { assert!(size_of::<AtomicU64>() == size_of::<f64>() && align_of::<AtomicU64>() == align_of::<f64>()) };
+    // SAFETY: same size and alignment, every bit pattern valid for both, and
+    // the exclusive borrow makes the cells the only access while they live.
+    unsafe { std::slice::from_raw_parts(x.as_mut_ptr().cast::<AtomicU64>(), x.len()) }
+}
+
+impl<'a> Sink<'a> {
+    fn new(f: &'a mut [f64], jac: Option<&'a mut [f64]>) -> Self {
+        Self { f: cells(f), jac: jac.map(cells) }
+    }
+
+    fn has_jac(&self) -> bool {
+        self.jac.is_some()
+    }
+
+    fn add(cell: &AtomicU64, v: f64) {
+        cell.store((f64::from_bits(cell.load(Ordering::Relaxed)) + v).to_bits(), Ordering::Relaxed);
+    }
+
+    fn add_f(&self, i: usize, v: f64) {
+        Self::add(&self.f[i], v);
+    }
+
+    fn add_j(&self, i: usize, v: f64) {
+        if let Some(j) = self.jac {
+            Self::add(&j[i], v);
+        }
+    }
+
+    /// The segment's gradient and Hessian through its slot table.
+    fn scatter(&self, s: &SegmentSlots, lag: &SegmentJet) {
+        for k in 0..4 {
+            if s.dofs[k] != FIXED {
+                self.add_f(s.dofs[k], lag.grad[k]);
+            }
+        }
+        if let Some(j) = self.jac {
+            for k in 0..16 {
+                if s.hess[k] != FIXED {
+                    Self::add(&j[s.hess[k]], lag.hess[k / 4][k % 4]);
+                }
+            }
+        }
+    }
+}
+
 /// Why a state cannot be evaluated.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum InvalidState {
@@ -380,8 +459,26 @@ pub struct ContactModel {
     /// and, should one come within d̂, by a stale-candidates error.
     pub watched: Vec<Pair>,
     /// Watched pairs a step wanted to bring within d̂ (promoted at the next refresh).
-    approaching: std::cell::RefCell<std::collections::BTreeSet<Pair>>,
+    approaching: Approaching,
     slots: Vec<PairSlots>,
+}
+
+/// The watched pairs a step wanted to bring within d̂, recorded by the step
+/// bounds through a shared model (a mutex so the model can be shared by the
+/// two halves of an evaluation, see [`crate::parallel`]).
+#[derive(Debug, Default)]
+struct Approaching(std::sync::Mutex<std::collections::BTreeSet<Pair>>);
+
+impl Approaching {
+    fn lock(&self) -> std::sync::MutexGuard<'_, std::collections::BTreeSet<Pair>> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Clone for Approaching {
+    fn clone(&self) -> Self {
+        Self(std::sync::Mutex::new(self.lock().clone()))
+    }
 }
 
 /// Slots of one contact pair.
@@ -555,7 +652,7 @@ impl Model {
         let shape = self.layout.shape(x);
         let near = cm.barrier.d_hat + cm.near;
         let (mut candidates, mut watched) = crate::contact::candidates(&shape, cm.barrier.d_hat + cm.margin, near);
-        let approaching = std::mem::take(&mut *cm.approaching.borrow_mut());
+        let approaching = std::mem::take(&mut *cm.approaching.lock());
         watched.retain(|p| {
             let promote = approaching.contains(p);
             if promote {
@@ -682,7 +779,7 @@ impl Model {
         let moderate = dx[..geo].iter().all(|d| d.abs() <= 0.5 * cm.margin);
         if bounds.watched < alpha {
             // Pairs that a step wanted to bring within d̂ join the barrier at the next refresh.
-            cm.approaching.borrow_mut().extend(bounds.approaching);
+            cm.approaching.lock().extend(bounds.approaching);
             if moderate && bounds.watched < REFRESH_FRACTION * alpha {
                 return 0.0;
             }
@@ -879,102 +976,51 @@ impl Model {
             j.fill(0.0);
         }
         let (pi, qi) = (self.layout.p_index(), self.layout.q_index());
-        let (p, q) = (x[pi], x[qi]);
+        let q = x[qi];
         let mut ev = Evaluation::default();
 
-        for c in 0..3 {
-            let pts = &shape.curves[c];
-            let n = self.layout.elements[c];
-            let (sd, sl) = volume::curve_signs(c);
-            let weight = ph.bond * gravity::curve_weight(c, ph.density_ratio);
-            for e in 0..n {
-                let (a, b) = (pts[e], pts[e + 1]);
-                let len = length(a, b);
-                if len.value.is_nan() || len.value <= 1e-14 {
-                    return Err(InvalidState::DegenerateSegment { curve: CURVE_NAMES[c], element: e });
-                }
-                let mut lag = SegmentJet::default();
-                match (&self.caps, c) {
-                    (Caps::Membrane { laws, reference, elements }, 0 | 1) => {
-                        let (a0, b0) = (reference[c][e], reference[c][e + 1]);
-                        let j = laws[c].element_with_length(&len, a, b, &elements[c][e], ph.smoothing);
-                        ev.add_energy(j.value);
-                        lag.add_scaled(&j, 1.0);
-                        let pin = pinning(ph.pinning, n, a, b);
-                        ev.add_potential(pin.value);
-                        lag.add_scaled(&pin, 1.0);
-                        if let Some(floor) = compression_floor_with_length(
-                            COMPRESSION_FLOOR_WEIGHT,
-                            &len,
-                            a0,
-                            b0,
-                            elements[c][e].length(),
-                        ) {
-                            if !floor.value.is_finite() {
-                                return Err(InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e });
-                            }
-                            ev.add_potential(floor.value);
-                            lag.add_scaled(&floor, 1.0);
-                        }
-                    }
-                    _ => {
-                        let gamma = if c < 2 { ph.gamma[c] } else { 1.0 };
-                        surface::add_segment(&mut lag, gamma, &len, a, b);
-                        ev.add_energy(lag.value);
-                    }
-                }
-                ev.add_energy(gravity::add_segment(&mut lag, weight, a, b));
-                let v = crate::geometry::volume(a, b);
-                ev.drop_volume += sd * v.value;
-                ev.oil_volume += sl * v.value;
-                lag.add_scaled(&v, -(p * sd + q * sl));
-                let s = &self.segments[c][e];
-                let gmax = lag.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
-                let size = a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
-                ev.round_off = ev.round_off.max(f64::EPSILON * gmax * size / len.value);
-                scatter(s, &lag, f, jac.as_deref_mut());
-                if let Some(mi) = self.layout.mean_index(c) {
-                    let w = self.spacing[c].weight(e, n);
-                    let (value, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
-                    ev.add_potential(value);
-                    f[mi] += g[4];
-                    for k in 0..4 {
-                        if s.dofs[k] != FIXED {
-                            f[s.dofs[k]] += g[k];
-                        }
-                    }
-                    if let Some(jv) = jac.as_deref_mut() {
-                        for k in 0..16 {
-                            if s.hess[k] != FIXED {
-                                jv[s.hess[k]] += h[k / 4][k % 4];
-                            }
-                        }
-                        for k in 0..4 {
-                            if s.dofs[k] != FIXED {
-                                jv[s.mean[k][0]] += h[k][4];
-                                jv[s.mean[k][1]] += h[4][k];
-                            }
-                        }
-                        jv[s.mean_diag] += h[4][4];
-                    }
-                }
-                for k in 0..4 {
-                    if s.dofs[k] == FIXED {
-                        continue;
-                    }
-                    if let Some(j) = jac.as_deref_mut() {
-                        let [dp, pd, dq, qd] = s.border[k];
-                        if dp != FIXED {
-                            j[dp] -= sd * v.grad[k];
-                            j[pd] -= sd * v.grad[k];
-                        }
-                        if dq != FIXED {
-                            j[dq] -= sl * v.grad[k];
-                            j[qd] -= sl * v.grad[k];
-                        }
-                    }
-                }
+        // The segment terms in two halves, Γ1 and Γ3 here and Γ2 on the
+        // helper thread (`crate::parallel`). The halves touch disjoint slots
+        // but for the last segment of each curve, which ends at the shared
+        // triple-line node: those three are added after the join, in curve
+        // order, so every slot is summed in the serial order, and the totals
+        // are replayed in segment order — the result is bitwise the serial
+        // one whoever runs which half.
+        let n = self.layout.elements;
+        let mut totals: [Vec<SegmentTotals>; 3] = std::array::from_fn(|c| Vec::with_capacity(n[c]));
+        {
+            let out = Sink::new(f, jac.as_deref_mut());
+            let [t0, t1, t2] = &mut totals;
+            let (mut r02, mut r1) = (Ok(()), Ok(()));
+            crate::parallel::join(
+                || {
+                    r02 = self
+                        .add_segments(ph, &shape, x, 0, 0..n[0] - 1, &out, t0)
+                        .and_then(|()| self.add_segments(ph, &shape, x, 2, 0..n[2] - 1, &out, t2))
+                },
+                || r1 = self.add_segments(ph, &shape, x, 1, 0..n[1] - 1, &out, t1),
+            );
+            // The first error in segment order, as a serial loop would stop.
+            let rest =
+                |c: usize, t: &mut Vec<SegmentTotals>| self.add_segments(ph, &shape, x, c, n[c] - 1..n[c], &out, t);
+            match r02 {
+                Err(e) if t0.len() < n[0] - 1 => return Err(e),
+                _ => rest(0, t0)?,
             }
+            r1?;
+            rest(1, t1)?;
+            r02?;
+            rest(2, t2)?;
+        }
+        for t in totals.iter().flatten() {
+            ev.add_energy(t.energy[0]);
+            ev.add_energy(t.energy[1]);
+            for &v in &t.potential[..t.potentials] {
+                ev.add_potential(v);
+            }
+            ev.drop_volume += t.drop_volume;
+            ev.oil_volume += t.oil_volume;
+            ev.round_off = ev.round_off.max(t.round_off);
         }
         if let Some(cm) = &self.contact {
             self.add_contact(cm, &shape, f, jac.as_deref_mut(), &mut ev)?;
@@ -1006,6 +1052,113 @@ impl Model {
         }
         ev.potential += ev.compensation[1];
         Ok(ev)
+    }
+
+    /// The terms of segments `range` of curve `c`, scattered into `out`,
+    /// their totals appended to `totals`; stops at the first invalid one.
+    #[allow(clippy::too_many_arguments)]
+    fn add_segments(
+        &self,
+        ph: &Physics,
+        shape: &Shape,
+        x: &[f64],
+        c: usize,
+        range: std::ops::Range<usize>,
+        out: &Sink,
+        totals: &mut Vec<SegmentTotals>,
+    ) -> Result<(), InvalidState> {
+        let pts = &shape.curves[c];
+        let n = self.layout.elements[c];
+        let (p, q) = (x[self.layout.p_index()], x[self.layout.q_index()]);
+        let (sd, sl) = volume::curve_signs(c);
+        let weight = ph.bond * gravity::curve_weight(c, ph.density_ratio);
+        for e in range {
+            let mut t = SegmentTotals::default();
+            let (a, b) = (pts[e], pts[e + 1]);
+            let len = length(a, b);
+            if len.value.is_nan() || len.value <= 1e-14 {
+                return Err(InvalidState::DegenerateSegment { curve: CURVE_NAMES[c], element: e });
+            }
+            let mut lag = SegmentJet::default();
+            match (&self.caps, c) {
+                (Caps::Membrane { laws, reference, elements }, 0 | 1) => {
+                    let (a0, b0) = (reference[c][e], reference[c][e + 1]);
+                    let j = laws[c].element_with_length(&len, a, b, &elements[c][e], ph.smoothing);
+                    t.energy[0] = j.value;
+                    lag.add_scaled(&j, 1.0);
+                    let pin = pinning(ph.pinning, n, a, b);
+                    t.add_potential(pin.value);
+                    lag.add_scaled(&pin, 1.0);
+                    if let Some(floor) =
+                        compression_floor_with_length(COMPRESSION_FLOOR_WEIGHT, &len, a0, b0, elements[c][e].length())
+                    {
+                        if !floor.value.is_finite() {
+                            return Err(InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e });
+                        }
+                        t.add_potential(floor.value);
+                        lag.add_scaled(&floor, 1.0);
+                    }
+                }
+                _ => {
+                    let gamma = if c < 2 { ph.gamma[c] } else { 1.0 };
+                    surface::add_segment(&mut lag, gamma, &len, a, b);
+                    t.energy[0] = lag.value;
+                }
+            }
+            t.energy[1] = gravity::add_segment(&mut lag, weight, a, b);
+            let v = crate::geometry::volume(a, b);
+            t.drop_volume = sd * v.value;
+            t.oil_volume = sl * v.value;
+            lag.add_scaled(&v, -(p * sd + q * sl));
+            let s = &self.segments[c][e];
+            let gmax = lag.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+            let size = a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
+            t.round_off = f64::EPSILON * gmax * size / len.value;
+            out.scatter(s, &lag);
+            if let Some(mi) = self.layout.mean_index(c) {
+                let w = self.spacing[c].weight(e, n);
+                let (value, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
+                t.add_potential(value);
+                out.add_f(mi, g[4]);
+                for k in 0..4 {
+                    if s.dofs[k] != FIXED {
+                        out.add_f(s.dofs[k], g[k]);
+                    }
+                }
+                if out.has_jac() {
+                    for k in 0..16 {
+                        if s.hess[k] != FIXED {
+                            out.add_j(s.hess[k], h[k / 4][k % 4]);
+                        }
+                    }
+                    for k in 0..4 {
+                        if s.dofs[k] != FIXED {
+                            out.add_j(s.mean[k][0], h[k][4]);
+                            out.add_j(s.mean[k][1], h[4][k]);
+                        }
+                    }
+                    out.add_j(s.mean_diag, h[4][4]);
+                }
+            }
+            if out.has_jac() {
+                for k in 0..4 {
+                    if s.dofs[k] == FIXED {
+                        continue;
+                    }
+                    let [dp, pd, dq, qd] = s.border[k];
+                    if dp != FIXED {
+                        out.add_j(dp, -sd * v.grad[k]);
+                        out.add_j(pd, -sd * v.grad[k]);
+                    }
+                    if dq != FIXED {
+                        out.add_j(dq, -sl * v.grad[k]);
+                        out.add_j(qd, -sl * v.grad[k]);
+                    }
+                }
+            }
+            totals.push(t);
+        }
+        Ok(())
     }
 
     /// Barrier terms of the candidate pairs and of cap nodes near the axis.
@@ -1162,21 +1315,6 @@ impl Model {
 }
 
 /// Scatter one segment's Lagrangian jet into the residual and the matrix.
-fn scatter(s: &SegmentSlots, lag: &SegmentJet, f: &mut [f64], jac: Option<&mut [f64]>) {
-    for k in 0..4 {
-        if s.dofs[k] != FIXED {
-            f[s.dofs[k]] += lag.grad[k];
-        }
-    }
-    if let Some(j) = jac {
-        for k in 0..16 {
-            if s.hess[k] != FIXED {
-                j[s.hess[k]] += lag.hess[k / 4][k % 4];
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1346,17 +1484,17 @@ mod tests {
         assert!((sum + comp - (98.0 + 1e-12)).abs() < 2e-14, "{}", sum + comp - 98.0);
     }
 
-    #[test]
-    fn membrane_jacobian_matches_finite_differences() {
+    /// A membrane model at a radially deflated lens whose cap elements are
+    /// taut, wrinkled and crumpled.
+    fn deflated_membrane_model(equidistributed: [bool; 3]) -> (Model, Vec<f64>) {
         let ph = physics();
         let lens = Lens::new(2.5, 1.8, 1.0, 3.0, ph.oil_volume);
         let elements = [12, 10, 14];
         let reference = lens.shape(elements);
         let laws = [Membrane::new(18.0, 0.5, 2.5), Membrane::new(18.0, 0.5, 1.8)];
         let caps = Caps::membrane(laws, [reference.curves[0].clone(), reference.curves[1].clone()]);
-        let layout = Layout::new(elements, [false, false, true], 3.0);
+        let layout = Layout::new(elements, equidistributed, 3.0);
         let model = Model::new(layout, ph, caps, [Spacing::Uniform, Spacing::Uniform, Spacing::Uniform]);
-        // Deflate the lens radially so that elements are taut, wrinkled and crumpled.
         let mut x = perturbed(&model, &lens);
         let mut shape = model.layout.shape(&x);
         for pts in shape.curves[..2].iter_mut() {
@@ -1366,6 +1504,34 @@ mod tests {
             }
         }
         model.layout.set_shape(&shape, &mut x);
+        (model, x)
+    }
+
+    #[test]
+    fn the_split_segment_loop_gives_the_serial_sums_bitwise() {
+        // Evaluations here may run Γ2's segments on the helper thread or
+        // not (whoever claims the job first); inside a rayon pool they are
+        // always serial. Every bit of F, J and the totals must agree, with
+        // every curve equidistributed (its mean-length slots written too).
+        let (model, x) = deflated_membrane_model([true; 3]);
+        let n = model.layout.dim();
+        let eval = |x: &[f64]| {
+            let (mut f, mut j) = (vec![0.0; n], vec![0.0; model.pattern().nnz()]);
+            let ev = model.evaluate(x, &mut f, Some(&mut j)).unwrap();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let totals = [ev.energy, ev.potential, ev.drop_volume, ev.oil_volume, ev.round_off];
+            (bits(&f), bits(&j), bits(&totals))
+        };
+        let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| eval(&x));
+        for _ in 0..200 {
+            assert!(eval(&x) == serial, "an evaluation differs from the serial one");
+        }
+    }
+
+    #[test]
+    fn membrane_jacobian_matches_finite_differences() {
+        // Deflated radially so that elements are taut, wrinkled and crumpled.
+        let (model, x) = deflated_membrane_model([false, false, true]);
         let regimes: std::collections::HashSet<_> =
             (0..2).flat_map(|c| model.regimes(&model.layout.shape(&x), c).unwrap()).collect();
         println!("regimes present: {regimes:?}");

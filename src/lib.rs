@@ -17,6 +17,7 @@ pub mod fit;
 pub mod geometry;
 pub mod linalg;
 pub mod output;
+pub mod parallel;
 pub mod reference;
 pub mod run;
 pub mod sideview;
