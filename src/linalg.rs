@@ -686,49 +686,60 @@ type Scatter = Vec<(usize, usize)>;
 /// of the border, S = A_BB − Σ_c A_Bc A_cc⁻¹ A_cB.
 #[derive(Clone, Debug)]
 struct ChainSolver {
-    chains: Vec<Vec<usize>>,
+    blocks: Vec<Block>,
     border: Vec<usize>,
-    /// Per chain: entries of its band, of A_cB and of A_Bc.
-    to_band: Vec<Scatter>,
-    to_cb: Vec<Scatter>,
-    /// Per chain: the entries of A_Bc as (slot, border row, chain row).
-    to_bc: Vec<Vec<(usize, usize, usize)>>,
     to_schur: Scatter,
-    lu: Vec<BandLu>,
-    /// A_cB on the border columns `cols[c]` that touch chain c, overwritten by
-    /// X_c = A_cc⁻¹ A_cB; n_c × k_c, row-major.
-    cb: Vec<Vec<f64>>,
-    /// Values of A_Bc in `to_bc` order (sparse: only the border rows next
-    /// to a chain row couple to it).
-    bc: Vec<Vec<f64>>,
-    /// Border columns with an entry in chain c.
-    cols: Vec<Vec<usize>>,
-    /// Per chain and local border column: the first chain row with an
-    /// entry of A_cB (the column is zero above it).
-    first: Vec<Vec<usize>>,
-    /// Per chain, when A_Bc has the transposed pattern of A_cB: for each
-    /// entry of A_Bc (in `to_bc` order) the position of its transpose in
-    /// `cb`.
-    partner: Vec<Option<Vec<usize>>>,
-    /// Per chain, whether the last factorisation eliminated it
-    /// symmetrically (L D Lᵀ and A_Bc = A_cBᵀ): then `w` holds
-    /// W_c = L_c⁻¹ A_cB and S −= W_cᵀ D_c⁻¹ W_c, else `cb` holds X_c.
-    symmetric: Vec<bool>,
-    /// W_c column-major, n_c × k_c (the rows above `first` unused).
-    w: Vec<Vec<f64>>,
     schur: Vec<f64>,
     schur_piv: Vec<usize>,
     /// faer's blocked LU of the Schur complement when the border is large
     /// (many contact nodes), where the unblocked [`dense_lu`] dominates.
     schur_lu: Option<PartialPivLu<f64>>,
-    /// Smallest relative pivot of each chain's last factorisation, and where.
-    pivots: Vec<(f64, usize)>,
     /// Negative eigenvalues of the last factorisation, when it was asked
     /// to count them and every chain was factored by L D Lᵀ.
     negative: Option<usize>,
     /// Slots this solver does not represent (optional couplings that were
     /// zero when it was built): they must be zero in the matrix it factors.
     skipped: Vec<usize>,
+}
+
+/// One chain c of a [`ChainSolver`]: its band, its couplings to the border
+/// and their elimination.
+#[derive(Clone, Debug)]
+struct Block {
+    /// Global indices, in band order.
+    chain: Vec<usize>,
+    /// Entries of the band and of A_cB.
+    to_band: Scatter,
+    to_cb: Scatter,
+    /// The entries of A_Bc as (slot, border row, chain row).
+    to_bc: Vec<(usize, usize, usize)>,
+    lu: BandLu,
+    /// A_cB on the border columns `cols` that touch the chain, overwritten
+    /// by X_c = A_cc⁻¹ A_cB; n_c × k_c, row-major.
+    cb: Vec<f64>,
+    /// Values of A_Bc in `to_bc` order (sparse: only the border rows next
+    /// to a chain row couple to it).
+    bc: Vec<f64>,
+    /// Border columns with an entry in the chain.
+    cols: Vec<usize>,
+    /// Per local border column: the first chain row with an entry of A_cB
+    /// (the column is zero above it).
+    first: Vec<usize>,
+    /// When A_Bc has the transposed pattern of A_cB: for each entry of A_Bc
+    /// (in `to_bc` order) the position of its transpose in `cb`.
+    partner: Option<Vec<usize>>,
+    /// Whether the last factorisation eliminated the chain symmetrically
+    /// (L D Lᵀ and A_Bc = A_cBᵀ): then `w` holds W_c = L_c⁻¹ A_cB and
+    /// S −= W_cᵀ D_c⁻¹ W_c, else `cb` holds X_c.
+    symmetric: bool,
+    /// W_c column-major, n_c × k_c (the rows above `first` unused).
+    w: Vec<f64>,
+    /// Smallest relative pivot of the last factorisation, and where.
+    pivot: (f64, usize),
+    /// The chain's share of the Schur complement from the last
+    /// factorisation, as (position in S, value to subtract) in the order a
+    /// serial elimination subtracts them.
+    update: Vec<(usize, f64)>,
 }
 
 #[derive(Clone, Copy)]
@@ -793,51 +804,53 @@ impl ChainSolver {
                 (Pos::Border(a), Pos::Border(b)) => to_schur.push((slot, a + b * nb)),
             }
         }
-        let cb: Vec<Vec<f64>> =
-            structure.chains.iter().zip(&cols).map(|(ch, c)| vec![0.0; ch.len() * c.len()]).collect();
-        let bc = to_bc.iter().map(|e| vec![0.0; e.len()]).collect();
-        let first: Vec<Vec<usize>> = (0..nchains)
-            .map(|c| {
-                let k = cols[c].len();
-                let mut f = vec![structure.chains[c].len(); k];
-                to_cb[c].iter().for_each(|&(_, p)| f[p % k] = f[p % k].min(p / k));
-                f
-            })
-            .collect();
-        let partner = (0..nchains)
-            .map(|c| {
-                let k = cols[c].len();
-                let present: std::collections::HashSet<usize> = to_cb[c].iter().map(|&(_, p)| p).collect();
-                let partners: Option<Vec<usize>> = to_bc[c]
+        let blocks = lu
+            .into_iter()
+            .zip(to_band)
+            .zip(to_cb)
+            .zip(to_bc)
+            .zip(cols)
+            .enumerate()
+            .map(|(c, ((((lu, to_band), to_cb), to_bc), cols))| {
+                let chain = structure.chains[c].clone();
+                let k = cols.len();
+                let mut first = vec![chain.len(); k];
+                to_cb.iter().for_each(|&(_, p)| first[p % k] = first[p % k].min(p / k));
+                let present: std::collections::HashSet<usize> = to_cb.iter().map(|&(_, p)| p).collect();
+                let partner: Option<Vec<usize>> = to_bc
                     .iter()
                     .map(|&(_, row, l)| {
                         let t = local[c][row];
                         (t != usize::MAX && present.contains(&(l * k + t))).then_some(l * k + t)
                     })
                     .collect();
-                partners.filter(|p| p.len() == present.len())
+                let cb = vec![0.0; chain.len() * k];
+                Block {
+                    bc: vec![0.0; to_bc.len()],
+                    partner: partner.filter(|p| p.len() == present.len()),
+                    w: cb.clone(),
+                    cb,
+                    chain,
+                    to_band,
+                    to_cb,
+                    to_bc,
+                    lu,
+                    cols,
+                    first,
+                    symmetric: false,
+                    pivot: (1.0, 0),
+                    update: Vec::new(),
+                }
             })
             .collect();
         Some(Self {
-            chains: structure.chains.clone(),
+            blocks,
             border: structure.border.clone(),
-            to_band,
-            to_cb,
-            to_bc,
             to_schur,
-            lu,
-            symmetric: vec![false; nchains],
-            w: cb.clone(),
-            cb,
-            bc,
-            cols,
-            first,
-            partner,
             schur: vec![0.0; nb * nb],
             schur_piv: vec![0; nb],
             schur_lu: None,
             negative: None,
-            pivots: vec![(1.0, 0); nchains],
             skipped,
         })
     }
@@ -851,58 +864,35 @@ impl ChainSolver {
     /// half the work of pivoted band LU, whose U has bandwidth kl + ku),
     /// pivoted LU where a chain is not symmetric or a pivot is below
     /// [`LDL_PIVOT`]; with `inertia` the negative eigenvalues are counted.
+    /// The second chain (Γ2's in a state) is factored on the helper thread
+    /// of [`crate::parallel`] while this one factors the others; their
+    /// shares of S are then subtracted in chain order, as serially.
     fn factor(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
         let nb = self.border.len();
-        for lu in &mut self.lu {
-            lu.ab.fill(0.0);
-        }
-        self.cb.iter_mut().for_each(|v| v.fill(0.0));
+        let results = match self.blocks.as_mut_slice() {
+            [first, second, rest @ ..] => {
+                let (mut here, mut there) = (Ok(()), Ok(()));
+                crate::parallel::join(
+                    || here = std::iter::once(&mut *first).chain(rest.iter_mut()).try_for_each(|b| b.factor(vals, nb)),
+                    || there = second.factor(vals, nb),
+                );
+                [here, there]
+            }
+            blocks => [blocks.iter_mut().try_for_each(|b| b.factor(vals, nb)), Ok(())],
+        };
+        results.into_iter().collect::<Result<(), _>>()?;
         self.schur.fill(0.0);
-        for c in 0..self.chains.len() {
-            let ab = &mut self.lu[c].ab;
-            self.to_band[c].iter().for_each(|&(k, p)| ab[p] = vals[k]);
-            self.to_cb[c].iter().for_each(|&(k, p)| self.cb[c][p] = vals[k]);
-            for (v, &(k, _, _)) in self.bc[c].iter_mut().zip(&self.to_bc[c]) {
-                *v = vals[k];
-            }
-        }
         self.to_schur.iter().for_each(|&(k, p)| self.schur[p] = vals[k]);
-        for c in 0..self.chains.len() {
-            let k = self.cols[c].len();
-            self.lu[c].ldl = false;
-            let ldl = if self.lu[c].is_symmetric() { self.lu[c].factor_ldl() } else { None };
-            self.pivots[c] = match ldl {
-                Some(p) => p,
-                None => {
-                    // Refill the band the attempt overwrote; pivoted LU.
-                    let ab = &mut self.lu[c].ab;
-                    ab.fill(0.0);
-                    self.to_band[c].iter().for_each(|&(k, p)| ab[p] = vals[k]);
-                    self.lu[c].ldl = false;
-                    self.lu[c].factor()?
-                }
-            };
-            if k == 0 {
-                continue;
-            }
-            self.symmetric[c] = self.lu[c].ldl && self.coupling_is_symmetric(c);
-            if self.symmetric[c] {
-                self.eliminate_symmetric(c);
-                continue;
-            }
-            self.lu[c].solve_multi(&mut self.cb[c], k);
-            // S −= A_Bc X_c, over the entries of A_Bc.
-            for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
-                for (&xl, &col) in self.cb[c][l * k..(l + 1) * k].iter().zip(&self.cols[c]) {
-                    self.schur[row + col * nb] -= a * xl;
-                }
+        for b in &self.blocks {
+            for &(p, v) in &b.update {
+                self.schur[p] -= v;
             }
         }
         // Sylvester's law over the block elimination: the inertia of the
         // matrix is the chains' (their L D Lᵀ pivots) plus the Schur
         // complement's (the symmetric border block, small and dense).
-        self.negative = (inertia && self.lu.iter().all(|l| l.ldl)).then(|| {
-            let chains: usize = self.lu.iter().map(|l| l.inv_diag.iter().filter(|d| **d < 0.0).count()).sum();
+        self.negative = (inertia && self.blocks.iter().all(|b| b.lu.ldl)).then(|| {
+            let chains: usize = self.blocks.iter().map(|b| b.lu.inv_diag.iter().filter(|d| **d < 0.0).count()).sum();
             let s = nalgebra::DMatrix::from_fn(nb, nb, |i, j| 0.5 * (self.schur[i + j * nb] + self.schur[j + i * nb]));
             chains + s.symmetric_eigenvalues().iter().filter(|v| **v < 0.0).count()
         });
@@ -917,64 +907,23 @@ impl ChainSolver {
         Ok(())
     }
 
-    /// Whether A_Bc is A_cBᵀ (to the tolerance of [`BandLu::is_symmetric`]).
-    fn coupling_is_symmetric(&self, c: usize) -> bool {
-        self.partner[c].as_ref().is_some_and(|partner| {
-            self.bc[c].iter().zip(partner).all(|(&low, &p)| {
-                let up = self.cb[c][p];
-                (low - up).abs() <= 1e-13 * (low.abs() + up.abs())
-            })
-        })
-    }
-
-    /// Chain c's share of the Schur complement by symmetric elimination:
-    /// W = L⁻¹ A_cB, each column from its first nonzero row, and
-    /// S −= Wᵀ D⁻¹ W over the rows where both columns can be nonzero. The
-    /// couplings of contact and triple-line neighbours sit near the chain's
-    /// end, so this is cheaper than X = A_cc⁻¹ A_cB, whose back
-    /// substitution fills every column.
-    fn eliminate_symmetric(&mut self, c: usize) {
-        let (n, k, nb) = (self.chains[c].len(), self.cols[c].len(), self.border.len());
-        let (lu, first, cb, w) = (&self.lu[c], &self.first[c], &self.cb[c], &mut self.w[c]);
-        for t in 0..k {
-            let col = &mut w[t * n..(t + 1) * n];
-            for (l, v) in col.iter_mut().enumerate().skip(first[t]) {
-                *v = cb[l * k + t];
-            }
-            lu.forward_ldl(col, first[t]);
-        }
-        let inv_d = &lu.inv_diag;
-        for s in 0..k {
-            for t in s..k {
-                let from = first[s].max(first[t]);
-                let (ws, wt) = (&w[s * n + from..(s + 1) * n], &w[t * n + from..(t + 1) * n]);
-                let dot: f64 = ws.iter().zip(wt).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum();
-                let (i, j) = (self.cols[c][s], self.cols[c][t]);
-                self.schur[i + j * nb] -= dot;
-                if s != t {
-                    self.schur[j + i * nb] -= dot;
-                }
-            }
-        }
-    }
-
     fn solve(&self, b: &mut [f64]) {
         let nb = self.border.len();
         let mut g: Vec<f64> = self.border.iter().map(|&i| b[i]).collect();
-        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(self.chains.len());
-        for (c, chain) in self.chains.iter().enumerate() {
-            let mut y: Vec<f64> = chain.iter().map(|&i| b[i]).collect();
-            if self.symmetric[c] {
+        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(self.blocks.len());
+        for blk in &self.blocks {
+            let mut y: Vec<f64> = blk.chain.iter().map(|&i| b[i]).collect();
+            if blk.symmetric {
                 // z = L⁻¹ b_c; g −= Wᵀ D⁻¹ z.
-                let (n, inv_d) = (chain.len(), &self.lu[c].inv_diag);
-                self.lu[c].forward_ldl(&mut y, 0);
-                for (t, (&j, &from)) in self.cols[c].iter().zip(&self.first[c]).enumerate() {
-                    let wt = &self.w[c][t * n + from..(t + 1) * n];
+                let (n, inv_d) = (blk.chain.len(), &blk.lu.inv_diag);
+                blk.lu.forward_ldl(&mut y, 0);
+                for (t, (&j, &from)) in blk.cols.iter().zip(&blk.first).enumerate() {
+                    let wt = &blk.w[t * n + from..(t + 1) * n];
                     g[j] -= wt.iter().zip(&y[from..]).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum::<f64>();
                 }
             } else {
-                self.lu[c].solve(&mut y);
-                for (&a, &(_, row, l)) in self.bc[c].iter().zip(&self.to_bc[c]) {
+                blk.lu.solve(&mut y);
+                for (&a, &(_, row, l)) in blk.bc.iter().zip(&blk.to_bc) {
                     g[row] -= a * y[l];
                 }
             }
@@ -986,26 +935,25 @@ impl ChainSolver {
             let lu = self.schur_lu.as_ref().expect("factored");
             lu.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(&mut g, nb, 1));
         }
-        for (c, chain) in self.chains.iter().enumerate() {
-            let k = self.cols[c].len();
-            let y = &mut ys[c];
-            if self.symmetric[c] {
+        for (blk, y) in self.blocks.iter().zip(&mut ys) {
+            let k = blk.cols.len();
+            if blk.symmetric {
                 // y_c = L⁻ᵀ D⁻¹ (z − W g_B).
-                let n = chain.len();
-                for (t, (&j, &from)) in self.cols[c].iter().zip(&self.first[c]).enumerate() {
+                let n = blk.chain.len();
+                for (t, (&j, &from)) in blk.cols.iter().zip(&blk.first).enumerate() {
                     let gj = g[j];
-                    for (v, a) in y[from..].iter_mut().zip(&self.w[c][t * n + from..(t + 1) * n]) {
+                    for (v, a) in y[from..].iter_mut().zip(&blk.w[t * n + from..(t + 1) * n]) {
                         *v -= a * gj;
                     }
                 }
-                self.lu[c].backward_ldl(y);
+                blk.lu.backward_ldl(y);
             } else if k > 0 {
-                let xb: Vec<f64> = self.cols[c].iter().map(|&j| g[j]).collect();
-                for (yl, x) in y.iter_mut().zip(self.cb[c].chunks_exact(k)) {
+                let xb: Vec<f64> = blk.cols.iter().map(|&j| g[j]).collect();
+                for (yl, x) in y.iter_mut().zip(blk.cb.chunks_exact(k)) {
                     *yl -= x.iter().zip(&xb).map(|(a, b)| a * b).sum::<f64>();
                 }
             }
-            for (&i, v) in chain.iter().zip(y.iter()) {
+            for (&i, v) in blk.chain.iter().zip(y.iter()) {
                 b[i] = *v;
             }
         }
@@ -1017,12 +965,95 @@ impl ChainSolver {
     /// Global indices around the worst pivot of the worst chain: moving
     /// them to the border deflates a (nearly) singular chain block.
     fn worst_pivot_neighbourhood(&self, width: usize) -> Vec<usize> {
-        let (c, &(_, at)) =
-            self.pivots.iter().enumerate().min_by(|a, b| a.1.0.total_cmp(&b.1.0)).expect("at least one chain");
-        let chain = &self.chains[c];
+        let blk = self.blocks.iter().min_by(|a, b| a.pivot.0.total_cmp(&b.pivot.0)).expect("at least one chain");
+        let at = blk.pivot.1;
         let lo = at.saturating_sub(width);
-        let hi = (at + width + 1).min(chain.len());
-        chain[lo..hi].to_vec()
+        let hi = (at + width + 1).min(blk.chain.len());
+        blk.chain[lo..hi].to_vec()
+    }
+}
+
+impl Block {
+    /// Factor the chain's band from `vals` and eliminate its couplings to
+    /// the border (of `nb` unknowns), recording its share of S in `update`.
+    fn factor(&mut self, vals: &[f64], nb: usize) -> Result<(), LinearError> {
+        self.lu.ab.fill(0.0);
+        self.cb.fill(0.0);
+        self.update.clear();
+        self.to_band.iter().for_each(|&(k, p)| self.lu.ab[p] = vals[k]);
+        self.to_cb.iter().for_each(|&(k, p)| self.cb[p] = vals[k]);
+        for (v, &(k, _, _)) in self.bc.iter_mut().zip(&self.to_bc) {
+            *v = vals[k];
+        }
+        let k = self.cols.len();
+        self.lu.ldl = false;
+        let ldl = if self.lu.is_symmetric() { self.lu.factor_ldl() } else { None };
+        self.pivot = match ldl {
+            Some(p) => p,
+            None => {
+                // Refill the band the attempt overwrote; pivoted LU.
+                self.lu.ab.fill(0.0);
+                self.to_band.iter().for_each(|&(k, p)| self.lu.ab[p] = vals[k]);
+                self.lu.ldl = false;
+                self.lu.factor()?
+            }
+        };
+        if k == 0 {
+            return Ok(());
+        }
+        self.symmetric = self.lu.ldl && self.coupling_is_symmetric();
+        if self.symmetric {
+            self.eliminate_symmetric(nb);
+            return Ok(());
+        }
+        self.lu.solve_multi(&mut self.cb, k);
+        // S −= A_Bc X_c, over the entries of A_Bc.
+        for (&a, &(_, row, l)) in self.bc.iter().zip(&self.to_bc) {
+            for (&xl, &col) in self.cb[l * k..(l + 1) * k].iter().zip(&self.cols) {
+                self.update.push((row + col * nb, a * xl));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether A_Bc is A_cBᵀ (to the tolerance of [`BandLu::is_symmetric`]).
+    fn coupling_is_symmetric(&self) -> bool {
+        self.partner.as_ref().is_some_and(|partner| {
+            self.bc.iter().zip(partner).all(|(&low, &p)| {
+                let up = self.cb[p];
+                (low - up).abs() <= 1e-13 * (low.abs() + up.abs())
+            })
+        })
+    }
+
+    /// The chain's share of the Schur complement by symmetric elimination:
+    /// W = L⁻¹ A_cB, each column from its first nonzero row, and
+    /// S −= Wᵀ D⁻¹ W over the rows where both columns can be nonzero. The
+    /// couplings of contact and triple-line neighbours sit near the chain's
+    /// end, so this is cheaper than X = A_cc⁻¹ A_cB, whose back
+    /// substitution fills every column.
+    fn eliminate_symmetric(&mut self, nb: usize) {
+        let (n, k) = (self.chain.len(), self.cols.len());
+        for t in 0..k {
+            let col = &mut self.w[t * n..(t + 1) * n];
+            for (l, v) in col.iter_mut().enumerate().skip(self.first[t]) {
+                *v = self.cb[l * k + t];
+            }
+            self.lu.forward_ldl(col, self.first[t]);
+        }
+        let (w, inv_d) = (&self.w, &self.lu.inv_diag);
+        for s in 0..k {
+            for t in s..k {
+                let from = self.first[s].max(self.first[t]);
+                let (ws, wt) = (&w[s * n + from..(s + 1) * n], &w[t * n + from..(t + 1) * n]);
+                let dot: f64 = ws.iter().zip(wt).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum();
+                let (i, j) = (self.cols[s], self.cols[t]);
+                self.update.push((i + j * nb, dot));
+                if s != t {
+                    self.update.push((j + i * nb, dot));
+                }
+            }
+        }
     }
 }
 
@@ -1488,7 +1519,7 @@ pub(crate) mod tests {
         }
         let mut kkt = KktSolver::new(&pattern, Some(&structure));
         let negative = kkt.negative_eigenvalues(&vals).unwrap();
-        assert!(kkt.chain.as_ref().unwrap().lu.iter().all(|l| l.ldl), "symmetric chains must use L D Lᵀ");
+        assert!(kkt.chain.as_ref().unwrap().blocks.iter().all(|b| b.lu.ldl), "symmetric chains must use L D Lᵀ");
         let dense = nalgebra::DMatrix::from_fn(n, n, |i, j| {
             pattern.entries().find(|&(a, b, _)| a == i && b == j).map_or(0.0, |(_, _, k)| vals[k])
         });
@@ -1501,7 +1532,7 @@ pub(crate) mod tests {
         let (_, _, k) = pattern.entries().find(|&(i, j, _)| i == 1 && j == 2).unwrap();
         vals[k] += 1e-3;
         assert_eq!(kkt.negative_eigenvalues(&vals).unwrap(), None, "an unsymmetric chain cannot tell its inertia");
-        assert!(!kkt.chain.as_ref().unwrap().lu[0].ldl);
+        assert!(!kkt.chain.as_ref().unwrap().blocks[0].lu.ldl);
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "LU fallback error {err}");
     }
@@ -1550,15 +1581,18 @@ pub(crate) mod tests {
         let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
         let kkt = block_factored(&pattern, &structure, &vals);
         let chain = kkt.chain.as_ref().unwrap();
-        assert_eq!(chain.symmetric, [true; 3]);
-        assert!(chain.first.iter().zip(&lens).all(|(f, &len)| f.iter().filter(|&&r| r + 6 == len).count() == 3));
+        assert!(chain.blocks.iter().all(|b| b.symmetric));
+        assert!(chain.blocks.iter().zip(&lens).all(|(b, &len)| b.first.iter().filter(|&&r| r + 6 == len).count() == 3));
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "symmetric elimination error {err}");
         // A_Bc ≠ A_cBᵀ in chain 1 only.
         let (_, _, k) = pattern.entries().find(|&(i, j, _)| i == 127 && j == 70).unwrap();
         vals[k] += 1e-3;
         let kkt = block_factored(&pattern, &structure, &vals);
-        assert_eq!(kkt.chain.as_ref().unwrap().symmetric, [true, false, true]);
+        assert_eq!(
+            kkt.chain.as_ref().unwrap().blocks.iter().map(|b| b.symmetric).collect::<Vec<_>>(),
+            [true, false, true]
+        );
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "mixed elimination error {err}");
     }
@@ -1582,15 +1616,15 @@ pub(crate) mod tests {
         let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
         let mut kkt = KktSolver::new(&pattern, Some(&structure));
         kkt.factor(&vals).unwrap();
-        assert!(kkt.chain.as_ref().unwrap().lu.iter().all(|l| l.ldl), "symmetric chains must use L D Lᵀ");
+        assert!(kkt.chain.as_ref().unwrap().blocks.iter().all(|b| b.lu.ldl), "symmetric chains must use L D Lᵀ");
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "L D Lᵀ block elimination error {err}");
         let first = structure.chains[0][0];
         let (_, _, k) = pattern.entries().find(|&(i, j, _)| i == first && j == first).unwrap();
         vals[k] = 0.0;
         kkt.factor(&vals).unwrap();
-        let lu = &kkt.chain.as_ref().unwrap().lu;
-        assert!(!lu[0].ldl && lu[1].ldl && lu[2].ldl, "only the chain with the zero pivot leaves L D Lᵀ");
+        let b = &kkt.chain.as_ref().unwrap().blocks;
+        assert!(!b[0].lu.ldl && b[1].lu.ldl && b[2].lu.ldl, "only the chain with the zero pivot leaves L D Lᵀ");
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "pivoted LU fallback error {err}");
     }
