@@ -291,6 +291,9 @@ struct SegmentTotals {
     drop_volume: f64,
     oil_volume: f64,
     round_off: f64,
+    /// The equidistribution's ∂/∂m and ∂²/∂m², for the curve's shared
+    /// mean-length row.
+    mean: [f64; 2],
 }
 
 impl SegmentTotals {
@@ -967,7 +970,19 @@ impl Model {
         ph: &Physics,
         x: &[f64],
         f: &mut [f64],
+        jac: Option<&mut [f64]>,
+    ) -> Result<Evaluation, InvalidState> {
+        self.assemble_cut(ph, x, f, jac, self.balanced_cut())
+    }
+
+    /// [`Model::assemble`] with the segment loop cut at `cut`.
+    fn assemble_cut(
+        &self,
+        ph: &Physics,
+        x: &[f64],
+        f: &mut [f64],
         mut jac: Option<&mut [f64]>,
+        cut: usize,
     ) -> Result<Evaluation, InvalidState> {
         let shape = self.layout.shape(x);
         self.check_points(&shape)?;
@@ -979,48 +994,81 @@ impl Model {
         let q = x[qi];
         let mut ev = Evaluation::default();
 
-        // The segment terms in two halves, Γ1 and Γ3 here and Γ2 on the
-        // helper thread (`crate::parallel`). The halves touch disjoint slots
-        // but for the last segment of each curve, which ends at the shared
-        // triple-line node: those three are added after the join, in curve
-        // order, so every slot is summed in the serial order, and the totals
-        // are replayed in segment order — the result is bitwise the serial
-        // one whoever runs which half.
+        // The segment terms in two halves of about equal cost, the first
+        // here and the second on the helper thread (`crate::parallel`), with
+        // the segment at the cut between them added after the join, so that
+        // the halves share no node. Each segment adds to a slot of F or J at
+        // most once, so a node, shared by two segments, receives two
+        // additions, which commute; the last segment of each curve, ending
+        // at the triple-line node that all three share, is added after the
+        // join too, in curve order; and the totals (energy, potential,
+        // volumes, the mean-length entries) are replayed in segment order.
+        // The result does not depend on the cut or on who runs which half:
+        // bitwise the serial one.
         let n = self.layout.elements;
-        let mut totals: [Vec<SegmentTotals>; 3] = std::array::from_fn(|c| Vec::with_capacity(n[c]));
-        {
+        let offset = [0, n[0], n[0] + n[1]];
+        let segments = offset[2] + n[2];
+        let mut totals = vec![SegmentTotals::default(); segments];
+        let first_error = {
             let out = Sink::new(f, jac.as_deref_mut());
-            let [t0, t1, t2] = &mut totals;
-            let (mut r02, mut r1) = (Ok(()), Ok(()));
+            // Segments [lo, hi) of the concatenated curves but the last of each.
+            let half = |lo: usize, hi: usize, totals: &mut [SegmentTotals]| -> Result<(), (usize, InvalidState)> {
+                for c in 0..3 {
+                    let (a, b) = (lo.max(offset[c]), hi.min(offset[c] + n[c] - 1));
+                    if a < b {
+                        let t = &mut totals[a - lo..b - lo];
+                        self.add_segments(ph, &shape, x, c, a - offset[c]..b - offset[c], &out, t)
+                            .map_err(|(e, err)| (offset[c] + e, err))?;
+                    }
+                }
+                Ok(())
+            };
+            let cut = cut.min(segments);
+            let (here, rest) = totals.split_at_mut(cut);
+            let there = rest.get_mut(1..).unwrap_or_default();
+            let (mut r_here, mut r_there) = (Ok(()), Ok(()));
             crate::parallel::join(
-                || {
-                    r02 = self
-                        .add_segments(ph, &shape, x, 0, 0..n[0] - 1, &out, t0)
-                        .and_then(|()| self.add_segments(ph, &shape, x, 2, 0..n[2] - 1, &out, t2))
-                },
-                || r1 = self.add_segments(ph, &shape, x, 1, 0..n[1] - 1, &out, t1),
+                || r_here = half(0, cut, here),
+                || r_there = if cut < segments { half(cut + 1, segments, there) } else { Ok(()) },
             );
-            // The first error in segment order, as a serial loop would stop.
-            let rest =
-                |c: usize, t: &mut Vec<SegmentTotals>| self.add_segments(ph, &shape, x, c, n[c] - 1..n[c], &out, t);
-            match r02 {
-                Err(e) if t0.len() < n[0] - 1 => return Err(e),
-                _ => rest(0, t0)?,
+            let mut errors = [r_here.err(), r_there.err()].into_iter().flatten().collect::<Vec<_>>();
+            let lasts = (0..3).map(|c| offset[c] + n[c] - 1);
+            let mut deferred: Vec<usize> = lasts.chain((cut < segments).then_some(cut)).collect();
+            deferred.sort_unstable();
+            deferred.dedup();
+            for g in deferred {
+                let c = (0..3).rfind(|&c| offset[c] <= g).expect("curve 0 starts at 0");
+                let e = g - offset[c];
+                if let Err((_, err)) = self.add_segments(ph, &shape, x, c, e..e + 1, &out, &mut totals[g..g + 1]) {
+                    errors.push((g, err));
+                }
             }
-            r1?;
-            rest(1, t1)?;
-            r02?;
-            rest(2, t2)?;
+            errors.into_iter().min_by_key(|(g, _)| *g)
+        };
+        // The first invalid segment in segment order, as a serial loop stops.
+        if let Some((_, e)) = first_error {
+            return Err(e);
         }
-        for t in totals.iter().flatten() {
-            ev.add_energy(t.energy[0]);
-            ev.add_energy(t.energy[1]);
-            for &v in &t.potential[..t.potentials] {
-                ev.add_potential(v);
+        let mut k = 0;
+        for c in 0..3 {
+            let mean = self.layout.mean_index(c).map(|mi| (mi, self.segments[c][0].mean_diag));
+            for t in &totals[k..k + n[c]] {
+                ev.add_energy(t.energy[0]);
+                ev.add_energy(t.energy[1]);
+                for &v in &t.potential[..t.potentials] {
+                    ev.add_potential(v);
+                }
+                ev.drop_volume += t.drop_volume;
+                ev.oil_volume += t.oil_volume;
+                ev.round_off = ev.round_off.max(t.round_off);
+                if let Some((mi, diag)) = mean {
+                    f[mi] += t.mean[0];
+                    if let Some(j) = jac.as_deref_mut() {
+                        j[diag] += t.mean[1];
+                    }
+                }
             }
-            ev.drop_volume += t.drop_volume;
-            ev.oil_volume += t.oil_volume;
-            ev.round_off = ev.round_off.max(t.round_off);
+            k += n[c];
         }
         if let Some(cm) = &self.contact {
             self.add_contact(cm, &shape, f, jac.as_deref_mut(), &mut ev)?;
@@ -1054,8 +1102,31 @@ impl Model {
         Ok(ev)
     }
 
-    /// The terms of segments `range` of curve `c`, scattered into `out`,
-    /// their totals appended to `totals`; stops at the first invalid one.
+    /// Where the segment loop is cut into two halves of about equal cost:
+    /// a position in the curves' concatenated segments. A membrane segment
+    /// (two inner W*_ε solves) costs about 2.25 liquid ones (profile of the
+    /// benchmark path, N = 200).
+    fn balanced_cut(&self) -> usize {
+        let cost = |c: usize| match (&self.caps, c) {
+            (Caps::Membrane { .. }, 0 | 1) => 9,
+            _ => 4,
+        };
+        let n = self.layout.elements;
+        let total: usize = (0..3).map(|c| cost(c) * n[c]).sum();
+        let (mut at, mut acc) = (0, 0);
+        for c in 0..3 {
+            if 2 * (acc + cost(c) * n[c]) >= total {
+                return at + (total / 2 - acc).div_ceil(cost(c)).min(n[c]);
+            }
+            acc += cost(c) * n[c];
+            at += n[c];
+        }
+        at
+    }
+
+    /// The terms of segments `range` of curve `c`, scattered into `out` with
+    /// one addition per slot and segment, their totals into `totals` (one
+    /// per segment); stops at the first invalid one.
     #[allow(clippy::too_many_arguments)]
     fn add_segments(
         &self,
@@ -1065,19 +1136,18 @@ impl Model {
         c: usize,
         range: std::ops::Range<usize>,
         out: &Sink,
-        totals: &mut Vec<SegmentTotals>,
-    ) -> Result<(), InvalidState> {
+        totals: &mut [SegmentTotals],
+    ) -> Result<(), (usize, InvalidState)> {
         let pts = &shape.curves[c];
         let n = self.layout.elements[c];
         let (p, q) = (x[self.layout.p_index()], x[self.layout.q_index()]);
         let (sd, sl) = volume::curve_signs(c);
         let weight = ph.bond * gravity::curve_weight(c, ph.density_ratio);
-        for e in range {
-            let mut t = SegmentTotals::default();
+        for (e, t) in range.zip(totals) {
             let (a, b) = (pts[e], pts[e + 1]);
             let len = length(a, b);
             if len.value.is_nan() || len.value <= 1e-14 {
-                return Err(InvalidState::DegenerateSegment { curve: CURVE_NAMES[c], element: e });
+                return Err((e, InvalidState::DegenerateSegment { curve: CURVE_NAMES[c], element: e }));
             }
             let mut lag = SegmentJet::default();
             match (&self.caps, c) {
@@ -1093,7 +1163,7 @@ impl Model {
                         compression_floor_with_length(COMPRESSION_FLOOR_WEIGHT, &len, a0, b0, elements[c][e].length())
                     {
                         if !floor.value.is_finite() {
-                            return Err(InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e });
+                            return Err((e, InvalidState::Collapsed { curve: CURVE_NAMES[c], element: e }));
                         }
                         t.add_potential(floor.value);
                         lag.add_scaled(&floor, 1.0);
@@ -1114,36 +1184,28 @@ impl Model {
             let gmax = lag.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
             let size = a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
             t.round_off = f64::EPSILON * gmax * size / len.value;
-            out.scatter(s, &lag);
-            if let Some(mi) = self.layout.mean_index(c) {
+            let mean = self.layout.mean_index(c).map(|mi| {
                 let w = self.spacing[c].weight(e, n);
                 let (value, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);
                 t.add_potential(value);
-                out.add_f(mi, g[4]);
-                for k in 0..4 {
-                    if s.dofs[k] != FIXED {
-                        out.add_f(s.dofs[k], g[k]);
+                for i in 0..4 {
+                    lag.grad[i] += g[i];
+                    for j in 0..4 {
+                        lag.hess[i][j] += h[i][j];
                     }
                 }
-                if out.has_jac() {
-                    for k in 0..16 {
-                        if s.hess[k] != FIXED {
-                            out.add_j(s.hess[k], h[k / 4][k % 4]);
-                        }
-                    }
-                    for k in 0..4 {
-                        if s.dofs[k] != FIXED {
-                            out.add_j(s.mean[k][0], h[k][4]);
-                            out.add_j(s.mean[k][1], h[4][k]);
-                        }
-                    }
-                    out.add_j(s.mean_diag, h[4][4]);
-                }
-            }
+                t.mean = [g[4], h[4][4]];
+                h
+            });
+            out.scatter(s, &lag);
             if out.has_jac() {
                 for k in 0..4 {
                     if s.dofs[k] == FIXED {
                         continue;
+                    }
+                    if let Some(h) = &mean {
+                        out.add_j(s.mean[k][0], h[k][4]);
+                        out.add_j(s.mean[k][1], h[4][k]);
                     }
                     let [dp, pd, dq, qd] = s.border[k];
                     if dp != FIXED {
@@ -1156,7 +1218,6 @@ impl Model {
                     }
                 }
             }
-            totals.push(t);
         }
         Ok(())
     }
@@ -1508,23 +1569,29 @@ mod tests {
     }
 
     #[test]
-    fn the_split_segment_loop_gives_the_serial_sums_bitwise() {
-        // Evaluations here may run Γ2's segments on the helper thread or
-        // not (whoever claims the job first); inside a rayon pool they are
-        // always serial. Every bit of F, J and the totals must agree, with
-        // every curve equidistributed (its mean-length slots written too).
+    fn the_split_segment_loop_gives_the_same_sums_bitwise_wherever_it_is_cut() {
+        // Cut at every segment boundary (0 and the end: one half empty, the
+        // serial loop), run here or on the helper thread (whoever claims the
+        // job first), or inside a rayon pool (always serial): every bit of F,
+        // J and the totals must agree, with every curve equidistributed (its
+        // mean-length slots written too) and membrane caps in all regimes.
+        // Many rounds: two halves that shared a node would lose an addition
+        // now and then (racing read–add–write), as a first version did.
         let (model, x) = deflated_membrane_model([true; 3]);
         let n = model.layout.dim();
-        let eval = |x: &[f64]| {
+        let eval = |cut: usize| {
             let (mut f, mut j) = (vec![0.0; n], vec![0.0; model.pattern().nnz()]);
-            let ev = model.evaluate(x, &mut f, Some(&mut j)).unwrap();
+            let ev = model.assemble_cut(&model.physics, &x, &mut f, Some(&mut j), cut).unwrap();
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             let totals = [ev.energy, ev.potential, ev.drop_volume, ev.oil_volume, ev.round_off];
             (bits(&f), bits(&j), bits(&totals))
         };
-        let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| eval(&x));
-        for _ in 0..200 {
-            assert!(eval(&x) == serial, "an evaluation differs from the serial one");
+        let segments: usize = model.layout.elements.iter().sum();
+        let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| eval(0));
+        for round in 0..200 {
+            for cut in 0..=segments {
+                assert!(eval(cut) == serial, "cut at {cut} (round {round}) differs from the serial loop");
+            }
         }
     }
 

@@ -169,15 +169,17 @@ fn contact_states_reached_along_different_paths_differ_by_less_than_the_mesh_err
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // Whether a contact path passes its stalls depends on the last digits
     // of the iterates, so a failure is retried with the path pinning
-    // η × (1 + 1e-9). This point of the 40 × 40 sweep (γ2 = 1.7, Bo = 1.85,
+    // η × (1 + 1e-9). This point of the 40 × 40 sweep (γ2 = 1.7, Bo = 1.9,
     // N = 100) stalls on its first attempt and completes on the first retry
     // (the twelfth session's second-order correction let the points used
-    // before, (1.75, 1.031) and (1.725, 1.25), pass without, and the
-    // fifteenth session's symmetric Schur complement (1.7, 1.9)). Which points
+    // before, (1.75, 1.031) and (1.725, 1.25), pass without, the fifteenth
+    // session's symmetric Schur complement (1.7, 1.9) and the sixteenth's
+    // cost-balanced segment loop (1.7, 1.85), which made this one need a
+    // retry again). Which points
     // need a retry moves with any change of the iterates' last digits: if
     // one lets it pass without, pick another that needs one (the test must
     // exercise the retry; the γ2 ≤ 1.75 rows of that sweep have a few).
-    let p = params(1.7, 1.85, -PI / 25.0, 0.6);
+    let p = params(1.7, 1.9, -PI / 25.0, 0.6);
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let opts = with_contact(0.1);
     let mut last = None;
@@ -196,13 +198,13 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
 
 #[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
-    // Deep in contact, with a tight budget of 4 Newton iterations per
+    // Deep in contact, with a tight budget of 3 Newton iterations per
     // solve, the path stops (with the default budget Ṽ = 0.05 and even 0.01
     // are reached and lowered, and since the compensated sums of the
     // potential (thirteenth session) even with 8, since the symmetric Schur
-    // complement (fifteenth) with 5 — whether a budget this small suffices
-    // is chaotic in the last digits; the lowering at Ṽ = 0.05 stops at
-    // ε ≈ 2e-5 with 4); the
+    // complement (fifteenth) with 5, since the cost-balanced segment loop
+    // (sixteenth) with 4 — whether a budget this small suffices is chaotic
+    // in the last digits); the
     // state handed out for `last_converged` (index None) must evaluate with
     // the model it comes with (its candidates rebuilt around it), since the
     // CLI and the sweeps summarise it (a stale candidate set made that
@@ -210,8 +212,8 @@ fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     let p = benchmark();
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let mut opts = with_contact(0.1);
-    opts.continuation.newton.max_iterations = 4;
-    opts.continuation.rescue_iterations = 4;
+    opts.continuation.newton.max_iterations = 3;
+    opts.continuation.rescue_iterations = 3;
     let mut handed_out = None;
     let result = evaporate(&reference, laws(&p), &[0.05], &opts, |s| {
         if s.index.is_none() {
