@@ -64,6 +64,11 @@ pub fn machine() -> String {
 /// `draws` perturbed contact paths.
 pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
     writeln!(w, "floatdrop {} bench on {}", env!("CARGO_PKG_VERSION"), machine())?;
+    writeln!(
+        w,
+        "threads per solve: {} (FLOATDROP_THREADS=1 for one; the sweeps run points in parallel instead)",
+        crate::parallel::threads_per_solve()
+    )?;
     writeln!(w, "\nreference solve, worked example (SPEC §6), from the analytic lens:")?;
     writeln!(w, "{:>6} {:>12} {:>10} {:>14}", "N", "total", "Newton its", "per iteration")?;
     let params = Problem::worked_example().parameters;

@@ -117,6 +117,11 @@ impl Helper {
     }
 }
 
+/// Threads one solve uses outside a rayon pool: 2 with the helper, else 1.
+pub fn threads_per_solve() -> usize {
+    if helper().is_some() { 2 } else { 1 }
+}
+
 unsafe fn run_once<B: FnOnce()>(data: *mut ()) {
     // SAFETY: `data` points to the caller's `Option<B>`, alive until DONE.
     let b = unsafe { &mut *(data as *mut Option<B>) };
