@@ -868,17 +868,29 @@ impl ChainSolver {
     /// of [`crate::parallel`] while this one factors the others; their
     /// shares of S are then subtracted in chain order, as serially.
     fn factor(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
+        self.factor_beside(vals, inertia, || ())
+    }
+
+    /// [`ChainSolver::factor`], running `beside` on the helper thread after
+    /// its chain (the shorter half).
+    fn factor_beside(&mut self, vals: &[f64], inertia: bool, beside: impl FnOnce() + Send) -> Result<(), LinearError> {
         let nb = self.border.len();
         let results = match self.blocks.as_mut_slice() {
             [first, second, rest @ ..] => {
                 let (mut here, mut there) = (Ok(()), Ok(()));
                 crate::parallel::join(
                     || here = std::iter::once(&mut *first).chain(rest.iter_mut()).try_for_each(|b| b.factor(vals, nb)),
-                    || there = second.factor(vals, nb),
+                    || {
+                        there = second.factor(vals, nb);
+                        beside();
+                    },
                 );
                 [here, there]
             }
-            blocks => [blocks.iter_mut().try_for_each(|b| b.factor(vals, nb)), Ok(())],
+            blocks => {
+                beside();
+                [blocks.iter_mut().try_for_each(|b| b.factor(vals, nb)), Ok(())]
+            }
         };
         results.into_iter().collect::<Result<(), _>>()?;
         self.schur.fill(0.0);
@@ -1247,24 +1259,32 @@ impl KktSolver {
     /// [`KktSolver::factor`], counting the negative eigenvalues of the
     /// block elimination when `inertia` is set.
     fn factor_counting(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
-        // One pass: copy, row sums of |a_ij| for ‖A‖∞, finiteness (a NaN or
-        // an infinity makes the sums non-finite).
-        let mut rows = vec![0.0; self.pattern.dim()];
-        for ((&i, v), out) in self.row_of.iter().zip(vals).zip(&mut self.vals) {
-            *out = *v;
-            rows[i] += v.abs();
+        if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
+            self.adapt(vals);
         }
+        // One pass, beside the chains' factorisation (on the thread with
+        // the shorter half): copy, row sums of |a_ij| for ‖A‖∞, finiteness
+        // (a NaN or an infinity makes the sums non-finite).
+        let mut rows = vec![0.0; self.pattern.dim()];
+        let (row_of, copy) = (&self.row_of, &mut self.vals);
+        let beside = || {
+            for ((&i, v), out) in row_of.iter().zip(vals).zip(copy) {
+                *out = *v;
+                rows[i] += v.abs();
+            }
+        };
+        let chain_failed = match &mut self.chain {
+            Some(c) => c.factor_beside(vals, inertia, beside).is_err(),
+            None => {
+                beside();
+                true
+            }
+        };
         if rows.iter().any(|r| !r.is_finite()) {
             return Err(LinearError::Backend("non-finite matrix entry".into()));
         }
         self.norm = abs_max(rows.chunks(4));
-        if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
-            self.adapt(vals);
-        }
-        self.use_general = match &mut self.chain {
-            Some(c) => c.factor(vals, inertia).is_err(),
-            None => true,
-        };
+        self.use_general = chain_failed;
         if self.use_general {
             self.factor_general()?;
         }
@@ -1342,7 +1362,7 @@ pub(crate) mod tests {
     use super::*;
 
     #[test]
-    fn a_non_finite_entry_is_refused_before_factoring() {
+    fn a_non_finite_entry_is_refused_and_the_next_factorisation_works() {
         let pattern = Pattern::new(2, [(0, 1), (1, 0)]);
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let mut kkt = KktSolver::new(&pattern, None);
