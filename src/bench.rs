@@ -97,19 +97,27 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
     writeln!(w, "\nevaporation path (D = 0.6, γ1 = 2.5, γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5):")?;
     writeln!(
         w,
-        "{:>6} {:>6} {:>8} {:>12} {:>12} {:>8} {:>10} {:>14}",
-        "N", "to Ṽ", "contact", "median", "best", "steps", "Newton its", "its per step"
+        "{:>6} {:>6} {:>8} {:>8} {:>12} {:>12} {:>8} {:>10} {:>14}",
+        "N", "to Ṽ", "contact", "threads", "median", "best", "steps", "Newton its", "its per step"
     )?;
     let case = evaporation_case();
-    let mut runs: Vec<(usize, f64, bool)> =
-        vec![(100, 0.69, false), (100, 0.69, true), (200, 0.4, false), (200, 0.4, true)];
-    if !quick {
-        runs.push((400, 0.4, true));
-        runs.push((800, 0.4, false));
+    let threads = crate::parallel::threads_per_solve();
+    // (N, target, contact, threads per solve)
+    let mut runs: Vec<(usize, f64, bool, usize)> =
+        vec![(100, 0.69, false, threads), (100, 0.69, true, threads), (200, 0.4, false, threads)];
+    if threads > 1 {
+        runs.push((200, 0.4, false, 1));
     }
+    runs.push((200, 0.4, true, threads));
+    if !quick {
+        runs.push((400, 0.4, true, threads));
+        runs.push((800, 0.4, false, threads));
+    }
+    // One thread per solve: inside a one-thread rayon pool (see crate::parallel).
+    let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(io::Error::other)?;
     // The N = 200 path without contact, for the contact ratio below.
     let mut plain_200 = None;
-    for (n, target, contact) in runs {
+    for (n, target, contact, threads) in runs {
         let reference = reference::solve(&case, &ReferenceOptions::new([n; 3])).map_err(io::Error::other)?;
         let laws = evaporation::laws(&case);
         let opts = EvaporationOptions {
@@ -127,25 +135,26 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
         let mut result = None;
         for _ in 0..reps {
             let t = Instant::now();
-            let r = evaporation::evaporate(&reference, laws, &[target], &opts, |_| {});
+            let run = || evaporation::evaporate(&reference, laws, &[target], &opts, |_| {});
+            let r = if threads == 1 { serial.install(run) } else { run() };
             times.push(t.elapsed());
             result = Some(r);
         }
         let on = if contact { "on" } else { "off" };
-        if (n, contact) == (200, false) {
+        if (n, contact, threads) == (200, false, crate::parallel::threads_per_solve()) {
             plain_200 = Some(median(times.clone()));
         }
         match result.unwrap() {
             Ok(stats) => writeln!(
                 w,
-                "{n:>6} {target:>6} {on:>8} {:>12.3?} {:>12.3?} {:>8} {:>10} {:>14.1}",
+                "{n:>6} {target:>6} {on:>8} {threads:>8} {:>12.3?} {:>12.3?} {:>8} {:>10} {:>14.1}",
                 median(times.clone()),
                 times.iter().min().expect("at least one run"),
                 stats.steps,
                 stats.newton_iterations,
                 stats.newton_iterations as f64 / stats.steps.max(1) as f64
             )?,
-            Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} failed after {:.3?}: {e}", median(times))?,
+            Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} {threads:>8} failed after {:.3?}: {e}", median(times))?,
         }
     }
     let more = if quick { format!("the full bench adds {draws} draws") } else { format!("{draws} draws below") };
