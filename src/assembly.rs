@@ -306,7 +306,7 @@ impl SegmentTotals {
 /// The residual and the KKT values as cells that both halves of the
 /// segment loop write at once: relaxed atomic loads and stores (plain moves
 /// on x86-64), never to the same slot from two threads (the halves share no
-/// slot, see [`Model::evaluate_with`]).
+/// slot: see the comment in `Model::assemble_cut`).
 struct Sink<'a> {
     f: &'a [AtomicU64],
     jac: Option<&'a [AtomicU64]>,
@@ -962,20 +962,10 @@ impl Model {
         f: &mut [f64],
         jac: Option<&mut [f64]>,
     ) -> Result<Evaluation, InvalidState> {
-        self.assemble(ph, x, f, jac)
-    }
-
-    fn assemble(
-        &self,
-        ph: &Physics,
-        x: &[f64],
-        f: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<Evaluation, InvalidState> {
         self.assemble_cut(ph, x, f, jac, self.balanced_cut())
     }
 
-    /// [`Model::assemble`] with the segment loop cut at `cut`.
+    /// [`Model::evaluate_with`] with the segment loop cut at `cut`.
     fn assemble_cut(
         &self,
         ph: &Physics,
