@@ -164,8 +164,16 @@ pub fn join<A: FnOnce() + Send, B: FnOnce() + Send>(a: A, b: B) {
         }
         return;
     }
+    // Yield now and then: on a loaded machine the helper may be waiting for
+    // this core.
+    let mut spins = 0u32;
     while h.state.load(Ordering::Acquire) != DONE {
-        std::hint::spin_loop();
+        spins = spins.wrapping_add(1);
+        if spins.is_multiple_of(64) {
+            std::thread::yield_now();
+        } else {
+            std::hint::spin_loop();
+        }
     }
     let panicked = h.panicked.load(Ordering::Relaxed);
     h.state.store(IDLE, Ordering::Release);
