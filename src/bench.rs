@@ -101,17 +101,17 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
         "N", "to Ṽ", "contact", "threads", "median", "best", "steps", "Newton its", "its per step"
     )?;
     let case = evaporation_case();
-    let threads = crate::parallel::threads_per_solve();
+    let per_solve = crate::parallel::threads_per_solve();
     // (N, target, contact, threads per solve)
     let mut runs: Vec<(usize, f64, bool, usize)> =
-        vec![(100, 0.69, false, threads), (100, 0.69, true, threads), (200, 0.4, false, threads)];
-    if threads > 1 {
+        vec![(100, 0.69, false, per_solve), (100, 0.69, true, per_solve), (200, 0.4, false, per_solve)];
+    if per_solve > 1 {
         runs.push((200, 0.4, false, 1));
     }
-    runs.push((200, 0.4, true, threads));
+    runs.push((200, 0.4, true, per_solve));
     if !quick {
-        runs.push((400, 0.4, true, threads));
-        runs.push((800, 0.4, false, threads));
+        runs.push((400, 0.4, true, per_solve));
+        runs.push((800, 0.4, false, per_solve));
     }
     // One thread per solve: inside a one-thread rayon pool (see crate::parallel).
     let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(io::Error::other)?;
@@ -141,7 +141,7 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
             result = Some(r);
         }
         let on = if contact { "on" } else { "off" };
-        if (n, contact, threads) == (200, false, crate::parallel::threads_per_solve()) {
+        if (n, contact, threads) == (200, false, per_solve) {
             plain_200 = Some(median(times.clone()));
         }
         match result.unwrap() {

@@ -97,8 +97,7 @@ impl Helper {
                 spins = 0;
                 continue;
             }
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(64) {
+            if spin(&mut spins) {
                 if idle_since.elapsed() > SPIN {
                     self.parked.store(true, Ordering::SeqCst);
                     if self.state.load(Ordering::SeqCst) != POSTED {
@@ -110,11 +109,20 @@ impl Helper {
                     // Give the core to any other runnable thread.
                     std::thread::yield_now();
                 }
-            } else {
-                std::hint::spin_loop();
             }
         }
     }
+}
+
+/// One turn of a busy wait: a spin-loop hint, except every 64th turn,
+/// which returns true for the caller to yield its core (or check a clock).
+fn spin(spins: &mut u32) -> bool {
+    *spins = spins.wrapping_add(1);
+    let turn = spins.is_multiple_of(64);
+    if !turn {
+        std::hint::spin_loop();
+    }
+    turn
 }
 
 /// Threads one solve uses outside a rayon pool: 2 with the helper, else 1.
@@ -168,11 +176,8 @@ pub fn join<A: FnOnce() + Send, B: FnOnce() + Send>(a: A, b: B) {
     // this core.
     let mut spins = 0u32;
     while h.state.load(Ordering::Acquire) != DONE {
-        spins = spins.wrapping_add(1);
-        if spins.is_multiple_of(64) {
+        if spin(&mut spins) {
             std::thread::yield_now();
-        } else {
-            std::hint::spin_loop();
         }
     }
     let panicked = h.panicked.load(Ordering::Relaxed);
