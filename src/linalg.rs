@@ -123,6 +123,58 @@ impl Pattern {
     }
 }
 
+/// A pattern by rows, for the residual b − A x of [`KktSolver::solve`]'s
+/// backward-error check: each row is summed in ascending column order from
+/// 0, the same bits as [`Pattern::mul_add`]'s accumulation by columns, and
+/// the rows split between two threads ([`crate::parallel`]; the check costs
+/// about as much as the chains' solve it checks).
+#[derive(Clone, Debug)]
+struct Rows {
+    row_ptr: Vec<usize>,
+    col: Vec<usize>,
+    /// Slot in the pattern's value array of each entry, by rows.
+    slot: Vec<usize>,
+}
+
+impl Rows {
+    fn new(pattern: &Pattern) -> Self {
+        let n = pattern.dim();
+        let mut row_ptr = vec![0; n + 1];
+        for &i in &pattern.row_idx {
+            row_ptr[i + 1] += 1;
+        }
+        for i in 0..n {
+            row_ptr[i + 1] += row_ptr[i];
+        }
+        let mut next = row_ptr[..n].to_vec();
+        let (mut col, mut slot) = (vec![0; pattern.nnz()], vec![0; pattern.nnz()]);
+        // Columns in ascending order: each row's entries come out sorted.
+        for j in 0..n {
+            for (i, k) in pattern.column_slots(j) {
+                col[next[i]] = j;
+                slot[next[i]] = k;
+                next[i] += 1;
+            }
+        }
+        Self { row_ptr, col, slot }
+    }
+
+    /// r = b − A x for `vals` in the pattern's slots.
+    fn residual(&self, vals: &[f64], b: &[f64], x: &[f64], r: &mut [f64]) {
+        let rows = |first: usize, r: &mut [f64]| {
+            for (i, ri) in (first..).zip(r) {
+                let ax =
+                    (self.row_ptr[i]..self.row_ptr[i + 1]).fold(0.0, |s, k| s + vals[self.slot[k]] * x[self.col[k]]);
+                *ri = b[i] - ax;
+            }
+        };
+        // Half the entries each (the multiplier rows are dense).
+        let half = self.row_ptr.partition_point(|&p| 2 * p < self.col.len()).min(r.len());
+        let (r0, r1) = r.split_at_mut(half);
+        crate::parallel::join(|| rows(0, r0), || rows(half, r1));
+    }
+}
+
 /// Error of a sparse factorisation.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LinearError {
@@ -664,19 +716,26 @@ impl BandLu {
 }
 
 /// max |v| over the entries of `slices` (0 when there are none; NaN when
-/// one is NaN), in four lanes by the entry's position in its slice: one
-/// running `f64::max` is a chain of dependent NaN-handling instructions,
-/// and it was a third of the band factorisation's time.
+/// one is NaN). On the magnitudes' bit patterns as unsigned integers, whose
+/// order is that of the magnitudes, with every NaN above infinity: an
+/// integer maximum, which vectorises, where a floating-point one needs a
+/// NaN test per entry (a running `f64::max` was a third of the band
+/// factorisation's time, a NaN-aware four-lane one still 4 % of a solve).
 pub(crate) fn abs_max<'a>(slices: impl Iterator<Item = &'a [f64]>) -> f64 {
-    // The larger of m and a, NaN once either is.
-    let larger = |m: f64, a: f64| if a > m || a.is_nan() { a } else { m };
-    let mut lanes = [0.0f64; 4];
+    const MAGNITUDE: u64 = !(1 << 63);
+    let mut lanes = [0u64; 4];
     for slice in slices {
-        for (k, v) in slice.iter().enumerate() {
-            lanes[k & 3] = larger(lanes[k & 3], v.abs());
+        let mut quads = slice.chunks_exact(4);
+        for q in &mut quads {
+            for (m, v) in lanes.iter_mut().zip(q) {
+                *m = (*m).max(v.to_bits() & MAGNITUDE);
+            }
+        }
+        for (m, v) in lanes.iter_mut().zip(quads.remainder()) {
+            *m = (*m).max(v.to_bits() & MAGNITUDE);
         }
     }
-    lanes.into_iter().fold(0.0, larger)
+    f64::from_bits(lanes.into_iter().max().unwrap_or(0))
 }
 
 /// (slot in the value array, position in the destination block).
@@ -1162,6 +1221,7 @@ fn dense_solve(a: &[f64], piv: &[usize], n: usize, b: &mut [f64]) {
 pub struct KktSolver {
     pattern: Pattern,
     row_of: Vec<usize>,
+    rows: Rows,
     structure: Option<Structure>,
     /// For an adaptive structure: the structure without the optional
     /// couplings, and those couplings.
@@ -1187,6 +1247,7 @@ impl KktSolver {
         Self {
             pattern: pattern.clone(),
             row_of: pattern.row_idx.clone(),
+            rows: Rows::new(pattern),
             structure: structure.cloned(),
             optional,
             ignored: Vec::new(),
@@ -1341,9 +1402,9 @@ impl KktSolver {
     }
 
     fn residual(&self, b: &[f64], x: &[f64]) -> Vec<f64> {
-        let mut ax = vec![0.0; b.len()];
-        self.pattern.mul_add(&self.vals, x, &mut ax);
-        b.iter().zip(&ax).map(|(b, ax)| b - ax).collect()
+        let mut r = vec![0.0; b.len()];
+        self.rows.residual(&self.vals, b, x, &mut r);
+        r
     }
 
     /// ‖r‖∞ / (‖A‖∞ ‖x‖∞ + ‖b‖∞).
@@ -1793,10 +1854,48 @@ pub(crate) mod tests {
             assert_eq!(abs_max(v.chunks(width)), plain);
         }
         assert_eq!(abs_max(std::iter::empty()), 0.0);
+        assert_eq!(abs_max([-0.0, -0.0].chunks(1)).to_bits(), 0, "the magnitude of −0 is +0");
+        assert_eq!(abs_max([1e-300, -5e-324, 2.0, -3.5e300].chunks(2)), 3.5e300);
+        for bad in [f64::INFINITY, f64::NEG_INFINITY] {
+            let mut w = v.clone();
+            w[9] = bad;
+            assert_eq!(abs_max(w.chunks(4)), f64::INFINITY);
+        }
         for at in [0, 5, 22] {
             let mut w = v.clone();
             w[at] = f64::NAN;
-            assert!(abs_max(w.chunks(4)).is_nan(), "NaN at {at} lost");
+            w[(at + 3) % 23] = f64::NEG_INFINITY;
+            assert!(abs_max(w.chunks(4)).is_nan(), "NaN at {at} lost (or below an infinity)");
+            w[at] = -f64::NAN;
+            assert!(abs_max(w.chunks(4)).is_nan(), "negative NaN at {at} lost");
+        }
+    }
+
+    #[test]
+    fn the_residual_by_rows_is_bitwise_the_product_by_columns_on_any_thread() {
+        // A chain with dense border rows and columns (as the multipliers').
+        let n: usize = 300;
+        let entries = (0..n).flat_map(|i| {
+            let band = (i.saturating_sub(3)..(i + 4).min(n)).map(move |j| (i, j));
+            band.chain([(i, n - 1), (n - 1, i), (i, n - 2), (n - 2, i)])
+        });
+        let pattern = Pattern::new(n, entries);
+        let vals: Vec<f64> = (0..pattern.nnz()).map(|k| ((k * 7919 % 1009) as f64 - 504.5) * 1.1e-3).collect();
+        let x: Vec<f64> = (0..n).map(|i| ((i * 31 % 97) as f64 - 48.0) / 7.0).collect();
+        let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let mut ax = vec![0.0; n];
+        pattern.mul_add(&vals, &x, &mut ax);
+        let expected: Vec<u64> = b.iter().zip(&ax).map(|(b, ax)| (b - ax).to_bits()).collect();
+        let rows = Rows::new(&pattern);
+        let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        for round in 0..50 {
+            let mut r = vec![f64::NAN; n];
+            if round % 2 == 0 {
+                rows.residual(&vals, &b, &x, &mut r);
+            } else {
+                serial.install(|| rows.residual(&vals, &b, &x, &mut r));
+            }
+            assert_eq!(r.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), expected, "round {round}");
         }
     }
 

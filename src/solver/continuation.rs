@@ -323,12 +323,7 @@ struct ArcLength<'a> {
     scratch: RefCell<(Vec<f64>, Vec<f64>)>,
 }
 
-impl<'a> ArcLength<'a> {
-    /// A system of the right shape (for building solvers), not for solving.
-    fn probe(model: &'a Model, param: Parameter, bordered: &'a Bordered) -> Self {
-        ArcLength { model, param, bordered, x0: &[], t0: 0.0, tx: &[], tt: 0.0, ds: 0.0, scratch: RefCell::default() }
-    }
-
+impl ArcLength<'_> {
     fn physics(&self, t: f64) -> Physics {
         let mut ph = self.model.physics.clone();
         ph.set(self.param, t);
@@ -419,7 +414,10 @@ struct BranchPoint {
 pub struct Continuation {
     bordered: Bordered,
     base: Newton,
-    aug: Newton,
+    /// The pseudo-arclength solver, built on first use (most evaporation
+    /// paths never need it, and its block structure costs a few Newton
+    /// iterations to set up).
+    aug: Option<Newton>,
     /// Pattern version of the model the solvers were built for.
     version: u64,
     /// Settings.
@@ -435,12 +433,11 @@ impl Continuation {
     /// Engine for models shaped like `model`.
     pub fn new(model: &Model, settings: ContinuationSettings) -> Self {
         let bordered = Bordered::new(model);
-        let aug = Newton::new(&ArcLength::probe(model, Parameter::Bond, &bordered));
         let base = Newton::new(model);
         Self {
             bordered,
             base,
-            aug,
+            aug: None,
             version: model.pattern_version(),
             settings,
             stats: Stats::default(),
@@ -566,7 +563,7 @@ impl Continuation {
         y.push(t);
         let mut rhs = vec![0.0; n + 1];
         rhs[n] = 1.0;
-        self.aug.solve_linearised(&sys, &y, &mut rhs)?;
+        self.aug.get_or_insert_with(|| Newton::new(&sys)).solve_linearised(&sys, &y, &mut rhs)?;
         let geo = model.layout.geometric_dim();
         let w = 1.0 / geo as f64;
         let norm = (w * rhs[..geo].iter().map(|v| v * v).sum::<f64>() + rhs[n] * rhs[n]).sqrt();
@@ -684,7 +681,7 @@ impl Continuation {
         let dx: Vec<f64> = from.tx.iter().map(|d| ds * d).collect();
         let mut y = contact_limited(model, &from.x, &dx);
         y.push(from.t + ds * from.tt);
-        let r = self.aug.solve(&sys, &mut y, &self.settings.newton);
+        let r = self.aug.get_or_insert_with(|| Newton::new(&sys)).solve(&sys, &mut y, &self.settings.newton);
         self.stats.count(&r);
         let report = r?;
         let t = y[n];
@@ -952,8 +949,17 @@ impl Continuation {
         // Newton from its end is cheaper (paper-c 4375 → 3491 iterations
         // against 60, the same minima on the sweeps).
         let descent = NewtonSettings { descent_only: true, max_iterations: 20, ..self.settings.newton.clone() };
-        for _ in 0..3 {
-            let found = super::stability::modes(model, x)?;
+        for round in 0..3 {
+            // The first round, at the lowered state, without contact: the
+            // base solver and its last Jacobian, the same matrix and block
+            // structure as a fresh solver's (with contact the base's block
+            // structure may have adapted, and the mode's last digits with it).
+            let found = if round == 0 && model.contact().is_none() {
+                let (kkt, jac) = self.base.solver_at(x);
+                super::stability::modes_with(model, kkt, jac, x)?
+            } else {
+                super::stability::modes(model, x)?
+            };
             let (modes, Some((lambda, w))) = (found.count, found.most_unstable) else { return Some(found.count) };
             let before = potential(model, x);
             let mut best: Option<(f64, usize, Vec<f64>)> = None;
@@ -1084,7 +1090,7 @@ impl Continuation {
                     model.parameter_derivative(&model.physics, reg.arclength, x, &mut d);
                     // ∂F/∂log10 ε: dx/dε = −J⁻¹ ∂F/∂log10 ε / (ε ln 10).
                     let w = -(next - value) / (value * std::f64::consts::LN_10);
-                    self.base.solve_linearised(&*model, x, &mut d).ok().map(|_| d.iter().map(|v| w * v).collect())
+                    self.base.solve_at_solution(&*model, x, &mut d).ok().map(|_| d.iter().map(|v| w * v).collect())
                 }
                 None => None,
             };

@@ -215,6 +215,9 @@ pub struct Newton {
     potential: Option<f64>,
     /// The point of a [`Newton::prime`] evaluation held in `f` and `jac`.
     primed: Option<(Vec<f64>, Eval)>,
+    /// The solution of the last successful [`Newton::solve`], whose
+    /// Jacobian `jac` still holds (the accepted step's evaluation).
+    solved: Option<Vec<f64>>,
 }
 
 impl Newton {
@@ -234,6 +237,7 @@ impl Newton {
             soc: vec![0.0; n],
             potential: None,
             primed: None,
+            solved: None,
         }
     }
 
@@ -244,6 +248,7 @@ impl Newton {
     /// with the last state and iterates from the better one). The system
     /// must not change in between.
     pub fn prime(&mut self, sys: &impl System, x: &[f64]) -> f64 {
+        self.solved = None;
         match sys.evaluate(x, &mut self.f, Some(&mut self.jac)) {
             Ok(eval) => {
                 self.primed = Some((x.to_vec(), eval));
@@ -264,6 +269,7 @@ impl Newton {
         x: &mut [f64],
         settings: &NewtonSettings,
     ) -> Result<Report, NewtonError> {
+        self.solved = None;
         let first = match self.primed.take() {
             Some((xp, eval)) if xp == x => eval,
             _ => sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?,
@@ -276,13 +282,18 @@ impl Newton {
         let mut last_reason = String::new();
         for it in 1..=settings.max_iterations {
             if res <= settings.tolerance.max(16.0 * floor) {
+                self.solved = Some(x.to_vec());
                 return Ok(Report { iterations: it - 1, residual: res, history });
             }
-            self.mat.copy_from_slice(&self.jac);
-            if dt.is_finite() {
+            let matrix = if dt.is_finite() {
+                self.mat.copy_from_slice(&self.jac);
                 sys.add_metric(&mut self.mat, 1.0 / dt);
-            }
-            let solved = self.lu.factor(&self.mat).and_then(|_| {
+                &self.mat
+            } else {
+                // Newton's step factors J itself.
+                &self.jac
+            };
+            let solved = self.lu.factor(matrix).and_then(|_| {
                 for (d, f) in self.dx.iter_mut().zip(&self.f) {
                     *d = -f;
                 }
@@ -335,6 +346,7 @@ impl Newton {
             }
         }
         if res <= settings.tolerance.max(16.0 * floor) {
+            self.solved = Some(x.to_vec());
             return Ok(Report { iterations: settings.max_iterations, residual: res, history });
         }
         Err(NewtonError::MaximumIterations { iterations: settings.max_iterations, residual: res })
@@ -468,16 +480,37 @@ impl Newton {
     /// J(x) s = −(0, F_c(x)) (one evaluation and factorisation).
     pub fn constraint_correction(&mut self, sys: &impl System, x: &[f64], s: &mut [f64]) -> Result<(), NewtonError> {
         self.primed = None;
+        self.solved = None;
         sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
         self.lu.factor(&self.jac).map_err(NewtonError::Linear)?;
         constraint_rhs(&self.f, sys.multipliers(), s);
         self.lu.solve(s).map_err(NewtonError::Linear)
     }
 
+    /// The linear solver (its factors are overwritten by its next user)
+    /// and, where `x` is the solution of the last successful
+    /// [`Newton::solve`] (the system unchanged since), J(x) from that
+    /// solve's last evaluation.
+    pub fn solver_at(&mut self, x: &[f64]) -> (&mut KktSolver, Option<&[f64]>) {
+        let known = self.solved.as_deref() == Some(x);
+        (&mut self.lu, known.then_some(self.jac.as_slice()))
+    }
+
     /// Factor J(x) and solve J y = rhs in place (tangents, predictors).
     pub fn solve_linearised(&mut self, sys: &impl System, x: &[f64], rhs: &mut [f64]) -> Result<(), NewtonError> {
+        self.solved = None;
+        self.solve_at_solution(sys, x, rhs)
+    }
+
+    /// [`Newton::solve_linearised`], where x may be the solution of the
+    /// last successful [`Newton::solve`] of `sys`, unchanged since: J(x) is
+    /// then that solve's last evaluation, bitwise the matrix a new one
+    /// would give, and is not repeated.
+    pub fn solve_at_solution(&mut self, sys: &impl System, x: &[f64], rhs: &mut [f64]) -> Result<(), NewtonError> {
         self.primed = None;
-        sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        if self.solved.take().is_none_or(|xs| xs != x) {
+            sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?;
+        }
         self.lu.factor(&self.jac).map_err(NewtonError::Linear)?;
         self.lu.solve(rhs).map_err(NewtonError::Linear)
     }
@@ -568,6 +601,29 @@ mod tests {
         newton.solve(&sys, &mut other, &settings).unwrap();
         assert_eq!(sys.evaluations.get(), unprimed + 1);
         assert_eq!(other, plain);
+    }
+
+    #[test]
+    fn the_jacobian_at_a_solution_is_reused_only_there_and_gives_the_same_solve() {
+        let sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into() };
+        let mut newton = Newton::new(&sys);
+        let mut x = [3.0];
+        newton.solve(&sys, &mut x, &NewtonSettings::default()).unwrap();
+        let (mut fresh, mut reused) = ([1.0], [1.0]);
+        let before = sys.evaluations.get();
+        newton.solve_at_solution(&sys, &x, &mut reused).unwrap();
+        assert_eq!(sys.evaluations.get(), before, "J at the solution is the solve's last evaluation");
+        newton.solve_linearised(&sys, &x, &mut fresh).unwrap();
+        assert_eq!(sys.evaluations.get(), before + 1);
+        assert_eq!(reused, fresh, "bitwise the solve with a new evaluation");
+        assert_eq!(newton.solver_at(&x).1, None, "a linearised solve leaves no solution behind");
+        // Elsewhere, or once used, it evaluates.
+        newton.solve(&sys, &mut x, &NewtonSettings::default()).unwrap();
+        assert_eq!(newton.solver_at(&x).1, Some([3.0 * x[0] * x[0]].as_slice()));
+        newton.solve_at_solution(&sys, &[2.5], &mut reused).unwrap();
+        assert_eq!(sys.evaluations.get(), before + 3);
+        newton.solve_at_solution(&sys, &x, &mut reused).unwrap();
+        assert_eq!(sys.evaluations.get(), before + 4);
     }
 
     /// Nocedal & Wright's Example 15.4, the Maratos effect: minimise

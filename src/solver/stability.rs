@@ -23,15 +23,20 @@ fn modes_below(model: &Model, kkt: &mut KktSolver, jac: &[f64], metric: &[f64], 
 
 /// The KKT matrix of `model` at `x` and the values of M̃, in pattern order.
 fn matrices(model: &Model, x: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
-    let nnz = model.pattern().nnz();
-    let (mut f, mut jac, mut metric) = (vec![0.0; x.len()], vec![0.0; nnz], vec![0.0; nnz]);
+    let (mut f, mut jac) = (vec![0.0; x.len()], vec![0.0; model.pattern().nnz()]);
     model.evaluate(x, &mut f, Some(&mut jac)).ok()?;
+    Some((jac, metric(model)))
+}
+
+/// The values of M̃ in pattern order.
+fn metric(model: &Model) -> Vec<f64> {
+    let mut metric = vec![0.0; model.pattern().nnz()];
     model.add_metric(&mut metric, 1.0);
     // add_metric also relaxes the multipliers; the pencil has none there.
     for &k in model.multipliers() {
         metric[model.pattern().slot(k, k)] = 0.0;
     }
-    Some((jac, metric))
+    metric
 }
 
 /// Number of unstable modes of the converged state `x` (see the module
@@ -56,10 +61,21 @@ pub struct Modes {
 /// The unstable modes of the converged state `x`, with the most unstable
 /// one of a saddle (see the module docs); `None` where the count fails.
 pub fn modes(model: &Model, x: &[f64]) -> Option<Modes> {
-    let (jac, metric) = matrices(model, x)?;
-    let mut kkt = KktSolver::new(model.pattern(), Some(&model.structure()));
-    let count = modes_below(model, &mut kkt, &jac, &metric, 0.0)?;
-    let most_unstable = if count == 0 { None } else { most_unstable(model, &mut kkt, &jac, &metric, x) };
+    modes_with(model, &mut KktSolver::new(model.pattern(), Some(&model.structure())), None, x)
+}
+
+/// [`modes`] with a solver `kkt` of the model's pattern and structure (a
+/// Newton solver's, whose factors it overwrites) and, where known, the KKT
+/// matrix `jac` at `x` (a Newton solve's last evaluation there): the same
+/// count without a new evaluation and block structure.
+pub fn modes_with(model: &Model, kkt: &mut KktSolver, jac: Option<&[f64]>, x: &[f64]) -> Option<Modes> {
+    let (evaluated, metric) = match jac {
+        Some(_) => (None, metric(model)),
+        None => matrices(model, x).map(|(j, m)| (Some(j), m))?,
+    };
+    let jac = jac.or(evaluated.as_deref()).expect("given or evaluated");
+    let count = modes_below(model, kkt, jac, &metric, 0.0)?;
+    let most_unstable = if count == 0 { None } else { most_unstable(model, kkt, jac, &metric, x) };
     Some(Modes { count, most_unstable })
 }
 

@@ -273,6 +273,15 @@ fn the_branch_past_the_fold_is_unstable_and_the_floating_one_stable() {
     let found = stability::modes(&near.model, &near.x).map(|m| (m.count, m.most_unstable.is_none()));
     assert_eq!(found, Some((0, true)));
     let (lambda, w) = stability::modes(&model, &x).and_then(|m| m.most_unstable).expect("the mirror's mode");
+    // A Newton solver that has just converged there gives the same modes,
+    // bit for bit, from its own factors and last Jacobian.
+    use floatdrop::solver::newton::{Newton, NewtonSettings};
+    let mut newton = Newton::new(&model);
+    let mut at = x.clone();
+    newton.solve(&model, &mut at, &NewtonSettings::default()).expect("converged already");
+    let (kkt, jac) = newton.solver_at(&at);
+    assert!(jac.is_some(), "the solve's Jacobian at its solution");
+    assert_eq!(stability::modes_with(&model, kkt, jac, &at), stability::modes(&model, &at));
     let (p, q) = (x[model.layout.p_index()], x[model.layout.q_index()]);
     let along = |t: f64| {
         let xt: Vec<f64> = x.iter().zip(&w).map(|(a, b)| a + t * b).collect();
