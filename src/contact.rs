@@ -196,17 +196,24 @@ pub fn step_bounds(
     d_hat: f64,
     radius: f64,
 ) -> StepBounds {
+    let speeds: [Vec<f64>; 3] =
+        std::array::from_fn(|c| dx.curves[c].iter().map(|d| (d.r * d.r + d.z * d.z).sqrt()).collect());
+    // The broad phase here and the watched pairs' bound on the helper
+    // thread (crate::parallel): independent, each as serially.
+    let (mut near, mut watched_step) = (Vec::new(), (1.0, Vec::new()));
+    crate::parallel::join(
+        || near = near_pairs(from, Some(dx), d_hat),
+        || watched_step = distance_step(from, dx, &speeds, watched, d_hat),
+    );
     let (mut listed, mut unlisted) = (Vec::new(), Vec::new());
-    for p in near_pairs(from, Some(dx), d_hat) {
+    for p in near {
         if candidates.binary_search(&p).is_ok() {
             listed.push(p);
         } else if watched.binary_search(&p).is_err() {
             unlisted.push(p);
         }
     }
-    let speeds: [Vec<f64>; 3] =
-        std::array::from_fn(|c| dx.curves[c].iter().map(|d| (d.r * d.r + d.z * d.z).sqrt()).collect());
-    let (watched, approaching) = distance_step(from, dx, &speeds, watched, d_hat);
+    let (watched, approaching) = watched_step;
     let (unlisted, limiting) = distance_step(from, dx, &speeds, &unlisted, d_hat);
     StepBounds {
         impact: impact_step(from, dx, &listed),
