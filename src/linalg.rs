@@ -828,9 +828,13 @@ impl ChainSolver {
         let lu: Vec<BandLu> = structure.chains.iter().zip(kb).map(|(c, &k)| BandLu::new(c.len(), k, k)).collect();
         // Which border columns touch each chain, and their local index.
         let mut touches = vec![vec![false; nb]; nchains];
-        for (i, j, _) in pattern.entries() {
-            if let (Pos::Chain(c, _), Pos::Border(k)) = (pos[i], pos[j]) {
-                touches[c][k] = true;
+        for j in 0..n {
+            if let Pos::Border(k) = pos[j] {
+                for &i in pattern.column(j) {
+                    if let Pos::Chain(c, _) = pos[i] {
+                        touches[c][k] = true;
+                    }
+                }
             }
         }
         let cols: Vec<Vec<usize>> = touches.iter().map(|t| (0..nb).filter(|&j| t[j]).collect()).collect();
@@ -846,21 +850,23 @@ impl ChainSolver {
             (vec![Vec::new(); nchains], vec![Vec::new(); nchains], vec![Vec::new(); nchains]);
         let mut to_schur = Vec::new();
         let mut skipped = Vec::new();
-        for (i, j, slot) in pattern.entries() {
-            match (pos[i], pos[j]) {
-                (Pos::Chain(ci, li), Pos::Chain(cj, lj)) => {
-                    if ci != cj || li.abs_diff(lj) > kb[ci] {
-                        if optional.get(slot).is_some_and(|&o| o) {
-                            skipped.push(slot);
-                            continue;
+        for j in 0..n {
+            for (i, slot) in pattern.column_slots(j) {
+                match (pos[i], pos[j]) {
+                    (Pos::Chain(ci, li), Pos::Chain(cj, lj)) => {
+                        if ci != cj || li.abs_diff(lj) > kb[ci] {
+                            if optional.get(slot).is_some_and(|&o| o) {
+                                skipped.push(slot);
+                                continue;
+                            }
+                            return None;
                         }
-                        return None;
+                        to_band[ci].push((slot, lu[ci].at(li, lj)));
                     }
-                    to_band[ci].push((slot, lu[ci].at(li, lj)));
+                    (Pos::Chain(c, l), Pos::Border(k)) => to_cb[c].push((slot, l * cols[c].len() + local[c][k])),
+                    (Pos::Border(k), Pos::Chain(c, l)) => to_bc[c].push((slot, k, l)),
+                    (Pos::Border(a), Pos::Border(b)) => to_schur.push((slot, a + b * nb)),
                 }
-                (Pos::Chain(c, l), Pos::Border(k)) => to_cb[c].push((slot, l * cols[c].len() + local[c][k])),
-                (Pos::Border(k), Pos::Chain(c, l)) => to_bc[c].push((slot, k, l)),
-                (Pos::Border(a), Pos::Border(b)) => to_schur.push((slot, a + b * nb)),
             }
         }
         let blocks = lu
@@ -875,18 +881,21 @@ impl ChainSolver {
                 let k = cols.len();
                 let mut first = vec![chain.len(); k];
                 to_cb.iter().for_each(|&(_, p)| first[p % k] = first[p % k].min(p / k));
-                let present: std::collections::HashSet<usize> = to_cb.iter().map(|&(_, p)| p).collect();
+                // Which (row, column) positions of A_cB are in the pattern.
+                let mut present = vec![false; chain.len() * k];
+                to_cb.iter().for_each(|&(_, p)| present[p] = true);
+                let distinct = present.iter().filter(|&&b| b).count();
                 let partner: Option<Vec<usize>> = to_bc
                     .iter()
                     .map(|&(_, row, l)| {
                         let t = local[c][row];
-                        (t != usize::MAX && present.contains(&(l * k + t))).then_some(l * k + t)
+                        (t != usize::MAX && present[l * k + t]).then_some(l * k + t)
                     })
                     .collect();
                 let cb = vec![0.0; chain.len() * k];
                 Block {
                     bc: vec![0.0; to_bc.len()],
-                    partner: partner.filter(|p| p.len() == present.len()),
+                    partner: partner.filter(|p| p.len() == distinct),
                     w: cb.clone(),
                     cb,
                     chain,
