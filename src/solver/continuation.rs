@@ -415,8 +415,7 @@ pub struct Continuation {
     bordered: Bordered,
     base: Newton,
     /// The pseudo-arclength solver, built on first use (most evaporation
-    /// paths never need it, and its block structure costs a few Newton
-    /// iterations to set up).
+    /// paths never need it).
     aug: Option<Newton>,
     /// Pattern version of the model the solvers were built for.
     version: u64,

@@ -489,8 +489,9 @@ impl Newton {
 
     /// The linear solver (its factors are overwritten by its next user)
     /// and, where `x` is the solution of the last successful
-    /// [`Newton::solve`] (the system unchanged since), J(x) from that
-    /// solve's last evaluation.
+    /// [`Newton::solve`], J(x) from that solve's last evaluation (the
+    /// caller vouches that the system's Jacobian is unchanged since: a
+    /// constant load, such as the path's consistency load, may change).
     pub fn solver_at(&mut self, x: &[f64]) -> (&mut KktSolver, Option<&[f64]>) {
         let known = self.solved.as_deref() == Some(x);
         (&mut self.lu, known.then_some(self.jac.as_slice()))
@@ -503,9 +504,10 @@ impl Newton {
     }
 
     /// [`Newton::solve_linearised`], where x may be the solution of the
-    /// last successful [`Newton::solve`] of `sys`, unchanged since: J(x) is
-    /// then that solve's last evaluation, bitwise the matrix a new one
-    /// would give, and is not repeated.
+    /// last successful [`Newton::solve`] of `sys`, whose Jacobian is
+    /// unchanged since (as for [`Newton::solver_at`]): J(x) is then that
+    /// solve's last evaluation, bitwise the matrix a new one would give,
+    /// and is not repeated.
     pub fn solve_at_solution(&mut self, sys: &impl System, x: &[f64], rhs: &mut [f64]) -> Result<(), NewtonError> {
         self.primed = None;
         if self.solved.take().is_none_or(|xs| xs != x) {
