@@ -1365,7 +1365,6 @@ impl Model {
     }
 }
 
-/// Scatter one segment's Lagrangian jet into the residual and the matrix.
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1229,7 +1229,6 @@ fn dense_solve(a: &[f64], piv: &[usize], n: usize, b: &mut [f64]) {
 /// a band of 19 instead of all 212 candidate unknowns in a band of 51.
 pub struct KktSolver {
     pattern: Pattern,
-    row_of: Vec<usize>,
     rows: Rows,
     structure: Option<Structure>,
     /// For an adaptive structure: the structure without the optional
@@ -1255,7 +1254,6 @@ impl KktSolver {
         let chain = structure.filter(|s| !s.adaptive).and_then(|s| ChainSolver::new(pattern, s, &[]));
         Self {
             pattern: pattern.clone(),
-            row_of: pattern.row_idx.clone(),
             rows: Rows::new(pattern),
             structure: structure.cloned(),
             optional,
@@ -1336,7 +1334,7 @@ impl KktSolver {
         // the shorter half): copy, row sums of |a_ij| for ‖A‖∞, finiteness
         // (a NaN or an infinity makes the sums non-finite).
         let mut rows = vec![0.0; self.pattern.dim()];
-        let (row_of, copy) = (&self.row_of, &mut self.vals);
+        let (row_of, copy) = (&self.pattern.row_idx, &mut self.vals);
         let beside = || {
             for ((&i, v), out) in row_of.iter().zip(vals).zip(copy) {
                 *out = *v;
