@@ -86,6 +86,17 @@ pub struct ContinuationSettings {
     pub rescue_step: f64,
     /// Iteration limit of that gradient flow.
     pub rescue_iterations: usize,
+    /// Largest factor of a lowering stage from a state with contact pairs
+    /// near (tenfold away from contact), where a fold's pairs reconfigure
+    /// at every stage, chaotically in the last digits: fewer stages, fewer
+    /// reconfigurations. A stage above tenfold that fails gives up early
+    /// ([`BIG_STAGE_MIN_TIME_STEP`]) and the lowering goes on in tenfold
+    /// stages (where no fold is in play a big stage often stalls, and
+    /// tenfold ones take 8–9 iterations each). Eighteenth session, forty
+    /// benchmark contact draws at N = 200, 1000 against 10: median 544 →
+    /// 197 Newton iterations, and 30 of the 40 draws end on one state, the
+    /// lowest-energy one most of them reach, where tenfold stages scatter.
+    pub contact_stage_factor: f64,
 }
 
 impl Default for ContinuationSettings {
@@ -101,6 +112,7 @@ impl Default for ContinuationSettings {
             path_pinning: 1e-5,
             rescue_step: 1e-3,
             rescue_iterations: 400,
+            contact_stage_factor: 1000.0,
         }
     }
 }
@@ -241,6 +253,14 @@ const TARGET_ITERATIONS: f64 = 16.0;
 /// Residual to which an intermediate stage of a lowering away from contact
 /// is solved ([`Continuation::lower`]).
 const INTERMEDIATE_TOLERANCE: f64 = 1e-7;
+
+/// Factor of a lowering stage ([`Continuation::lower`]) away from contact.
+const STAGE_FACTOR: f64 = 10.0;
+
+/// Smallest pseudo-time step of a lowering stage above tenfold before it is
+/// given up (10⁻¹⁰ for the others): its failure is a stall that no
+/// gradient flow mends, which tenfold stages avoid.
+const BIG_STAGE_MIN_TIME_STEP: f64 = 1e-2;
 
 /// Relative perturbation of the path pinning per retry.
 const PERTURBATION: f64 = 1e-9;
@@ -1035,13 +1055,15 @@ impl Continuation {
     }
 
     /// Continuation of a regularisation `reg` of `model` from `from` down
-    /// to `to` in its logarithm: tenfold stages, each a Newton solve from
-    /// the last (then, if that fails, a long gradient flow from the last
-    /// good state), the intermediate ones away from contact to
-    /// [`INTERMEDIATE_TOLERANCE`] only; a failed stage is retried from the
-    /// last good state with the square root of its factor, and the factor
-    /// regrows (squared, at most 10) after a success. When the factor falls below 1.1 the branch
-    /// is followed by pseudo-arclength in the log of the parameter (folds
+    /// to `to` in its logarithm: tenfold stages (from a contact state by
+    /// [`ContinuationSettings::contact_stage_factor`] until one such stage
+    /// fails), each a Newton solve from the last (then, if a tenfold one
+    /// fails, a long gradient flow from the last good state), the
+    /// intermediate ones away from contact to [`INTERMEDIATE_TOLERANCE`]
+    /// only; a failed stage is retried from the last good state with the
+    /// square root of its factor (a failed big one with tenfold stages), and
+    /// the factor regrows (squared, at most the stage factor) after a
+    /// success. When the factor falls below 1.1 the branch is followed by pseudo-arclength in the log of the parameter (folds
     /// of the branch, basins too small for natural steps), and natural
     /// stages resume from its last point if it stops short (at most four
     /// such switches). Nothing to do when `from <= to`. On success the model
@@ -1059,7 +1081,9 @@ impl Continuation {
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
-        let (mut value, mut factor) = (from, 10.0f64);
+        let near = model.contact().is_some_and(|c| !c.candidates.is_empty());
+        let mut max_factor = if near { self.settings.contact_stage_factor.max(STAGE_FACTOR) } else { STAGE_FACTOR };
+        let (mut value, mut factor) = (from, max_factor);
         let mut good = x.to_vec();
         // The previous stage's state and value, for the predictor.
         let mut before: Option<(Vec<f64>, f64)> = None;
@@ -1067,6 +1091,7 @@ impl Continuation {
         while value > to {
             // Land on `to` exactly rather than a rounding error above it.
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
+            let big = value / next > STAGE_FACTOR * (1.0 + 1e-9);
             // No contact pair near: the stages need no care for folds.
             let smooth = model.contact().is_none_or(|c| c.candidates.is_empty());
             // Predictor, linear in the regularisation itself (on the
@@ -1105,11 +1130,13 @@ impl Continuation {
             // draws median 438 → 636 iterations).
             let stage = if next > to && smooth {
                 &NewtonSettings { tolerance: settings.tolerance.max(INTERMEDIATE_TOLERANCE), ..settings.clone() }
+            } else if big {
+                &NewtonSettings { min_time_step: BIG_STAGE_MIN_TIME_STEP, ..settings.clone() }
             } else {
                 &settings
             };
             let mut r = self.solve_with(model, x, stage);
-            if r.is_err() {
+            if r.is_err() && !big {
                 log(|| format!("  {name} stage to {next:.1e} failed: {}", r.as_ref().unwrap_err()));
                 // As for a failed small path step: a long H¹ gradient flow
                 // from the last good state before the stage is shortened.
@@ -1128,13 +1155,18 @@ impl Continuation {
                     before = Some((good.clone(), value));
                     value = next;
                     good.copy_from_slice(x);
-                    factor = (factor * factor).min(10.0);
+                    factor = (factor * factor).min(max_factor);
                 }
                 Err(e) => {
                     x.copy_from_slice(&good);
                     self.restart(model, x);
                     set(model, value);
                     factor = factor.sqrt();
+                    if big {
+                        // Tenfold stages from here.
+                        max_factor = STAGE_FACTOR;
+                        factor = max_factor;
+                    }
                     if factor < 1.1 {
                         if switches < 4 {
                             // Natural continuation is stuck: follow the
@@ -1163,7 +1195,7 @@ impl Continuation {
                                             before = None;
                                             x.copy_from_slice(&good);
                                             self.restart(model, x);
-                                            factor = 10.0;
+                                            factor = max_factor;
                                             set(model, value);
                                             continue;
                                         }

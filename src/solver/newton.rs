@@ -108,6 +108,9 @@ pub struct NewtonSettings {
     /// downhill. Ignored for systems without a potential.
     #[serde(skip)]
     pub descent_only: bool,
+    /// Smallest pseudo-time step before a solve is given up as stalled.
+    #[serde(skip)]
+    pub min_time_step: f64,
 }
 
 impl Default for NewtonSettings {
@@ -119,6 +122,7 @@ impl Default for NewtonSettings {
             fallback_time_step: 1.0,
             max_backtracks: 8,
             descent_only: false,
+            min_time_step: 1e-10,
         }
     }
 }
@@ -334,7 +338,7 @@ impl Newton {
                 }
                 None => {
                     dt = if dt.is_finite() { dt * 0.1 } else { settings.fallback_time_step };
-                    if dt < 1e-10 {
+                    if dt < settings.min_time_step {
                         return Err(NewtonError::Stalled {
                             iteration: it,
                             residual: res,
@@ -563,6 +567,54 @@ mod tests {
         }
         fn step_limit(&self, _x: &[f64], _dx: &[f64]) -> f64 {
             self.limit
+        }
+    }
+
+    /// F(x) = x − 1, evaluable only at x = 0: every trial step is refused.
+    struct Refusing(Pattern);
+
+    impl System for Refusing {
+        fn pattern(&self) -> &Pattern {
+            &self.0
+        }
+        fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+            if x[0] != 0.0 {
+                return Err(InvalidState::NonFinite);
+            }
+            f[0] = x[0] - 1.0;
+            if let Some(j) = jac {
+                j[0] = 1.0;
+            }
+            Ok(Eval::default())
+        }
+        fn residual_norm(&self, f: &[f64]) -> f64 {
+            f[0].abs()
+        }
+        fn add_metric(&self, jac: &mut [f64], scale: f64) {
+            jac[0] += scale;
+        }
+    }
+
+    #[test]
+    fn a_solve_without_admissible_steps_stalls_at_the_smallest_pseudo_time_step() {
+        // Pseudo-time steps ∞, 1, 0.1, … are refused in turn: the solve
+        // gives up once Δt falls below `min_time_step` (10⁻¹⁰ unless set,
+        // also when the settings are read from an empty table).
+        let sys = Refusing(Pattern::new(1, [(0, 0)]));
+        let read: NewtonSettings = toml::from_str("").unwrap();
+        assert_eq!(read, NewtonSettings::default());
+        for (min_time_step, iterations) in [(1e-10, 12), (1e-2, 4)] {
+            let settings = NewtonSettings { min_time_step, ..NewtonSettings::default() };
+            let mut x = [0.0];
+            let r = Newton::new(&sys).solve(&sys, &mut x, &settings);
+            match r {
+                Err(NewtonError::Stalled { iteration, time_step, .. }) => {
+                    assert_eq!(iteration, iterations, "Δt down to {time_step:e}");
+                    assert!(time_step < min_time_step && time_step * 10.0 >= min_time_step * 0.999);
+                }
+                other => panic!("expected a stall, got {other:?}"),
+            }
+            assert_eq!(x[0], 0.0);
         }
     }
 

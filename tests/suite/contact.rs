@@ -198,13 +198,15 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
 
 #[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
-    // Deep in contact, with a tight budget of 3 Newton iterations per
-    // solve, the path stops (with the default budget Ṽ = 0.05 and even 0.01
-    // are reached and lowered, and since the compensated sums of the
+    // Deep in contact, with a tight budget of 4 Newton iterations per
+    // solve and path steps of at least 0.005, the path stops (at Ṽ = 0.0925
+    // in the eighteenth session; with the default budget Ṽ = 0.05 and even
+    // 0.01 are reached and lowered, and since the compensated sums of the
     // potential (thirteenth session) even with 8, since the symmetric Schur
     // complement (fifteenth) with 5, since the cost-balanced segment loop
-    // (sixteenth) with 4 — whether a budget this small suffices is chaotic
-    // in the last digits); the
+    // (sixteenth) with 4, since thousandfold contact lowering stages
+    // (eighteenth) with 2 if the steps may shrink freely — whether a budget
+    // this small suffices is chaotic in the last digits); the
     // state handed out for `last_converged` (index None) must evaluate with
     // the model it comes with (its candidates rebuilt around it), since the
     // CLI and the sweeps summarise it (a stale candidate set made that
@@ -212,16 +214,18 @@ fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     let p = benchmark();
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let mut opts = with_contact(0.1);
-    opts.continuation.newton.max_iterations = 3;
-    opts.continuation.rescue_iterations = 3;
+    opts.continuation.newton.max_iterations = 4;
+    opts.continuation.rescue_iterations = 4;
+    opts.continuation.min_step = 0.005;
     let mut handed_out = None;
-    let result = evaporate(&reference, laws(&p), &[0.05], &opts, |s| {
+    let result = evaporate(&reference, laws(&p), &[0.01], &opts, |s| {
         if s.index.is_none() {
             let mut f = vec![0.0; s.x.len()];
             handed_out = Some(s.model.evaluate(s.x, &mut f, None).map(|_| s.model.physics.drop_volume));
         }
     });
-    let e = result.expect_err("the path cannot reach Ṽ = 0.05 on 4 iterations (if it now can, tighten the budget)");
+    let e = result
+        .expect_err("the path cannot reach Ṽ = 0.01 on 4 iterations per solve (if it now can, tighten the budget)");
     println!("stopped: {e}");
     let v = handed_out.expect("the stopped path hands out its last state").expect("that state evaluates");
     assert!(v < 1.0, "stopped at Ṽ = {v}");
@@ -306,4 +310,69 @@ fn shapes_converge_as_the_barrier_distance_vanishes() {
     );
     assert!(on.iter().all(|o| *o > 0.7), "node differences must shrink at about first order: {on:?}");
     assert!(op.iter().all(|o| *o > 0.7), "pressure differences must shrink at about first order: {op:?}");
+}
+
+/// The state at Ṽ = 0.4 of a path at N elements per curve with the contact
+/// lowering's stage factor `factor`, its p and the path's Newton iterations.
+fn lowered_with(p: &floatdrop::config::Parameters, n: usize, factor: f64) -> (Vec<f64>, f64, usize) {
+    let reference = solve(p, &ReferenceOptions::new([n; 3])).unwrap();
+    let mut opts = with_contact(0.1);
+    opts.continuation.contact_stage_factor = factor;
+    let mut out = None;
+    let stats = evaporate(&reference, laws(p), &[0.4], &opts, |s| {
+        if s.index.is_some() {
+            assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0);
+            out = Some((s.x.to_vec(), state::summary(s.model, s.x).p));
+        }
+    })
+    .unwrap();
+    let (x, p) = out.unwrap();
+    (x, p, stats.newton_iterations)
+}
+
+#[test]
+fn a_failed_thousandfold_lowering_stage_goes_on_in_tenfold_stages() {
+    // At (γ2, Bo) = (2.52, 1.47) the contact pairs stay near but no fold
+    // forms: the thousandfold stage ε = 1e-3 → 1e-6 stalls, and the
+    // lowering must go on from the path's state exactly as tenfold stages
+    // do (same state; the failed stage's iterations spent on top). If the
+    // big stage passes here one day, pick a point where it stalls (a
+    // quarter of the cheap points of the 12 × 12 contact sweeps do).
+    let p = params(2.5182, 1.4682, -PI / 25.0, 0.6);
+    let (x_big, p_big, its_big) = lowered_with(&p, 200, 1000.0);
+    let (x_ten, p_ten, its_ten) = lowered_with(&p, 200, 10.0);
+    let diff = x_big.iter().zip(&x_ten).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("p = {p_big:.10} / {p_ten:.10}, max |Δx| {diff:.2e}, {its_big} / {its_ten} Newton iterations");
+    assert!(its_big > its_ten, "the thousandfold stage did not fail here: the test no longer exercises the fallback");
+    assert!(diff < 1e-12, "the fallback left the tenfold lowering: max |Δx| = {diff:.2e}");
+}
+
+#[test]
+fn contact_states_lowered_in_thousandfold_or_tenfold_stages_differ_by_less_than_the_mesh_error() {
+    // The benchmark case at Ṽ = 0.4 folds Γ2 under Γ1 at the triple line;
+    // the lowering's stages reconfigure the fold, and tenfold and
+    // thousandfold stages end on different nearby equilibria (eighteenth
+    // session: p 4.2e-6 apart at N = 200, 8.7e-6 at N = 100, 5.7e-7 at
+    // N = 400; energies either way by < 1e-6). That spread is a
+    // discretisation effect: it must stay below the coarser mesh's error,
+    // and the thousandfold N = 200 state must be closer to N = 400 than
+    // N = 100 is.
+    let p = benchmark();
+    let (_, p_big, its_big) = lowered_with(&p, 200, 1000.0);
+    let (_, p_ten, its_ten) = lowered_with(&p, 200, 10.0);
+    let (_, p_coarse, _) = lowered_with(&p, 100, 10.0);
+    let (_, p_fine, _) = lowered_with(&p, 400, 1000.0);
+    let (spread, error_coarse) = ((p_big - p_ten).abs(), (p_coarse - p_fine).abs());
+    println!(
+        "N = 200: p = {p_big:.9} (thousandfold, {its_big} its) / {p_ten:.9} (tenfold, {its_ten} its); N = 100: {p_coarse:.9}; N = 400: {p_fine:.9}"
+    );
+    println!("spread {spread:.2e}, N = 100 error {error_coarse:.2e}, N = 200 error {:.2e}", (p_big - p_fine).abs());
+    assert!(
+        spread < error_coarse,
+        "the stage factor moves p by {spread:.2e}, more than the N = 100 mesh ({error_coarse:.2e})"
+    );
+    assert!(
+        (p_big - p_fine).abs() < error_coarse,
+        "the thousandfold N = 200 state is no closer to N = 400 than N = 100 is"
+    );
 }
