@@ -29,8 +29,16 @@ impl Pair {
     /// `shape`: a lower bound of [`Pair::distance`] without a square root.
     pub fn box_gap(&self, shape: &Shape) -> f64 {
         let [p, a, b] = self.points(shape);
-        let gap = |x: f64, u: f64, v: f64| (u.min(v) - x).max(x - u.max(v)).max(0.0);
-        gap(p.r, a.r, b.r).max(gap(p.z, a.z, b.z))
+        // Plain comparisons, not f64::min/max: the coordinates are finite
+        // (checked before any evaluation) and this runs over every watched
+        // pair at every evaluation, where NaN handling doubled its cost.
+        let gap = |x: f64, u: f64, v: f64| {
+            let (lo, hi) = (if u < v { u } else { v }, if u < v { v } else { u });
+            let g = if lo - x > x - hi { lo - x } else { x - hi };
+            if g > 0.0 { g } else { 0.0 }
+        };
+        let (gr, gz) = (gap(p.r, a.r, b.r), gap(p.z, a.z, b.z));
+        if gr > gz { gr } else { gz }
     }
 
     /// Distance from the node to the segment in `shape`.
@@ -106,11 +114,12 @@ fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
         let q = dx.map_or(p, |d| Point::new(p.r + d.curves[c][i].r, p.z + d.curves[c][i].z));
         [p, q]
     };
+    // Plain comparisons (finite coordinates), as in `Pair::box_gap`.
     let boxed = |id, segment, pts: &[Point], pad: f64| {
         let (mut lo, mut hi) = (pts[0], pts[0]);
         for p in &pts[1..] {
-            lo = Point::new(lo.r.min(p.r), lo.z.min(p.z));
-            hi = Point::new(hi.r.max(p.r), hi.z.max(p.z));
+            lo = Point::new(if p.r < lo.r { p.r } else { lo.r }, if p.z < lo.z { p.z } else { lo.z });
+            hi = Point::new(if p.r > hi.r { p.r } else { hi.r }, if p.z > hi.z { p.z } else { hi.z });
         }
         Item { id, segment, lo: Point::new(lo.r - pad, lo.z - pad), hi: Point::new(hi.r + pad, hi.z + pad) }
     };
