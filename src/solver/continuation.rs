@@ -1063,10 +1063,10 @@ impl Continuation {
     /// only; a failed stage is retried from the last good state with the
     /// square root of its factor (a failed big one with tenfold stages), and
     /// the factor regrows (squared, at most the stage factor) after a
-    /// success. When the factor falls below 1.1 the branch is followed by pseudo-arclength in the log of the parameter (folds
-    /// of the branch, basins too small for natural steps), and natural
-    /// stages resume from its last point if it stops short (at most four
-    /// such switches). Nothing to do when `from <= to`. On success the model
+    /// success. When the factor falls below 1.1 the branch is followed by
+    /// pseudo-arclength in the log of the parameter (folds of the branch,
+    /// basins too small for natural steps), and natural stages resume from
+    /// its last point if it stops short (at most four such switches). Nothing to do when `from <= to`. On success the model
     /// holds `to`; on failure the smallest value reached, which `x` is the
     /// state of, is returned with the error and left in the model.
     fn lower(
