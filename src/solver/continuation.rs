@@ -258,9 +258,13 @@ const INTERMEDIATE_TOLERANCE: f64 = 1e-7;
 const STAGE_FACTOR: f64 = 10.0;
 
 /// Smallest pseudo-time step of a lowering stage above tenfold before it is
-/// given up (10⁻¹⁰ for the others): its failure is a stall that no
-/// gradient flow mends, which tenfold stages avoid.
-const BIG_STAGE_MIN_TIME_STEP: f64 = 1e-2;
+/// given up (10⁻¹⁰ for the others): such a stage stops at its first
+/// refused Newton step with Δt ≤ 10. Its failure is a stall of the merit
+/// that neither smaller Δt nor a gradient flow mends, and tenfold stages
+/// avoid it: giving up at Δt < 10⁻² instead spent 16 iterations on it at
+/// a point where tenfold stages take 8–9 each (40 × 40 contact sweep at
+/// N = 100: 425.0k against 419.9k iterations, 155 against 130 CPU-s).
+const BIG_STAGE_MIN_TIME_STEP: f64 = 1.0;
 
 /// Relative perturbation of the path pinning per retry.
 const PERTURBATION: f64 = 1e-9;
