@@ -1139,6 +1139,9 @@ impl Continuation {
             } else {
                 &settings
             };
+            // A failed big stage hands back the model it started with (its
+            // refreshed candidates would steer the tenfold stages elsewhere).
+            let saved = big.then(|| model.clone());
             let mut r = self.solve_with(model, x, stage);
             if r.is_err() && !big {
                 log(|| format!("  {name} stage to {next:.1e} failed: {}", r.as_ref().unwrap_err()));
@@ -1163,6 +1166,10 @@ impl Continuation {
                 }
                 Err(e) => {
                     x.copy_from_slice(&good);
+                    if let Some(m) = saved {
+                        *model = m;
+                        self.sync(model);
+                    }
                     self.restart(model, x);
                     set(model, value);
                     factor = factor.sqrt();

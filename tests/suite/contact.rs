@@ -334,8 +334,9 @@ fn lowered_with(p: &floatdrop::config::Parameters, n: usize, factor: f64) -> (Ve
 fn a_failed_thousandfold_lowering_stage_goes_on_in_tenfold_stages() {
     // At (γ2, Bo) = (2.52, 1.47) the contact pairs stay near but no fold
     // forms: the thousandfold stage ε = 1e-3 → 1e-6 stalls, and the
-    // lowering must go on from the path's state exactly as tenfold stages
-    // do (same state; the failed stage's iterations spent on top). If the
+    // lowering must go on from the path's state and model exactly as
+    // tenfold stages do (same state; the failed stage's iterations spent on
+    // top). If the
     // big stage passes here one day, pick a point where it stalls (a
     // quarter of the cheap points of the 12 × 12 contact sweeps do).
     let p = params(2.5182, 1.4682, -PI / 25.0, 0.6);
