@@ -6,7 +6,7 @@
 //! sleeping worker (rayon's, after its short spin) takes longer than that to
 //! wake (measured: the segment terms on rayon's two threads were slower than
 //! serial, docs/method.md §3). The helper here spins, yielding its core to
-//! any other runnable thread, for [`SPIN`] after each job and parks only
+//! any other runnable thread, for `SPIN` after each job and parks only
 //! then; a job it has not claimed by the time the caller finishes its own
 //! half is run by the caller. Who runs a job never changes its result.
 //!

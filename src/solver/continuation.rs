@@ -89,10 +89,11 @@ pub struct ContinuationSettings {
     /// Largest factor of a lowering stage from a state with contact pairs
     /// near (tenfold away from contact), where a fold's pairs reconfigure
     /// at every stage, chaotically in the last digits: fewer stages, fewer
-    /// reconfigurations. A stage above tenfold that fails gives up early
-    /// ([`BIG_STAGE_MIN_TIME_STEP`]) and the lowering goes on in tenfold
-    /// stages (where no fold is in play a big stage often stalls, and
-    /// tenfold ones take 8–9 iterations each). Eighteenth session, forty
+    /// reconfigurations. A stage above tenfold gives up at its first
+    /// refused step with Δt ≤ 10, and the lowering goes on in tenfold
+    /// stages from the model and state it started from (where no fold is
+    /// in play a big stage often stalls, and tenfold ones take 8–9
+    /// iterations each). Eighteenth session, forty
     /// benchmark contact draws at N = 200, 1000 against 10: median 544 →
     /// 197 Newton iterations, and 30 of the 40 draws end on one state, the
     /// lowest-energy one most of them reach, where tenfold stages scatter.
@@ -239,7 +240,7 @@ fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
 
 /// How often a membrane path retries a failure (a stalled path step, a
 /// lowering that stops) with its path pinning η multiplied by
-/// 1 + [`PERTURBATION`]. With contact, whether the lowering at a folded
+/// 1 + `PERTURBATION` (1e-9). With contact, whether the lowering at a folded
 /// state succeeds depends on the last digits of the iterates (five such
 /// perturbations of the N = 200 benchmark path: 819–1676 Newton
 /// iterations, and a sixth stopped at ε = 7.3e-6); a retry draws again. The
