@@ -93,10 +93,10 @@ pub struct ContinuationSettings {
     /// refused step with Δt ≤ 10, and the lowering goes on in tenfold
     /// stages from the model and state it started from (where no fold is
     /// in play a big stage often stalls, and tenfold ones take 8–9
-    /// iterations each). Eighteenth session, forty
-    /// benchmark contact draws at N = 200, 1000 against 10: median 544 →
-    /// 197 Newton iterations, and 30 of the 40 draws end on one state, the
-    /// lowest-energy one most of them reach, where tenfold stages scatter.
+    /// iterations each). Eighteenth session, forty benchmark contact draws
+    /// at N = 200, 1000 against 10: median 544 → 197 Newton iterations, and
+    /// 30 of the 40 draws end on one state, the lowest-energy one most of
+    /// them reach, where tenfold stages scatter.
     pub contact_stage_factor: f64,
 }
 
@@ -1071,9 +1071,10 @@ impl Continuation {
     /// success. When the factor falls below 1.1 the branch is followed by
     /// pseudo-arclength in the log of the parameter (folds of the branch,
     /// basins too small for natural steps), and natural stages resume from
-    /// its last point if it stops short (at most four such switches). Nothing to do when `from <= to`. On success the model
-    /// holds `to`; on failure the smallest value reached, which `x` is the
-    /// state of, is returned with the error and left in the model.
+    /// its last point if it stops short (at most four such switches).
+    /// Nothing to do when `from <= to`. On success the model holds `to`; on
+    /// failure the smallest value reached, which `x` is the state of, is
+    /// returned with the error and left in the model.
     fn lower(
         &mut self,
         model: &mut Model,
@@ -1168,17 +1169,15 @@ impl Continuation {
                 Err(e) => {
                     x.copy_from_slice(&good);
                     if let Some(m) = saved {
+                        // A failed big stage: tenfold stages from here.
                         *model = m;
                         self.sync(model);
+                        (max_factor, factor) = (STAGE_FACTOR, STAGE_FACTOR);
+                    } else {
+                        factor = factor.sqrt();
                     }
                     self.restart(model, x);
                     set(model, value);
-                    factor = factor.sqrt();
-                    if big {
-                        // Tenfold stages from here.
-                        max_factor = STAGE_FACTOR;
-                        factor = max_factor;
-                    }
                     if factor < 1.1 {
                         if switches < 4 {
                             // Natural continuation is stuck: follow the
