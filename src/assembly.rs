@@ -738,6 +738,13 @@ impl Model {
         self.contact.as_ref()
     }
 
+    /// Whether contact is on and has candidate pairs (some pair within the
+    /// search radius): the KKT structure adapts, and the lowering treats
+    /// the state as a contact state.
+    pub fn contact_pairs_near(&self) -> bool {
+        self.contact.as_ref().is_some_and(|cm| !cm.candidates.is_empty())
+    }
+
     /// Largest step fraction along `dx` from `x` that keeps the curves
     /// apart (0.8 of the first time of impact of a candidate pair), cap nodes
     /// off the axis, watched pairs and every pair outside the candidates
@@ -917,7 +924,7 @@ impl Model {
         let l = &self.layout;
         let ranges: Vec<_> = (0..3).map(|c| l.curve_offset[c]..l.curve_offset[c] + 2 * l.elements[c] - 1).collect();
         let mut base = Structure::from_ranges(l.dim(), &ranges, 3);
-        base.adaptive = self.contact.as_ref().is_some_and(|cm| !cm.candidates.is_empty());
+        base.adaptive = self.contact_pairs_near();
         base
     }
 

@@ -1087,8 +1087,11 @@ impl Continuation {
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
         settings.max_iterations = settings.max_iterations.max(200);
-        let near = model.contact().is_some_and(|c| !c.candidates.is_empty());
-        let mut max_factor = if near { self.settings.contact_stage_factor.max(STAGE_FACTOR) } else { STAGE_FACTOR };
+        let mut max_factor = if model.contact_pairs_near() {
+            self.settings.contact_stage_factor.max(STAGE_FACTOR)
+        } else {
+            STAGE_FACTOR
+        };
         let (mut value, mut factor) = (from, max_factor);
         let mut good = x.to_vec();
         // The previous stage's state and value, for the predictor.
@@ -1099,7 +1102,7 @@ impl Continuation {
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
             let big = value / next > STAGE_FACTOR * (1.0 + 1e-9);
             // No contact pair near: the stages need no care for folds.
-            let smooth = model.contact().is_none_or(|c| c.candidates.is_empty());
+            let smooth = !model.contact_pairs_near();
             // Predictor, linear in the regularisation itself (on the
             // barrier's central path x(ε) = x* + O(ε)): the tangent
             // −J⁻¹ ∂F/∂ε for the first stage, the secant through the last
