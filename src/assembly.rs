@@ -936,7 +936,7 @@ impl Model {
     /// NaN when an entry is (`f64::max` would drop it, and a NaN residual
     /// must never count as converged).
     pub fn residual_norm(&self, f: &[f64]) -> f64 {
-        crate::linalg::abs_max(f.chunks(4))
+        crate::linalg::abs_max(std::iter::once(f))
     }
 
     /// Check that the nodes can be evaluated: finite, cap nodes off the far

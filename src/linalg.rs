@@ -125,15 +125,16 @@ impl Pattern {
 
 /// A pattern by rows, for the residual b − A x of [`KktSolver::solve`]'s
 /// backward-error check: each row is summed in ascending column order from
-/// 0, the same bits as [`Pattern::mul_add`]'s accumulation by columns, and
-/// the rows split between two threads ([`crate::parallel`]; the check costs
-/// about as much as the chains' solve it checks).
+/// 0, the same bits as [`Pattern::mul_add`]'s accumulation by columns, from
+/// a copy of the values in row order (made beside the factorisation). On
+/// one thread: split between two, the rows written by the helper cost more
+/// to read back than the split saved (8.5 against 7 µs at N = 200).
 #[derive(Clone, Debug)]
 struct Rows {
     row_ptr: Vec<usize>,
     col: Vec<usize>,
-    /// Slot in the pattern's value array of each entry, by rows.
-    slot: Vec<usize>,
+    /// Position by rows of each slot of the pattern's value array.
+    position: Vec<usize>,
 }
 
 impl Rows {
@@ -147,31 +148,29 @@ impl Rows {
             row_ptr[i + 1] += row_ptr[i];
         }
         let mut next = row_ptr[..n].to_vec();
-        let (mut col, mut slot) = (vec![0; pattern.nnz()], vec![0; pattern.nnz()]);
+        let (mut col, mut position) = (vec![0; pattern.nnz()], vec![0; pattern.nnz()]);
         // Columns in ascending order: each row's entries come out sorted.
         for j in 0..n {
             for (i, k) in pattern.column_slots(j) {
                 col[next[i]] = j;
-                slot[next[i]] = k;
+                position[k] = next[i];
                 next[i] += 1;
             }
         }
-        Self { row_ptr, col, slot }
+        Self { row_ptr, col, position }
     }
 
-    /// r = b − A x for `vals` in the pattern's slots.
-    fn residual(&self, vals: &[f64], b: &[f64], x: &[f64], r: &mut [f64]) {
+    /// r = b − A x for the values `by_rows` of the entries in row order
+    /// (slot k at `position[k]`).
+    fn residual(&self, by_rows: &[f64], b: &[f64], x: &[f64], r: &mut [f64]) {
         let rows = |first: usize, r: &mut [f64]| {
             for (i, ri) in (first..).zip(r) {
-                let ax =
-                    (self.row_ptr[i]..self.row_ptr[i + 1]).fold(0.0, |s, k| s + vals[self.slot[k]] * x[self.col[k]]);
+                let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
+                let ax = by_rows[lo..hi].iter().zip(&self.col[lo..hi]).fold(0.0, |s, (a, &j)| s + a * x[j]);
                 *ri = b[i] - ax;
             }
         };
-        // Half the entries each (the multiplier rows are dense).
-        let half = self.row_ptr.partition_point(|&p| 2 * p < self.col.len()).min(r.len());
-        let (r0, r1) = r.split_at_mut(half);
-        crate::parallel::join(|| rows(0, r0), || rows(half, r1));
+        rows(0, r);
     }
 }
 
@@ -701,41 +700,104 @@ impl BandLu {
 
     #[inline(always)]
     fn backward_ldl_with(&self, b: &mut [f64], kl: usize) {
-        let n = self.n;
+        for j in (0..self.n).rev() {
+            self.backward_ldl_row(b, j, kl);
+        }
+    }
+
+    /// Row j of [`BandLu::backward_ldl`].
+    #[inline(always)]
+    fn backward_ldl_row(&self, b: &mut [f64], j: usize, kl: usize) {
         let (ld, kv) = (3 * kl + 1, 2 * kl);
-        for j in (0..n).rev() {
-            let m = kl.min(n - 1 - j);
-            let dot: f64 = self.ab[j * ld + kv + 1..j * ld + kv + 1 + m]
-                .iter()
-                .zip(&b[j + 1..j + 1 + m])
-                .map(|(l, r)| l * r)
-                .sum();
-            b[j] = b[j] * self.inv_diag[j] - dot;
+        let m = kl.min(self.n - 1 - j);
+        let dot: f64 =
+            self.ab[j * ld + kv + 1..j * ld + kv + 1 + m].iter().zip(&b[j + 1..j + 1 + m]).map(|(l, r)| l * r).sum();
+        b[j] = b[j] * self.inv_diag[j] - dot;
+    }
+}
+
+/// The half-bandwidth whose chains [`forward_ldl_lockstep`] and
+/// [`backward_ldl_lockstep`] interleave (the caps' and the meniscus's).
+const LOCKSTEP_KL: usize = 3;
+
+/// [`BandLu::forward_ldl`] from row 0 for several chains of L D Lᵀ factors
+/// of half-bandwidth [`LOCKSTEP_KL`] in lockstep, row by row. Each
+/// substitution is a chain of dependent operations, bound by their latency
+/// alone; the chains are independent, and interleaved their latencies
+/// overlap. Each chain gets the operations of its own substitution: the
+/// same bits as one chain after the other.
+fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64])]) {
+    const KL: usize = LOCKSTEP_KL;
+    let (ld, kv) = (3 * KL + 1, 2 * KL);
+    let n = chains.iter().map(|(lu, _)| lu.n).max().unwrap_or(0);
+    for j in 0..n {
+        for (lu, y) in chains.iter_mut() {
+            if j + KL < lu.n {
+                // A full column of L: b_{j+i} −= L(j+i, j) b_j.
+                let l: &[f64; KL] = lu.ab[j * ld + kv + 1..][..KL].try_into().expect("a band column");
+                let (head, tail) = y.split_at_mut(j + 1);
+                let bj = head[j];
+                for (r, m) in tail[..KL].iter_mut().zip(l) {
+                    *r -= m * bj;
+                }
+            } else if j < lu.n {
+                lu.eliminate_below(y, j, KL, ld, kv, 1);
+            }
+        }
+    }
+}
+
+/// [`BandLu::backward_ldl`] for several chains in lockstep, as
+/// [`forward_ldl_lockstep`].
+fn backward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64])]) {
+    let n = chains.iter().map(|(lu, _)| lu.n).max().unwrap_or(0);
+    const KL: usize = LOCKSTEP_KL;
+    let (ld, kv) = (3 * KL + 1, 2 * KL);
+    for s in 0..n {
+        for (lu, y) in chains.iter_mut() {
+            if s >= KL && s < lu.n {
+                // A full row of Lᵀ, summed as `Iterator::sum` does.
+                let j = lu.n - 1 - s;
+                let l: &[f64; KL] = lu.ab[j * ld + kv + 1..][..KL].try_into().expect("a band column");
+                let r: &[f64; KL] = y[j + 1..][..KL].try_into().expect("rows below j");
+                let dot = -0.0 + l[0] * r[0] + l[1] * r[1] + l[2] * r[2];
+                y[j] = y[j] * lu.inv_diag[j] - dot;
+            } else if s < lu.n {
+                lu.backward_ldl_row(y, lu.n - 1 - s, KL);
+            }
         }
     }
 }
 
 /// max |v| over the entries of `slices` (0 when there are none; NaN when
-/// one is NaN). On the magnitudes' bit patterns as unsigned integers, whose
-/// order is that of the magnitudes, with every NaN above infinity: an
-/// integer maximum, which vectorises, where a floating-point one needs a
-/// NaN test per entry (a running `f64::max` was a third of the band
-/// factorisation's time, a NaN-aware four-lane one still 4 % of a solve).
-pub(crate) fn abs_max<'a>(slices: impl Iterator<Item = &'a [f64]>) -> f64 {
-    const MAGNITUDE: u64 = !(1 << 63);
-    let mut lanes = [0u64; 4];
-    for slice in slices {
+/// one is NaN). A pass of four lanes of `if |v| > m { m = |v| }`, which
+/// compiles to a packed maximum but passes over a NaN, beside four lanes of
+/// Σ 0·v, zero unless an entry is infinite or NaN; only then a second pass
+/// on the magnitudes' bit patterns as unsigned integers, whose order is that
+/// of the magnitudes with every NaN above infinity. (A running `f64::max`
+/// was a third of the band factorisation's time; the integer pass alone is
+/// 2.5× slower than the packed one on x86-64's baseline SSE2, which has no
+/// 64-bit integer maximum.)
+pub(crate) fn abs_max<'a>(slices: impl Iterator<Item = &'a [f64]> + Clone) -> f64 {
+    let (mut lanes, mut zero) = ([0.0f64; 4], [0.0f64; 4]);
+    let take = |(m, z): (&mut f64, &mut f64), v: &f64| {
+        let a = v.abs();
+        *m = if a > *m { a } else { *m };
+        *z += v * 0.0;
+    };
+    for slice in slices.clone() {
         let mut quads = slice.chunks_exact(4);
         for q in &mut quads {
-            for (m, v) in lanes.iter_mut().zip(q) {
-                *m = (*m).max(v.to_bits() & MAGNITUDE);
-            }
+            lanes.iter_mut().zip(zero.iter_mut()).zip(q).for_each(|(l, v)| take(l, v));
         }
-        for (m, v) in lanes.iter_mut().zip(quads.remainder()) {
-            *m = (*m).max(v.to_bits() & MAGNITUDE);
-        }
+        lanes.iter_mut().zip(zero.iter_mut()).zip(quads.remainder()).for_each(|(l, v)| take(l, v));
     }
-    f64::from_bits(lanes.into_iter().max().unwrap_or(0))
+    if zero.iter().all(|z| *z == 0.0) {
+        return lanes.into_iter().fold(0.0, |m, a| if a > m { a } else { m });
+    }
+    const MAGNITUDE: u64 = !(1 << 63);
+    let bits = slices.flatten().fold(0u64, |m, v| m.max(v.to_bits() & MAGNITUDE));
+    f64::from_bits(bits)
 }
 
 /// (slot in the value array, position in the destination block).
@@ -990,24 +1052,36 @@ impl ChainSolver {
     fn solve(&self, b: &mut [f64]) {
         let nb = self.border.len();
         let mut g: Vec<f64> = self.border.iter().map(|&i| b[i]).collect();
-        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(self.blocks.len());
-        for blk in &self.blocks {
-            let mut y: Vec<f64> = blk.chain.iter().map(|&i| b[i]).collect();
+        let mut ys: Vec<Vec<f64>> = self.blocks.iter().map(|blk| blk.chain.iter().map(|&i| b[i]).collect()).collect();
+        // The symmetric chains of the common half-bandwidth substituted in
+        // lockstep, the others one by one (each chain's operations in their
+        // order: the bits of a solve chain after chain).
+        let lockstep = |blk: &Block| blk.symmetric && blk.lu.kl == LOCKSTEP_KL;
+        let mut batch: Vec<(&BandLu, &mut [f64])> = Vec::with_capacity(self.blocks.len());
+        for (blk, y) in self.blocks.iter().zip(ys.iter_mut()) {
+            if lockstep(blk) {
+                batch.push((&blk.lu, y));
+            } else if blk.symmetric {
+                blk.lu.forward_ldl(y, 0);
+            } else {
+                blk.lu.solve(y);
+            }
+        }
+        forward_ldl_lockstep(&mut batch);
+        drop(batch);
+        for (blk, y) in self.blocks.iter().zip(&ys) {
             if blk.symmetric {
                 // z = L⁻¹ b_c; g −= Wᵀ D⁻¹ z.
                 let (n, inv_d) = (blk.chain.len(), &blk.lu.inv_diag);
-                blk.lu.forward_ldl(&mut y, 0);
                 for (t, (&j, &from)) in blk.cols.iter().zip(&blk.first).enumerate() {
                     let wt = &blk.w[t * n + from..(t + 1) * n];
                     g[j] -= wt.iter().zip(&y[from..]).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum::<f64>();
                 }
             } else {
-                blk.lu.solve(&mut y);
                 for (&a, &(_, row, l)) in blk.bc.iter().zip(&blk.to_bc) {
                     g[row] -= a * y[l];
                 }
             }
-            ys.push(y);
         }
         if nb < BLOCKED_BORDER {
             dense_solve(&self.schur, &self.schur_piv, nb, &mut g);
@@ -1015,7 +1089,8 @@ impl ChainSolver {
             let lu = self.schur_lu.as_ref().expect("factored");
             lu.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(&mut g, nb, 1));
         }
-        for (blk, y) in self.blocks.iter().zip(&mut ys) {
+        let mut batch: Vec<(&BandLu, &mut [f64])> = Vec::with_capacity(self.blocks.len());
+        for (blk, y) in self.blocks.iter().zip(ys.iter_mut()) {
             let k = blk.cols.len();
             if blk.symmetric {
                 // y_c = L⁻ᵀ D⁻¹ (z − W g_B).
@@ -1026,14 +1101,22 @@ impl ChainSolver {
                         *v -= a * gj;
                     }
                 }
-                blk.lu.backward_ldl(y);
+                if lockstep(blk) {
+                    batch.push((&blk.lu, y));
+                } else {
+                    blk.lu.backward_ldl(y);
+                }
             } else if k > 0 {
                 let xb: Vec<f64> = blk.cols.iter().map(|&j| g[j]).collect();
                 for (yl, x) in y.iter_mut().zip(blk.cb.chunks_exact(k)) {
                     *yl -= x.iter().zip(&xb).map(|(a, b)| a * b).sum::<f64>();
                 }
             }
-            for (&i, v) in blk.chain.iter().zip(y.iter()) {
+        }
+        backward_ldl_lockstep(&mut batch);
+        drop(batch);
+        for (blk, y) in self.blocks.iter().zip(&ys) {
+            for (&i, v) in blk.chain.iter().zip(y) {
                 b[i] = *v;
             }
         }
@@ -1239,6 +1322,8 @@ pub struct KktSolver {
     chain: Option<ChainSolver>,
     general: Option<SparseLu>,
     vals: Vec<f64>,
+    /// `vals` in row order, for the backward-error residual.
+    by_rows: Vec<f64>,
     norm: f64,
     use_general: bool,
 }
@@ -1261,6 +1346,7 @@ impl KktSolver {
             chain,
             general: None,
             vals: vec![0.0; pattern.nnz()],
+            by_rows: vec![0.0; pattern.nnz()],
             norm: 0.0,
             use_general: false,
         }
@@ -1335,9 +1421,11 @@ impl KktSolver {
         // (a NaN or an infinity makes the sums non-finite).
         let mut rows = vec![0.0; self.pattern.dim()];
         let (row_of, copy) = (&self.pattern.row_idx, &mut self.vals);
+        let (position, by_rows) = (&self.rows.position, &mut self.by_rows);
         let beside = || {
-            for ((&i, v), out) in row_of.iter().zip(vals).zip(copy) {
+            for (((&i, v), out), &at) in row_of.iter().zip(vals).zip(copy).zip(position) {
                 *out = *v;
+                by_rows[at] = *v;
                 rows[i] += v.abs();
             }
         };
@@ -1351,7 +1439,7 @@ impl KktSolver {
         if rows.iter().any(|r| !r.is_finite()) {
             return Err(LinearError::Backend("non-finite matrix entry".into()));
         }
-        self.norm = abs_max(rows.chunks(4));
+        self.norm = abs_max(std::iter::once(&rows[..]));
         self.use_general = chain_failed;
         if self.use_general {
             self.factor_general()?;
@@ -1410,13 +1498,13 @@ impl KktSolver {
 
     fn residual(&self, b: &[f64], x: &[f64]) -> Vec<f64> {
         let mut r = vec![0.0; b.len()];
-        self.rows.residual(&self.vals, b, x, &mut r);
+        self.rows.residual(&self.by_rows, b, x, &mut r);
         r
     }
 
     /// ‖r‖∞ / (‖A‖∞ ‖x‖∞ + ‖b‖∞).
     fn backward_error(&self, b: &[f64], x: &[f64], r: &[f64]) -> f64 {
-        let inf = |v: &[f64]| abs_max(v.chunks(4));
+        let inf = |v: &[f64]| abs_max(std::iter::once(v));
         let rn = inf(r);
         if !rn.is_finite() {
             return f64::INFINITY;
@@ -1546,6 +1634,43 @@ pub(crate) mod tests {
         let mut direct = b.clone();
         kkt.chain.as_ref().unwrap().solve(&mut direct);
         (direct.iter().zip(x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max), b)
+    }
+
+    #[test]
+    fn chains_substituted_in_lockstep_give_the_bits_of_one_after_the_other() {
+        // Three symmetric chains of half-bandwidth 3 and different lengths
+        // (the shortest shorter than the band), factored by L D Lᵀ.
+        let lus: Vec<BandLu> = [40usize, 2, 57]
+            .iter()
+            .map(|&n| {
+                let mut lu = BandLu::new(n, 3, 3);
+                for i in 0..n {
+                    for j in i.saturating_sub(3)..(i + 4).min(n) {
+                        let k = lu.at(i, j);
+                        lu.ab[k] = if i == j { 4.0 + (i % 3) as f64 } else { 0.3 / (1 + i + j) as f64 - 0.2 };
+                    }
+                }
+                assert!(lu.factor_ldl().is_some());
+                lu
+            })
+            .collect();
+        let rhs = |lu: &BandLu| (0..lu.n).map(|i| (i as f64 * 0.71 + lu.n as f64).sin()).collect::<Vec<f64>>();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut ys: Vec<Vec<f64>> = lus.iter().map(rhs).collect();
+        let mut batch: Vec<(&BandLu, &mut [f64])> = lus.iter().zip(ys.iter_mut()).map(|(l, y)| (l, &mut y[..])).collect();
+        forward_ldl_lockstep(&mut batch);
+        for (lu, y) in &batch {
+            let mut one = rhs(lu);
+            lu.forward_ldl(&mut one, 0);
+            assert_eq!(bits(y), bits(&one), "forward, n = {}", lu.n);
+        }
+        backward_ldl_lockstep(&mut batch);
+        for (lu, y) in &batch {
+            let mut one = rhs(lu);
+            lu.forward_ldl(&mut one, 0);
+            lu.backward_ldl(&mut one);
+            assert_eq!(bits(y), bits(&one), "backward, n = {}", lu.n);
+        }
     }
 
     #[test]
@@ -1879,8 +2004,9 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_residual_by_rows_is_bitwise_the_product_by_columns_on_any_thread() {
-        // A chain with dense border rows and columns (as the multipliers').
+    fn the_residual_by_rows_is_bitwise_the_product_by_columns() {
+        // A chain with dense border rows and columns (as the multipliers'),
+        // through the factorisation that copies the values in row order.
         let n: usize = 300;
         let entries = (0..n).flat_map(|i| {
             let band = (i.saturating_sub(3)..(i + 4).min(n)).map(move |j| (i, j));
@@ -1893,17 +2019,10 @@ pub(crate) mod tests {
         let mut ax = vec![0.0; n];
         pattern.mul_add(&vals, &x, &mut ax);
         let expected: Vec<u64> = b.iter().zip(&ax).map(|(b, ax)| (b - ax).to_bits()).collect();
-        let rows = Rows::new(&pattern);
-        let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        for round in 0..50 {
-            let mut r = vec![f64::NAN; n];
-            if round % 2 == 0 {
-                rows.residual(&vals, &b, &x, &mut r);
-            } else {
-                serial.install(|| rows.residual(&vals, &b, &x, &mut r));
-            }
-            assert_eq!(r.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), expected, "round {round}");
-        }
+        let mut kkt = KktSolver::new(&pattern, None);
+        kkt.factor(&vals).unwrap();
+        let r = kkt.residual(&b, &x);
+        assert_eq!(r.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), expected);
     }
 
     #[test]
