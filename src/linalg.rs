@@ -133,8 +133,8 @@ impl Pattern {
 struct Rows {
     row_ptr: Vec<usize>,
     col: Vec<usize>,
-    /// Position by rows of each slot of the pattern's value array.
-    position: Vec<usize>,
+    /// Slot in the pattern's value array of each entry, by rows.
+    slot: Vec<usize>,
 }
 
 impl Rows {
@@ -148,20 +148,32 @@ impl Rows {
             row_ptr[i + 1] += row_ptr[i];
         }
         let mut next = row_ptr[..n].to_vec();
-        let (mut col, mut position) = (vec![0; pattern.nnz()], vec![0; pattern.nnz()]);
+        let (mut col, mut slot) = (vec![0; pattern.nnz()], vec![0; pattern.nnz()]);
         // Columns in ascending order: each row's entries come out sorted.
         for j in 0..n {
             for (i, k) in pattern.column_slots(j) {
                 col[next[i]] = j;
-                position[k] = next[i];
+                slot[next[i]] = k;
                 next[i] += 1;
             }
         }
-        Self { row_ptr, col, position }
+        Self { row_ptr, col, slot }
     }
 
-    /// r = b − A x for the values `by_rows` of the entries in row order
-    /// (slot k at `position[k]`).
+    /// The values `vals` (in the pattern's slots) in row order into
+    /// `by_rows`, and each row's Σ |a_ij| into `sums` (in ascending column
+    /// order from 0, the bits of an accumulation by columns).
+    fn gather(&self, vals: &[f64], by_rows: &mut [f64], sums: &mut [f64]) {
+        for (i, sum) in sums.iter_mut().enumerate() {
+            let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
+            *sum = by_rows[lo..hi].iter_mut().zip(&self.slot[lo..hi]).fold(0.0, |s, (out, &k)| {
+                *out = vals[k];
+                s + out.abs()
+            });
+        }
+    }
+
+    /// r = b − A x for the values `by_rows` of the entries in row order.
     fn residual(&self, by_rows: &[f64], b: &[f64], x: &[f64], r: &mut [f64]) {
         let rows = |first: usize, r: &mut [f64]| {
             for (i, ri) in (first..).zip(r) {
@@ -465,29 +477,58 @@ impl BandLu {
 
     #[inline(always)]
     fn factor_ldl_with(&mut self, kl: usize) -> Option<(f64, usize)> {
-        let n = self.n;
-        // The band storage of kl = ku (a symmetric band).
+        let mut pivots = self.ldl_pivots(kl);
+        for j in 0..self.n {
+            if !self.ldl_column(j, kl, &mut pivots) {
+                return None;
+            }
+        }
+        self.ldl = true;
+        Some(pivots.relative())
+    }
+
+    /// The pivot bookkeeping of an L D Lᵀ factorisation of the band as it
+    /// is (kl = ku: a symmetric band).
+    fn ldl_pivots(&self, kl: usize) -> LdlPivots {
         let (ld, kv) = (3 * kl + 1, 2 * kl);
         debug_assert_eq!((self.kl, self.ku), (kl, kl));
         // The largest entry, over the diagonal and the lower band (symmetric).
         let scale = abs_max(self.ab.chunks_exact(ld).map(|col| &col[kv..=kv + kl]));
-        let (mut pmin, mut pmax, mut at) = (f64::INFINITY, 0.0f64, 0);
-        for j in 0..n {
-            let m = kl.min(n - 1 - j);
-            let col = kv + j * ld;
-            let d = self.ab[col];
-            // NaN included (the entries were checked finite, d may not be).
-            if d.abs().is_nan() || d.abs() <= LDL_PIVOT * scale {
-                return None;
+        LdlPivots { scale, min: f64::INFINITY, max: 0.0, at: 0 }
+    }
+
+    /// Column j of L D Lᵀ: its pivot, the trailing lower triangle's update
+    /// and L's column; `false` when the pivot is NaN or below
+    /// [`LDL_PIVOT`] relative to the band's largest entry.
+    #[inline(always)]
+    fn ldl_column(&mut self, j: usize, kl: usize, pivots: &mut LdlPivots) -> bool {
+        let (ld, kv) = (3 * kl + 1, 2 * kl);
+        let m = kl.min(self.n - 1 - j);
+        let col = kv + j * ld;
+        let d = self.ab[col];
+        // NaN included (the entries were checked finite, d may not be).
+        if d.abs().is_nan() || d.abs() <= LDL_PIVOT * pivots.scale {
+            return false;
+        }
+        if d.abs() < pivots.min {
+            pivots.min = d.abs();
+            pivots.at = j;
+        }
+        pivots.max = pivots.max.max(d.abs());
+        let inv = 1.0 / d;
+        self.inv_diag[j] = inv;
+        // Trailing lower triangle: A(i, k) −= A(i, j) A(k, j) / d, each
+        // entry once (unrolled for a full column of half-bandwidth 3).
+        if kl == 3 && m == 3 {
+            let a: [f64; 3] = self.ab[col + 1..col + 4].try_into().expect("a band column");
+            for k in 1..=3 {
+                let lk = a[k - 1] * inv;
+                let ck = kv + (j + k) * ld;
+                for (t, &ai) in self.ab[ck..ck + 4 - k].iter_mut().zip(&a[k - 1..]) {
+                    *t -= ai * lk;
+                }
             }
-            if d.abs() < pmin {
-                pmin = d.abs();
-                at = j;
-            }
-            pmax = pmax.max(d.abs());
-            let inv = 1.0 / d;
-            self.inv_diag[j] = inv;
-            // Trailing lower triangle: A(i, k) −= A(i, j) A(k, j) / d.
+        } else {
             for k in 1..=m {
                 let lk = self.ab[col + k] * inv;
                 let ck = kv + (j + k) * ld;
@@ -495,12 +536,11 @@ impl BandLu {
                     self.ab[ck + i - k] -= self.ab[col + i] * lk;
                 }
             }
-            for k in 1..=m {
-                self.ab[col + k] *= inv;
-            }
         }
-        self.ldl = true;
-        Some((pmin / pmax, at))
+        for k in 1..=m {
+            self.ab[col + k] *= inv;
+        }
+        true
     }
 
     fn ldab(&self) -> usize {
@@ -726,12 +766,18 @@ const LOCKSTEP_KL: usize = 3;
 /// alone; the chains are independent, and interleaved their latencies
 /// overlap. Each chain gets the operations of its own substitution: the
 /// same bits as one chain after the other.
-fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64])]) {
+/// Each right-hand side's entries above its row `from` are zero (skipped,
+/// as by [`BandLu::forward_ldl`]).
+fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
     const KL: usize = LOCKSTEP_KL;
     let (ld, kv) = (3 * KL + 1, 2 * KL);
-    let n = chains.iter().map(|(lu, _)| lu.n).max().unwrap_or(0);
-    for j in 0..n {
-        for (lu, y) in chains.iter_mut() {
+    let n = chains.iter().map(|(lu, _, _)| lu.n).max().unwrap_or(0);
+    let start = chains.iter().map(|c| c.2).min().unwrap_or(0);
+    for j in start..n {
+        for (lu, y, from) in chains.iter_mut() {
+            if j < *from {
+                continue;
+            }
             if j + KL < lu.n {
                 // A full column of L: b_{j+i} −= L(j+i, j) b_j.
                 let l: &[f64; KL] = lu.ab[j * ld + kv + 1..][..KL].try_into().expect("a band column");
@@ -749,12 +795,12 @@ fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64])]) {
 
 /// [`BandLu::backward_ldl`] for several chains in lockstep, as
 /// [`forward_ldl_lockstep`].
-fn backward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64])]) {
-    let n = chains.iter().map(|(lu, _)| lu.n).max().unwrap_or(0);
+fn backward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
+    let n = chains.iter().map(|(lu, _, _)| lu.n).max().unwrap_or(0);
     const KL: usize = LOCKSTEP_KL;
     let (ld, kv) = (3 * KL + 1, 2 * KL);
     for s in 0..n {
-        for (lu, y) in chains.iter_mut() {
+        for (lu, y, _) in chains.iter_mut() {
             if s >= KL && s < lu.n {
                 // A full row of Lᵀ, summed as `Iterator::sum` does.
                 let j = lu.n - 1 - s;
@@ -767,6 +813,92 @@ fn backward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64])]) {
             }
         }
     }
+}
+
+/// Pivot bookkeeping of an L D Lᵀ factorisation.
+struct LdlPivots {
+    /// The band's largest entry.
+    scale: f64,
+    min: f64,
+    max: f64,
+    /// Where the smallest |pivot| is.
+    at: usize,
+}
+
+impl LdlPivots {
+    /// The smallest |pivot| relative to the largest, and where it is.
+    fn relative(&self) -> (f64, usize) {
+        (self.min / self.max, self.at)
+    }
+}
+
+/// [`BandLu::factor_ldl`] of several symmetric bands of half-bandwidth
+/// [`LOCKSTEP_KL`] in lockstep, column by column: a factorisation is a
+/// chain of dependent operations (each pivot's division waits for the
+/// previous column's update), and the bands' chains overlap. Each band gets
+/// the operations of its own factorisation: the same bits and results as
+/// one after the other.
+fn factor_ldl_lockstep(bands: &mut [&mut BandLu]) -> Vec<Option<(f64, usize)>> {
+    let mut pivots: Vec<Option<LdlPivots>> = bands.iter().map(|b| Some(b.ldl_pivots(LOCKSTEP_KL))).collect();
+    let n = bands.iter().map(|b| b.n).max().unwrap_or(0);
+    for j in 0..n {
+        for (band, p) in bands.iter_mut().zip(pivots.iter_mut()) {
+            if let Some(piv) = p
+                && j < band.n
+                && !band.ldl_column(j, LOCKSTEP_KL, piv)
+            {
+                *p = None;
+            }
+        }
+    }
+    bands
+        .iter_mut()
+        .zip(pivots)
+        .map(|(band, p)| {
+            band.ldl = p.is_some();
+            p.map(|p| p.relative())
+        })
+        .collect()
+}
+
+/// Σ_{i ≥ from} a_i b_i d_i of each `(a, b, from)` (a and b at least as
+/// long as d), summed in row order from −0.0 as `Iterator::sum` adds: the
+/// bits of one sum after the other. Each sum alone is a chain of dependent
+/// additions; in groups of four with similar starts (sorted by `from`)
+/// their common rows run in lockstep, four chains that overlap.
+fn weighted_dots(terms: &[(&[f64], &[f64], usize)], d: &[f64]) -> Vec<f64> {
+    let n = d.len();
+    let sum = |(a, b, from): (&[f64], &[f64], usize), to: usize| -> f64 {
+        (from.min(to)..to).fold(-0.0, |s, i| s + a[i] * b[i] * d[i])
+    };
+    let mut order: Vec<usize> = (0..terms.len()).collect();
+    order.sort_by_key(|&u| terms[u].2);
+    let mut out = vec![0.0; terms.len()];
+    for group in order.chunks(4) {
+        let [u0, u1, u2, u3] = match *group {
+            [u0, u1, u2, u3] => [u0, u1, u2, u3],
+            _ => {
+                group.iter().for_each(|&u| out[u] = sum(terms[u], n));
+                continue;
+            }
+        };
+        // Each sum's own first rows, then the rows all four share.
+        let hi = terms[u3].2.min(n);
+        let mut acc = [u0, u1, u2, u3].map(|u| sum(terms[u], hi));
+        let [(a0, b0, _), (a1, b1, _), (a2, b2, _), (a3, b3, _)] = [u0, u1, u2, u3].map(|u| terms[u]);
+        let (a0, b0, a1, b1) = (&a0[hi..n], &b0[hi..n], &a1[hi..n], &b1[hi..n]);
+        let (a2, b2, a3, b3) = (&a2[hi..n], &b2[hi..n], &a3[hi..n], &b3[hi..n]);
+        for (i, di) in d[hi..].iter().enumerate() {
+            acc[0] += a0[i] * b0[i] * di;
+            acc[1] += a1[i] * b1[i] * di;
+            acc[2] += a2[i] * b2[i] * di;
+            acc[3] += a3[i] * b3[i] * di;
+        }
+        for (u, a) in [u0, u1, u2, u3].into_iter().zip(acc) {
+            out[u] = a;
+        }
+    }
+    out
 }
 
 /// max |v| over the entries of `slices` (0 when there are none; NaN when
@@ -1009,7 +1141,10 @@ impl ChainSolver {
             [first, second, rest @ ..] => {
                 let (mut here, mut there) = (Ok(()), Ok(()));
                 crate::parallel::join(
-                    || here = std::iter::once(&mut *first).chain(rest.iter_mut()).try_for_each(|b| b.factor(vals, nb)),
+                    || {
+                        let mut mine: Vec<&mut Block> = std::iter::once(&mut *first).chain(rest.iter_mut()).collect();
+                        here = Block::factor_all(&mut mine, vals, nb);
+                    },
                     || {
                         there = second.factor(vals, nb);
                         beside();
@@ -1057,10 +1192,10 @@ impl ChainSolver {
         // lockstep, the others one by one (each chain's operations in their
         // order: the bits of a solve chain after chain).
         let lockstep = |blk: &Block| blk.symmetric && blk.lu.kl == LOCKSTEP_KL;
-        let mut batch: Vec<(&BandLu, &mut [f64])> = Vec::with_capacity(self.blocks.len());
+        let mut batch: Vec<(&BandLu, &mut [f64], usize)> = Vec::with_capacity(self.blocks.len());
         for (blk, y) in self.blocks.iter().zip(ys.iter_mut()) {
             if lockstep(blk) {
-                batch.push((&blk.lu, y));
+                batch.push((&blk.lu, y, 0));
             } else if blk.symmetric {
                 blk.lu.forward_ldl(y, 0);
             } else {
@@ -1071,11 +1206,12 @@ impl ChainSolver {
         drop(batch);
         for (blk, y) in self.blocks.iter().zip(&ys) {
             if blk.symmetric {
-                // z = L⁻¹ b_c; g −= Wᵀ D⁻¹ z.
-                let (n, inv_d) = (blk.chain.len(), &blk.lu.inv_diag);
-                for (t, (&j, &from)) in blk.cols.iter().zip(&blk.first).enumerate() {
-                    let wt = &blk.w[t * n + from..(t + 1) * n];
-                    g[j] -= wt.iter().zip(&y[from..]).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum::<f64>();
+                // z = L⁻¹ b_c; g −= Wᵀ D⁻¹ z, four columns at a time.
+                let n = blk.chain.len();
+                let terms: Vec<_> =
+                    blk.first.iter().enumerate().map(|(t, &from)| (&blk.w[t * n..(t + 1) * n], &y[..], from)).collect();
+                for (&j, dot) in blk.cols.iter().zip(weighted_dots(&terms, &blk.lu.inv_diag)) {
+                    g[j] -= dot;
                 }
             } else {
                 for (&a, &(_, row, l)) in blk.bc.iter().zip(&blk.to_bc) {
@@ -1089,7 +1225,7 @@ impl ChainSolver {
             let lu = self.schur_lu.as_ref().expect("factored");
             lu.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(&mut g, nb, 1));
         }
-        let mut batch: Vec<(&BandLu, &mut [f64])> = Vec::with_capacity(self.blocks.len());
+        let mut batch: Vec<(&BandLu, &mut [f64], usize)> = Vec::with_capacity(self.blocks.len());
         for (blk, y) in self.blocks.iter().zip(ys.iter_mut()) {
             let k = blk.cols.len();
             if blk.symmetric {
@@ -1102,7 +1238,7 @@ impl ChainSolver {
                     }
                 }
                 if lockstep(blk) {
-                    batch.push((&blk.lu, y));
+                    batch.push((&blk.lu, y, 0));
                 } else {
                     blk.lu.backward_ldl(y);
                 }
@@ -1140,6 +1276,35 @@ impl Block {
     /// Factor the chain's band from `vals` and eliminate its couplings to
     /// the border (of `nb` unknowns), recording its share of S in `update`.
     fn factor(&mut self, vals: &[f64], nb: usize) -> Result<(), LinearError> {
+        Block::factor_all(&mut [self], vals, nb)
+    }
+
+    /// [`Block::factor`] of several blocks, their symmetric bands of
+    /// half-bandwidth [`LOCKSTEP_KL`] by [`factor_ldl_lockstep`]; stops at
+    /// the first block (in order) that fails.
+    fn factor_all(blocks: &mut [&mut Block], vals: &[f64], nb: usize) -> Result<(), LinearError> {
+        let mut ldl: Vec<Option<(f64, usize)>> = vec![None; blocks.len()];
+        let mut lockstep = Vec::new();
+        for (u, b) in blocks.iter_mut().enumerate() {
+            b.fill(vals);
+            if b.lu.is_symmetric() {
+                if b.lu.kl == LOCKSTEP_KL {
+                    lockstep.push(u);
+                } else {
+                    ldl[u] = b.lu.factor_ldl();
+                }
+            }
+        }
+        let mut bands: Vec<&mut BandLu> =
+            blocks.iter_mut().enumerate().filter(|(u, _)| lockstep.contains(u)).map(|(_, b)| &mut b.lu).collect();
+        for (&u, r) in lockstep.iter().zip(factor_ldl_lockstep(&mut bands)) {
+            ldl[u] = r;
+        }
+        blocks.iter_mut().zip(ldl).try_for_each(|(b, ldl)| b.eliminate(ldl, vals, nb))
+    }
+
+    /// The chain's band and couplings from `vals`.
+    fn fill(&mut self, vals: &[f64]) {
         self.lu.ab.fill(0.0);
         self.cb.fill(0.0);
         self.update.clear();
@@ -1148,9 +1313,14 @@ impl Block {
         for (v, &(k, _, _)) in self.bc.iter_mut().zip(&self.to_bc) {
             *v = vals[k];
         }
-        let k = self.cols.len();
         self.lu.ldl = false;
-        let ldl = if self.lu.is_symmetric() { self.lu.factor_ldl() } else { None };
+    }
+
+    /// After the band's L D Lᵀ attempt (`ldl`: its pivots, `None` when it
+    /// was not symmetric or a pivot too small): pivoted LU instead where it
+    /// failed, then the couplings' elimination.
+    fn eliminate(&mut self, ldl: Option<(f64, usize)>, vals: &[f64], nb: usize) -> Result<(), LinearError> {
+        let k = self.cols.len();
         self.pivot = match ldl {
             Some(p) => p,
             None => {
@@ -1161,10 +1331,10 @@ impl Block {
                 self.lu.factor()?
             }
         };
+        self.symmetric = self.lu.ldl && (k == 0 || self.coupling_is_symmetric());
         if k == 0 {
             return Ok(());
         }
-        self.symmetric = self.lu.ldl && self.coupling_is_symmetric();
         if self.symmetric {
             self.eliminate_symmetric(nb);
             return Ok(());
@@ -1197,24 +1367,32 @@ impl Block {
     /// substitution fills every column.
     fn eliminate_symmetric(&mut self, nb: usize) {
         let (n, k) = (self.chain.len(), self.cols.len());
-        for t in 0..k {
-            let col = &mut self.w[t * n..(t + 1) * n];
+        for (t, col) in self.w.chunks_exact_mut(n).enumerate() {
             for (l, v) in col.iter_mut().enumerate().skip(self.first[t]) {
                 *v = self.cb[l * k + t];
             }
-            self.lu.forward_ldl(col, self.first[t]);
         }
+        // The columns' substitutions in lockstep where the band allows.
+        if self.lu.kl == LOCKSTEP_KL {
+            let mut batch: Vec<_> =
+                self.w.chunks_exact_mut(n).zip(&self.first).map(|(c, &f)| (&self.lu, c, f)).collect();
+            forward_ldl_lockstep(&mut batch);
+        } else {
+            for (col, &from) in self.w.chunks_exact_mut(n).zip(&self.first) {
+                self.lu.forward_ldl(col, from);
+            }
+        }
+        // The dots of the pairs s ≤ t, four at a time, pushed in pair order.
         let (w, inv_d) = (&self.w, &self.lu.inv_diag);
-        for s in 0..k {
-            for t in s..k {
-                let from = self.first[s].max(self.first[t]);
-                let (ws, wt) = (&w[s * n + from..(s + 1) * n], &w[t * n + from..(t + 1) * n]);
-                let dot: f64 = ws.iter().zip(wt).zip(&inv_d[from..]).map(|((a, b), d)| a * b * d).sum();
-                let (i, j) = (self.cols[s], self.cols[t]);
-                self.update.push((i + j * nb, dot));
-                if s != t {
-                    self.update.push((j + i * nb, dot));
-                }
+        let pairs: Vec<(usize, usize)> = (0..k).flat_map(|s| (s..k).map(move |t| (s, t))).collect();
+        let column = |s: usize| &w[s * n..(s + 1) * n];
+        let terms: Vec<_> =
+            pairs.iter().map(|&(s, t)| (column(s), column(t), self.first[s].max(self.first[t]))).collect();
+        for (&(s, t), dot) in pairs.iter().zip(weighted_dots(&terms, inv_d)) {
+            let (i, j) = (self.cols[s], self.cols[t]);
+            self.update.push((i + j * nb, dot));
+            if s != t {
+                self.update.push((j + i * nb, dot));
             }
         }
     }
@@ -1321,8 +1499,8 @@ pub struct KktSolver {
     ignored: Vec<bool>,
     chain: Option<ChainSolver>,
     general: Option<SparseLu>,
-    vals: Vec<f64>,
-    /// `vals` in row order, for the backward-error residual.
+    /// The values of the last factorisation, in row order (for the
+    /// backward-error residual; [`KktSolver::column_values`] for the rest).
     by_rows: Vec<f64>,
     norm: f64,
     use_general: bool,
@@ -1345,7 +1523,6 @@ impl KktSolver {
             ignored: Vec::new(),
             chain,
             general: None,
-            vals: vec![0.0; pattern.nnz()],
             by_rows: vec![0.0; pattern.nnz()],
             norm: 0.0,
             use_general: false,
@@ -1365,7 +1542,7 @@ impl KktSolver {
         let Some(negative) = negative.filter(|_| !self.use_general) else { return Ok(None) };
         let ones = vec![1.0; self.pattern.dim()];
         let mut b = vec![0.0; ones.len()];
-        self.pattern.mul_add(&self.vals, &ones, &mut b);
+        self.pattern.mul_add(&self.column_values(), &ones, &mut b);
         let mut x = b.clone();
         self.chain.as_ref().expect("structured").solve(&mut x);
         let r = self.residual(&b, &x);
@@ -1417,18 +1594,11 @@ impl KktSolver {
             self.adapt(vals);
         }
         // One pass, beside the chains' factorisation (on the thread with
-        // the shorter half): copy, row sums of |a_ij| for ‖A‖∞, finiteness
-        // (a NaN or an infinity makes the sums non-finite).
+        // the shorter half): the copy in row order, row sums of |a_ij| for
+        // ‖A‖∞, finiteness (a NaN or an infinity makes the sums non-finite).
         let mut rows = vec![0.0; self.pattern.dim()];
-        let (row_of, copy) = (&self.pattern.row_idx, &mut self.vals);
-        let (position, by_rows) = (&self.rows.position, &mut self.by_rows);
-        let beside = || {
-            for (((&i, v), out), &at) in row_of.iter().zip(vals).zip(copy).zip(position) {
-                *out = *v;
-                by_rows[at] = *v;
-                rows[i] += v.abs();
-            }
-        };
+        let (by_rows, order) = (&mut self.by_rows, &self.rows);
+        let mut beside = || order.gather(vals, by_rows, &mut rows);
         let chain_failed = match &mut self.chain {
             Some(c) => c.factor_beside(vals, inertia, beside).is_err(),
             None => {
@@ -1452,7 +1622,17 @@ impl KktSolver {
             self.general = Some(SparseLu::new(&self.pattern)?);
         }
         self.use_general = true;
-        self.general.as_mut().unwrap().factor(&self.vals)
+        let vals = self.column_values();
+        self.general.as_mut().unwrap().factor(&vals)
+    }
+
+    /// The values of the last factorisation in the pattern's slots (for
+    /// the rare refactorisations: deflation, the sparse LU, the inertia
+    /// check's product).
+    fn column_values(&self) -> Vec<f64> {
+        let mut vals = vec![0.0; self.by_rows.len()];
+        self.rows.slot.iter().zip(&self.by_rows).for_each(|(&k, v)| vals[k] = *v);
+        vals
     }
 
     /// Solve A x = rhs in place.
@@ -1481,7 +1661,8 @@ impl KktSolver {
             let moved = chain.worst_pivot_neighbourhood(2);
             let structure = self.structure.as_ref().unwrap().with_border(&moved);
             let mut deflated = ChainSolver::new(&self.pattern, &structure, &self.ignored);
-            match deflated.as_mut().map(|c| c.factor(&self.vals, false)) {
+            let vals = self.column_values();
+            match deflated.as_mut().map(|c| c.factor(&vals, false)) {
                 Some(Ok(())) => {
                     self.chain = deflated;
                     self.structure = Some(structure);
@@ -1637,35 +1818,69 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn chains_substituted_in_lockstep_give_the_bits_of_one_after_the_other() {
-        // Three symmetric chains of half-bandwidth 3 and different lengths
-        // (the shortest shorter than the band), factored by L D Lᵀ.
-        let lus: Vec<BandLu> = [40usize, 2, 57]
-            .iter()
-            .map(|&n| {
-                let mut lu = BandLu::new(n, 3, 3);
-                for i in 0..n {
-                    for j in i.saturating_sub(3)..(i + 4).min(n) {
-                        let k = lu.at(i, j);
-                        lu.ab[k] = if i == j { 4.0 + (i % 3) as f64 } else { 0.3 / (1 + i + j) as f64 - 0.2 };
-                    }
+    fn weighted_dots_in_groups_give_the_bits_of_one_sum_after_the_other() {
+        let n = 61;
+        let cols: Vec<Vec<f64>> =
+            (0..7).map(|c| (0..n).map(|i| ((i * 13 + c * 7) as f64 * 0.37).sin()).collect()).collect();
+        let d: Vec<f64> = (0..n).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        // Starts in every order, one past the end, some equal.
+        let starts = [0, 60, 3, 3, 61, 17, 0, 59, 40];
+        let terms: Vec<(&[f64], &[f64], usize)> =
+            starts.iter().enumerate().map(|(u, &f)| (&cols[u % 7][..], &cols[(u * 3 + 1) % 7][..], f)).collect();
+        for m in 0..=terms.len() {
+            let got = weighted_dots(&terms[..m], &d);
+            for (u, &(a, b, from)) in terms[..m].iter().enumerate() {
+                let f = from.min(n);
+                let one: f64 = a[f..n].iter().zip(&b[f..n]).zip(&d[f..]).map(|((a, b), d)| a * b * d).sum();
+                assert_eq!(got[u].to_bits(), one.to_bits(), "{m} terms, term {u}");
+            }
+        }
+    }
+
+    #[test]
+    fn chains_factored_and_substituted_in_lockstep_give_the_bits_of_one_after_the_other() {
+        // Symmetric bands of half-bandwidth 3 and different lengths (one
+        // shorter than the band), indefinite, one with a zero pivot.
+        let band = |n: usize, singular: bool| {
+            let mut lu = BandLu::new(n, 3, 3);
+            for i in 0..n {
+                for j in i.saturating_sub(3)..(i + 4).min(n) {
+                    let k = lu.at(i, j);
+                    lu.ab[k] = if i == j { 4.0 - 3.0 * (i % 3) as f64 } else { 0.3 / (1 + i + j) as f64 - 0.2 };
                 }
-                assert!(lu.factor_ldl().is_some());
-                lu
-            })
-            .collect();
+            }
+            if singular {
+                let k = lu.at(0, 0);
+                lu.ab[k] = 0.0;
+            }
+            lu
+        };
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut one: Vec<BandLu> = [(40, false), (2, false), (57, false), (9, true)].map(|(n, s)| band(n, s)).into();
+        let mut lus = one.clone();
+        let alone: Vec<_> = one.iter_mut().map(|lu| lu.factor_ldl()).collect();
+        let together = factor_ldl_lockstep(&mut lus.iter_mut().collect::<Vec<_>>());
+        assert_eq!(together, alone);
+        assert_eq!(alone[3], None, "the zero pivot");
+        for (a, b) in lus.iter().zip(&one).take(3) {
+            assert!(a.ldl && b.ldl);
+            assert_eq!((bits(&a.ab), bits(&a.inv_diag)), (bits(&b.ab), bits(&b.inv_diag)), "n = {}", a.n);
+        }
+        assert!(!lus[3].ldl);
+        lus.pop();
         let rhs = |lu: &BandLu| (0..lu.n).map(|i| (i as f64 * 0.71 + lu.n as f64).sin()).collect::<Vec<f64>>();
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let mut ys: Vec<Vec<f64>> = lus.iter().map(rhs).collect();
-        let mut batch: Vec<(&BandLu, &mut [f64])> = lus.iter().zip(ys.iter_mut()).map(|(l, y)| (l, &mut y[..])).collect();
+        let mut batch: Vec<(&BandLu, &mut [f64], usize)> =
+            lus.iter().zip(ys.iter_mut()).map(|(l, y)| (l, &mut y[..], 0)).collect();
         forward_ldl_lockstep(&mut batch);
-        for (lu, y) in &batch {
+        for (lu, y, _) in &batch {
             let mut one = rhs(lu);
             lu.forward_ldl(&mut one, 0);
             assert_eq!(bits(y), bits(&one), "forward, n = {}", lu.n);
         }
         backward_ldl_lockstep(&mut batch);
-        for (lu, y) in &batch {
+        for (lu, y, _) in &batch {
             let mut one = rhs(lu);
             lu.forward_ldl(&mut one, 0);
             lu.backward_ldl(&mut one);
@@ -2021,6 +2236,7 @@ pub(crate) mod tests {
         let expected: Vec<u64> = b.iter().zip(&ax).map(|(b, ax)| (b - ax).to_bits()).collect();
         let mut kkt = KktSolver::new(&pattern, None);
         kkt.factor(&vals).unwrap();
+        assert_eq!(kkt.column_values(), vals);
         let r = kkt.residual(&b, &x);
         assert_eq!(r.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), expected);
     }
