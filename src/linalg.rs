@@ -1127,8 +1127,9 @@ impl ChainSolver {
     /// pivoted LU where a chain is not symmetric or a pivot is below
     /// [`LDL_PIVOT`]; with `inertia` the negative eigenvalues are counted.
     /// The second chain (Γ2's in a state) is factored on the helper thread
-    /// of [`crate::parallel`] while this one factors the others; their
-    /// shares of S are then subtracted in chain order, as serially.
+    /// of [`crate::parallel`] while this one factors the others (in
+    /// lockstep, [`Block::factor_all`]); their shares of S are then
+    /// subtracted in chain order, as serially.
     fn factor(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
         self.factor_beside(vals, inertia, || ())
     }
