@@ -760,14 +760,13 @@ impl BandLu {
 /// [`backward_ldl_lockstep`] interleave (the caps' and the meniscus's).
 const LOCKSTEP_KL: usize = 3;
 
-/// [`BandLu::forward_ldl`] from row 0 for several chains of L D Lᵀ factors
-/// of half-bandwidth [`LOCKSTEP_KL`] in lockstep, row by row. Each
+/// [`BandLu::forward_ldl`] for several right-hand sides `(factors, b,
+/// from)` of L D Lᵀ factors of half-bandwidth [`LOCKSTEP_KL`] in lockstep,
+/// row by row (each b zero above its row `from`, skipped there). Each
 /// substitution is a chain of dependent operations, bound by their latency
 /// alone; the chains are independent, and interleaved their latencies
-/// overlap. Each chain gets the operations of its own substitution: the
-/// same bits as one chain after the other.
-/// Each right-hand side's entries above its row `from` are zero (skipped,
-/// as by [`BandLu::forward_ldl`]).
+/// overlap. Each gets the operations of its own substitution: the same
+/// bits as one after the other.
 fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
     const KL: usize = LOCKSTEP_KL;
     let (ld, kv) = (3 * KL + 1, 2 * KL);
@@ -796,9 +795,9 @@ fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
 /// [`BandLu::backward_ldl`] for several chains in lockstep, as
 /// [`forward_ldl_lockstep`].
 fn backward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
-    let n = chains.iter().map(|(lu, _, _)| lu.n).max().unwrap_or(0);
     const KL: usize = LOCKSTEP_KL;
     let (ld, kv) = (3 * KL + 1, 2 * KL);
+    let n = chains.iter().map(|(lu, _, _)| lu.n).max().unwrap_or(0);
     for s in 0..n {
         for (lu, y, _) in chains.iter_mut() {
             if s >= KL && s < lu.n {
