@@ -175,14 +175,11 @@ impl Rows {
 
     /// r = b − A x for the values `by_rows` of the entries in row order.
     fn residual(&self, by_rows: &[f64], b: &[f64], x: &[f64], r: &mut [f64]) {
-        let rows = |first: usize, r: &mut [f64]| {
-            for (i, ri) in (first..).zip(r) {
-                let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
-                let ax = by_rows[lo..hi].iter().zip(&self.col[lo..hi]).fold(0.0, |s, (a, &j)| s + a * x[j]);
-                *ri = b[i] - ax;
-            }
-        };
-        rows(0, r);
+        for (i, ri) in r.iter_mut().enumerate() {
+            let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
+            let ax = by_rows[lo..hi].iter().zip(&self.col[lo..hi]).fold(0.0, |s, (a, &j)| s + a * x[j]);
+            *ri = b[i] - ax;
+        }
     }
 }
 
@@ -778,7 +775,9 @@ fn forward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
                 continue;
             }
             if j + KL < lu.n {
-                // A full column of L: b_{j+i} −= L(j+i, j) b_j.
+                // A full column of L: b_{j+i} −= L(j+i, j) b_j (written out
+                // here: through `eliminate_below`, even with this fast path
+                // inside it, the solve was 9 % slower).
                 let l: &[f64; KL] = lu.ab[j * ld + kv + 1..][..KL].try_into().expect("a band column");
                 let (head, tail) = y.split_at_mut(j + 1);
                 let bj = head[j];
@@ -801,7 +800,8 @@ fn backward_ldl_lockstep(chains: &mut [(&BandLu, &mut [f64], usize)]) {
     for s in 0..n {
         for (lu, y, _) in chains.iter_mut() {
             if s >= KL && s < lu.n {
-                // A full row of Lᵀ, summed as `Iterator::sum` does.
+                // A full row of Lᵀ, summed as `Iterator::sum` does (written
+                // out for the reason of the forward pass's).
                 let j = lu.n - 1 - s;
                 let l: &[f64; KL] = lu.ab[j * ld + kv + 1..][..KL].try_into().expect("a band column");
                 let r: &[f64; KL] = y[j + 1..][..KL].try_into().expect("rows below j");
@@ -1284,20 +1284,19 @@ impl Block {
     /// the first block (in order) that fails.
     fn factor_all(blocks: &mut [&mut Block], vals: &[f64], nb: usize) -> Result<(), LinearError> {
         let mut ldl: Vec<Option<(f64, usize)>> = vec![None; blocks.len()];
-        let mut lockstep = Vec::new();
+        let (mut lockstep, mut bands) = (Vec::new(), Vec::new());
         for (u, b) in blocks.iter_mut().enumerate() {
             b.fill(vals);
             if b.lu.is_symmetric() {
                 if b.lu.kl == LOCKSTEP_KL {
                     lockstep.push(u);
+                    bands.push(&mut b.lu);
                 } else {
                     ldl[u] = b.lu.factor_ldl();
                 }
             }
         }
-        let mut bands: Vec<&mut BandLu> =
-            blocks.iter_mut().enumerate().filter(|(u, _)| lockstep.contains(u)).map(|(_, b)| &mut b.lu).collect();
-        for (&u, r) in lockstep.iter().zip(factor_ldl_lockstep(&mut bands)) {
+        for (u, r) in lockstep.into_iter().zip(factor_ldl_lockstep(&mut bands)) {
             ldl[u] = r;
         }
         blocks.iter_mut().zip(ldl).try_for_each(|(b, ldl)| b.eliminate(ldl, vals, nb))
