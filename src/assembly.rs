@@ -18,7 +18,7 @@
 //! equidistribution) are scattered through slot tables computed once with
 //! the pattern.
 
-use crate::contact::Pair;
+use crate::contact::{Pair, PairSet};
 use crate::energy::contact::Barrier;
 use crate::energy::membrane::{Membrane, ReferenceElement, Regime};
 use crate::energy::regularisation::{Spacing, compression_floor_with_length, equidistribution_with_length, pinning};
@@ -457,10 +457,10 @@ pub struct ContactModel {
     /// Node areas w_p per curve.
     pub weights: [Vec<f64>; 3],
     /// Candidate node–segment pairs (barrier terms in the pattern).
-    pub candidates: Vec<Pair>,
+    pub candidates: PairSet,
     /// Close pairs along one curve, only watched: by the collision check
     /// and, should one come within d̂, by a stale-candidates error.
-    pub watched: Vec<Pair>,
+    pub watched: PairSet,
     /// Watched pairs a step wanted to bring within d̂ (promoted at the next refresh).
     approaching: Approaching,
     slots: Vec<PairSlots>,
@@ -568,7 +568,7 @@ impl Model {
         let zw = layout.wall_index();
         entries.extend([(zw, q), (q, zw)]);
         if let Some(cm) = &self.contact {
-            for pair in &cm.candidates {
+            for pair in cm.candidates.iter() {
                 let d = self.pair_dofs(pair);
                 for &i in d.iter().filter(|&&i| i != FIXED) {
                     for &j in d.iter().filter(|&&j| j != FIXED) {
@@ -597,6 +597,7 @@ impl Model {
                 })
                 .collect()
         });
+
         if let Some(cm) = &self.contact {
             let slots = cm
                 .candidates
@@ -608,6 +609,7 @@ impl Model {
                 .collect();
             self.contact.as_mut().unwrap().slots = slots;
         }
+
         self.wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
         self.multiplier_indices = [self.layout.p_index(), self.layout.q_index()];
         self.pattern = pattern;
@@ -640,8 +642,8 @@ impl Model {
             margin,
             near,
             weights,
-            candidates: Vec::new(),
-            watched: Vec::new(),
+            candidates: PairSet::default(),
+            watched: PairSet::default(),
             approaching: Default::default(),
             slots: Vec::new(),
         });
@@ -663,8 +665,8 @@ impl Model {
             }
             !promote
         });
-        candidates.sort();
-        cm.watched = watched;
+        cm.watched = PairSet::new(watched, &shape);
+        let candidates = PairSet::new(candidates, &shape);
         if candidates == cm.candidates {
             return false;
         }
@@ -1263,7 +1265,7 @@ impl Model {
                 }
             }
         }
-        for pair in &cm.watched {
+        for pair in cm.watched.iter() {
             if pair.box_gap(shape) < cm.barrier.d_hat && pair.distance(shape) < cm.barrier.d_hat {
                 return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[pair.segment.0] });
             }

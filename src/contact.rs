@@ -1,6 +1,7 @@
 //! Contact bookkeeping for the non-penetration barrier of
 //! [`crate::energy::contact`]: candidate node–segment pairs (a sort-and-sweep
-//! over node and segment bounding boxes, O(N log N), not all pairs), the step
+//! over node and segment bounding boxes, the sort by buckets: O(N) for boxes
+//! spread along the curves, not all pairs), the step
 //! limit of the line search ([`step_bounds`]: a broad phase of the step's
 //! swept boxes, continuous collision detection over the candidates it
 //! finds, the bound that keeps every watched pair and every pair outside
@@ -100,71 +101,196 @@ pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair
 /// bounding box of the segment: boxes of the positions at `shape` and, when
 /// `dx` is given, at `shape` + `dx` too (the boxes swept along a step). A
 /// sort-and-sweep in r (the drops are wider than high) over the node and
-/// segment boxes.
+/// segment boxes; the pairs in no particular order (every caller takes a
+/// minimum over them, tests membership, or sorts them).
 fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
+    #[derive(Clone, Copy)]
     struct Item {
         id: (usize, usize),
         segment: bool,
         lo: Point,
         hi: Point,
     }
-    // A point at `shape` and, with a step, at `shape` + `dx`.
-    let ends = |c: usize, i: usize| {
-        let p = shape.curves[c][i];
-        let q = dx.map_or(p, |d| Point::new(p.r + d.curves[c][i].r, p.z + d.curves[c][i].z));
-        [p, q]
-    };
-    // Plain comparisons (finite coordinates), as in `Pair::box_gap`.
-    let boxed = |id, segment, pts: &[Point], pad: f64| {
-        let (mut lo, mut hi) = (pts[0], pts[0]);
-        for p in &pts[1..] {
-            lo = Point::new(if p.r < lo.r { p.r } else { lo.r }, if p.z < lo.z { p.z } else { lo.z });
-            hi = Point::new(if p.r > hi.r { p.r } else { hi.r }, if p.z > hi.z { p.z } else { hi.z });
-        }
-        Item { id, segment, lo: Point::new(lo.r - pad, lo.z - pad), hi: Point::new(hi.r + pad, hi.z + pad) }
-    };
     let mut items = Vec::with_capacity(2 * shape.curves.iter().map(Vec::len).sum::<usize>());
     for (c, pts) in shape.curves.iter().enumerate() {
         // In order of increasing r along each curve where it is monotone (the
-        // caps from the axis, the meniscus from the triple line): the sort
-        // below then merges a few long runs.
+        // caps from the axis, the meniscus from the triple line).
         let order: Vec<usize> = if c == 2 { (0..pts.len()).rev().collect() } else { (0..pts.len()).collect() };
         for i in order {
-            let [p, q] = ends(c, i);
             if !(c > 0 && is_triple(shape, (c, i))) {
-                items.push(boxed((c, i), false, &[p, q], radius));
+                let [lo, hi] = node_box(shape, dx, (c, i), radius);
+                items.push(Item { id: (c, i), segment: false, lo, hi });
             }
             if i + 1 < pts.len() {
-                let [a, b] = ends(c, i + 1);
-                items.push(boxed((c, i), true, &[p, q, a, b], 0.0));
+                let [lo, hi] = segment_box(shape, dx, (c, i));
+                items.push(Item { id: (c, i), segment: true, lo, hi });
             }
         }
     }
-    items.sort_by(|a, b| a.lo.r.total_cmp(&b.lo.r));
+    let items = sorted_by(items, |it| it.lo.r);
+
+    // The sweep: each box meets the boxes of the other kind still open at
+    // its lower r edge; a list is pruned as the other kind walks it.
+    struct Open {
+        hi_r: f64,
+        lo_z: f64,
+        hi_z: f64,
+        id: (usize, usize),
+    }
     let mut out = Vec::new();
-    let (mut nodes, mut segs): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
-    for (k, it) in items.iter().enumerate() {
-        nodes.retain(|&j| items[j].hi.r >= it.lo.r);
-        segs.retain(|&j| items[j].hi.r >= it.lo.r);
-        let others = if it.segment { &nodes } else { &segs };
-        for &j in others {
-            let o = &items[j];
-            if it.lo.z <= o.hi.z && o.lo.z <= it.hi.z {
+    let mut open: [Vec<Open>; 2] = [Vec::new(), Vec::new()];
+    for it in &items {
+        let kind = usize::from(it.segment);
+        let others = &mut open[1 - kind];
+        let mut k = 0;
+        while k < others.len() {
+            let o = &others[k];
+            if o.hi_r < it.lo.r {
+                others.swap_remove(k);
+                continue;
+            }
+            if it.lo.z <= o.hi_z && o.lo_z <= it.hi.z {
                 let (node, segment) = if it.segment { (o.id, it.id) } else { (it.id, o.id) };
                 if !shares_node(shape, node, segment) {
                     out.push(Pair { node, segment });
                 }
             }
+            k += 1;
         }
-        if it.segment { segs.push(k) } else { nodes.push(k) }
+        open[kind].push(Open { hi_r: it.hi.r, lo_z: it.lo.z, hi_z: it.hi.z, id: it.id });
     }
     out
 }
 
+/// `items` in order of non-decreasing `key` (finite): a counting sort into
+/// as many buckets of equal width, then each bucket by insertion — the
+/// boxes spread along the curves, a few per bucket (a comparison sort of
+/// the ≈ 1200 boxes was 40 % of the broad phase).
+fn sorted_by<T: Copy>(items: Vec<T>, key: impl Fn(&T) -> f64) -> Vec<T> {
+    let n = items.len();
+    let keys: Vec<f64> = items.iter().map(&key).collect();
+    let (lo, hi) = keys.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &k| (a.min(k), b.max(k)));
+    if n < 2 || hi <= lo {
+        return items;
+    }
+    // Monotone in the key: a smaller key never lands in a later bucket.
+    let scale = n as f64 / (hi - lo);
+    let bucket = |k: f64| (((k - lo) * scale) as usize).min(n - 1);
+    let mut start = vec![0u32; n + 1];
+    for &k in &keys {
+        start[bucket(k) + 1] += 1;
+    }
+    for b in 0..n {
+        start[b + 1] += start[b];
+    }
+
+    let mut next = start.clone();
+    let mut order = vec![0u32; n];
+    for (i, &k) in keys.iter().enumerate() {
+        let b = bucket(k);
+        order[next[b] as usize] = i as u32;
+        next[b] += 1;
+    }
+    for b in 0..n {
+        let run = &mut order[start[b] as usize..start[b + 1] as usize];
+        if run.len() > 16 {
+            run.sort_unstable_by(|&i, &j| keys[i as usize].total_cmp(&keys[j as usize]));
+            continue;
+        }
+        for m in 1..run.len() {
+            let (v, kv) = (run[m], keys[run[m] as usize]);
+            let mut l = m;
+            while l > 0 && keys[run[l - 1] as usize] > kv {
+                run[l] = run[l - 1];
+                l -= 1;
+            }
+            run[l] = v;
+        }
+    }
+    order.iter().map(|&i| items[i as usize]).collect()
+}
+
+/// Node `(c, i)` at `shape` and, with a step, at `shape` + `dx`.
+fn swept(shape: &Shape, dx: Option<&Shape>, (c, i): (usize, usize)) -> [Point; 2] {
+    let p = shape.curves[c][i];
+    [p, dx.map_or(p, |d| Point::new(p.r + d.curves[c][i].r, p.z + d.curves[c][i].z))]
+}
+
+/// Bounding box [lo, hi] of `pts`, padded by `pad`. Plain comparisons
+/// (finite coordinates), as in [`Pair::box_gap`].
+fn bounding(pts: &[Point], pad: f64) -> [Point; 2] {
+    let (mut lo, mut hi) = (pts[0], pts[0]);
+    for p in &pts[1..] {
+        lo = Point::new(if p.r < lo.r { p.r } else { lo.r }, if p.z < lo.z { p.z } else { lo.z });
+        hi = Point::new(if p.r > hi.r { p.r } else { hi.r }, if p.z > hi.z { p.z } else { hi.z });
+    }
+    [Point::new(lo.r - pad, lo.z - pad), Point::new(hi.r + pad, hi.z + pad)]
+}
+
+/// The box of a node's positions (see [`swept`]), padded by `pad`.
+fn node_box(shape: &Shape, dx: Option<&Shape>, node: (usize, usize), pad: f64) -> [Point; 2] {
+    bounding(&swept(shape, dx, node), pad)
+}
+
+/// The box of a segment's end positions (see [`swept`]).
+fn segment_box(shape: &Shape, dx: Option<&Shape>, (c, i): (usize, usize)) -> [Point; 2] {
+    let ([p, q], [a, b]) = (swept(shape, dx, (c, i)), swept(shape, dx, (c, i + 1)));
+    bounding(&[p, q, a, b], 0.0)
+}
+
+/// Whether two boxes meet: the test of the sweep in [`near_pairs`].
+fn boxes_meet([lo, hi]: [Point; 2], [olo, ohi]: [Point; 2]) -> bool {
+    lo.r <= ohi.r && olo.r <= hi.r && lo.z <= ohi.z && olo.z <= hi.z
+}
+
+/// Sorted pairs with the position of each node's first pair: membership
+/// scans the node's few pairs (binary searches of the ≈ 3000 watched pairs
+/// were a third of a step bound).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PairSet {
+    pairs: Vec<Pair>,
+    /// Per curve, per node and one past the last: where its pairs start.
+    first: [Vec<u32>; 3],
+}
+
+impl PairSet {
+    /// The set of `pairs` of the curves of `shape`.
+    pub fn new(mut pairs: Vec<Pair>, shape: &Shape) -> Self {
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut k = 0;
+        let first = std::array::from_fn(|c| {
+            (0..=shape.curves[c].len())
+                .map(|i| {
+                    while k < pairs.len() && pairs[k].node < (c, i) {
+                        k += 1;
+                    }
+                    k as u32
+                })
+                .collect()
+        });
+        Self { pairs, first }
+    }
+
+    /// Whether `pair` is in the set.
+    pub fn contains(&self, pair: &Pair) -> bool {
+        let (c, i) = pair.node;
+        let Some(&[a, b]) = self.first[c].get(i..i + 2) else { return false };
+        self.pairs[a as usize..b as usize].iter().any(|p| p.segment == pair.segment)
+    }
+}
+
+impl std::ops::Deref for PairSet {
+    type Target = [Pair];
+    fn deref(&self) -> &[Pair] {
+        &self.pairs
+    }
+}
+
 /// Whether every pair within `d_hat` at `shape` is among the sorted
 /// `candidates`, i.e. the barrier misses none there.
-pub fn covers(shape: &Shape, candidates: &[Pair], d_hat: f64) -> bool {
-    near_pairs(shape, None, d_hat).iter().all(|p| candidates.binary_search(p).is_ok() || p.distance(shape) >= d_hat)
+pub fn covers(shape: &Shape, candidates: &PairSet, d_hat: f64) -> bool {
+    near_pairs(shape, None, d_hat).iter().all(|p| candidates.contains(p) || p.distance(shape) >= d_hat)
 }
 
 /// Bounds on the fraction α ≤ 1 of a step `dx` (per-node displacements of
@@ -200,32 +326,32 @@ pub struct StepBounds {
 pub fn step_bounds(
     from: &Shape,
     dx: &Shape,
-    candidates: &[Pair],
-    watched: &[Pair],
+    candidates: &PairSet,
+    watched: &PairSet,
     d_hat: f64,
     radius: f64,
 ) -> StepBounds {
     let speeds: [Vec<f64>; 3] =
         std::array::from_fn(|c| dx.curves[c].iter().map(|d| (d.r * d.r + d.z * d.z).sqrt()).collect());
-    // The broad phase here and the watched pairs' bound on the helper
-    // thread (crate::parallel): independent, each as serially.
-    let (mut near, mut watched_step) = (Vec::new(), (1.0, Vec::new()));
+    // The broad phase here; on the helper thread (crate::parallel) the
+    // watched pairs' bound and the time of impact of the candidates whose
+    // swept boxes meet — those the broad phase finds among them, by its own
+    // box test. Independent, each as serially.
+    let (mut near, mut watched_step, mut impact) = (Vec::new(), (1.0, Vec::new()), 1.0);
     crate::parallel::join(
         || near = near_pairs(from, Some(dx), d_hat),
-        || watched_step = distance_step(from, dx, &speeds, watched, d_hat),
+        || {
+            watched_step = distance_step(from, dx, &speeds, watched, d_hat);
+            let meet =
+                |p: &&Pair| boxes_meet(node_box(from, Some(dx), p.node, d_hat), segment_box(from, Some(dx), p.segment));
+            impact = impact_step(from, dx, candidates.iter().filter(meet));
+        },
     );
-    let (mut listed, mut unlisted) = (Vec::new(), Vec::new());
-    for p in near {
-        if candidates.binary_search(&p).is_ok() {
-            listed.push(p);
-        } else if watched.binary_search(&p).is_err() {
-            unlisted.push(p);
-        }
-    }
+    near.retain(|p| !candidates.contains(p) && !watched.contains(p));
     let (watched, approaching) = watched_step;
-    let (unlisted, limiting) = distance_step(from, dx, &speeds, &unlisted, d_hat);
+    let (unlisted, limiting) = distance_step(from, dx, &speeds, &near, d_hat);
     StepBounds {
-        impact: impact_step(from, dx, &listed),
+        impact,
         watched,
         approaching,
         unlisted,
@@ -235,7 +361,7 @@ pub fn step_bounds(
 
 /// Largest step fraction α ≤ 1 along `dx` keeping every pair apart: 0.8 of
 /// the first time of impact.
-fn impact_step(from: &Shape, dx: &Shape, pairs: &[Pair]) -> f64 {
+fn impact_step<'a>(from: &Shape, dx: &Shape, pairs: impl Iterator<Item = &'a Pair>) -> f64 {
     let at = |s: &Shape, (c, i): (usize, usize)| s.curves[c][i];
     let mut alpha: f64 = 1.0;
     for pr in pairs {
@@ -387,19 +513,107 @@ mod tests {
         assert!(!found.iter().any(|p| p.node.0 == 2 || p.segment.0 == 2));
     }
 
+    /// A wiggly three-curve shape (a cap folded back near its end) and a
+    /// step, from a seeded generator.
+    fn wiggly(seed: u64) -> (Shape, Shape) {
+        let mut state = seed;
+        let mut rnd = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut curve = |n: usize, z: f64, phase: f64, fold: bool| -> Vec<Point> {
+            (0..=n)
+                .map(|i| {
+                    let t = i as f64 / n as f64;
+                    let r = if fold && t > 0.7 { 1.4 - t } else { t };
+                    Point::new(r + 0.005 * rnd(), z + 0.02 * (9.0 * t + phase).sin() + 0.005 * rnd())
+                })
+                .collect()
+        };
+        let shape =
+            Shape { curves: [curve(60, 1.0, 0.0, false), curve(60, 1.01, 1.0, true), curve(40, 1.02, 2.0, false)] };
+        let dx = Shape {
+            curves: std::array::from_fn(|c| {
+                (0..shape.curves[c].len()).map(|_| Point::new(0.02 * rnd(), 0.02 * rnd())).collect()
+            }),
+        };
+        (shape, dx)
+    }
+
+    #[test]
+    fn the_sweep_finds_exactly_the_pairs_whose_boxes_meet() {
+        for seed in 0..20 {
+            let (shape, dx) = wiggly(seed);
+            for step in [None, Some(&dx)] {
+                let radius = 0.004 * (1 + seed % 4) as f64;
+                let mut found = near_pairs(&shape, step, radius);
+                found.sort();
+                let mut brute = Vec::new();
+                for (nc, pts) in shape.curves.iter().enumerate() {
+                    for ni in 0..pts.len() {
+                        if nc > 0 && is_triple(&shape, (nc, ni)) {
+                            continue;
+                        }
+                        for (sc, spts) in shape.curves.iter().enumerate() {
+                            for si in 0..spts.len() - 1 {
+                                let meet = boxes_meet(
+                                    node_box(&shape, step, (nc, ni), radius),
+                                    segment_box(&shape, step, (sc, si)),
+                                );
+                                if meet && !shares_node(&shape, (nc, ni), (sc, si)) {
+                                    brute.push(Pair { node: (nc, ni), segment: (sc, si) });
+                                }
+                            }
+                        }
+                    }
+                }
+                brute.sort();
+                assert!(brute.len() > 10, "seed {seed}: {} pairs", brute.len());
+                assert_eq!(found, brute, "seed {seed}, step {}", step.is_some());
+            }
+        }
+    }
+
+    #[test]
+    fn the_bucket_sort_orders_ties_clusters_and_negative_keys() {
+        let keys: Vec<f64> =
+            (0..500).map(|i| ((i * 37) % 101) as f64 * if i % 7 == 0 { 1e-9 } else { 1.0 } - 3.0).collect();
+        for n in [0, 1, 2, 17, 500] {
+            let sorted = sorted_by(keys[..n].to_vec(), |&k| k);
+            let mut expect = keys[..n].to_vec();
+            expect.sort_by(f64::total_cmp);
+            assert_eq!(sorted, expect, "n = {n}");
+        }
+        assert_eq!(sorted_by(vec![2.0; 40], |&k| k), vec![2.0; 40]);
+    }
+
+    #[test]
+    fn a_pair_set_holds_exactly_its_pairs() {
+        let (shape, _) = wiggly(3);
+        let (cands, watched) = candidates(&shape, 0.05, 0.0);
+        let set = PairSet::new(cands.clone(), &shape);
+        assert_eq!(&set[..], &cands[..]);
+        assert!(!cands.is_empty() && !watched.is_empty());
+        for p in cands.iter().chain(&watched) {
+            assert_eq!(set.contains(p), cands.binary_search(p).is_ok(), "{p:?}");
+        }
+        let far = Pair { node: (2, 0), segment: (0, 59) };
+        assert!(!set.contains(&far) && !PairSet::default().contains(&far));
+    }
+
     #[test]
     fn candidates_cover_the_pairs_within_d_hat_and_a_missing_one_is_noticed() {
         let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 0.85, 0.15)] };
         let d_hat = 0.055;
         let (cands, _) = candidates(&shape, d_hat + 0.01, 0.0);
-        assert!(covers(&shape, &cands, d_hat));
+        assert!(covers(&shape, &PairSet::new(cands.clone(), &shape), d_hat));
         // Drop one pair of curves 0 and 1 (0.05 apart, within d̂).
         let k = cands.iter().position(|p| p.node.0 == 0 && p.segment.0 == 1 && p.distance(&shape) < d_hat).unwrap();
         let mut missing = cands.clone();
         missing.remove(k);
-        assert!(!covers(&shape, &missing, d_hat));
+        assert!(!covers(&shape, &PairSet::new(missing, &shape), d_hat));
         // Pairs beyond d̂ need not be listed.
-        assert!(covers(&shape, &[], 0.04));
+        assert!(covers(&shape, &PairSet::default(), 0.04));
     }
 
     /// `shape` + α `dx`.
@@ -443,14 +657,16 @@ mod tests {
         let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 0.85, 0.15)] };
         let (d_hat, radius) = (0.01, 0.06);
         let (cands, watched) = candidates(&shape, radius, 0.0);
-        let unlisted = |dx: &Shape, cands: &[Pair]| {
+        let (cands, watched, none) =
+            (PairSet::new(cands, &shape), PairSet::new(watched, &shape), PairSet::new(vec![], &shape));
+        let unlisted = |dx: &Shape, cands: &PairSet| {
             let b = step_bounds(&shape, dx, cands, &watched, d_hat, radius);
             (b.unlisted, b.refreshable)
         };
         // The whole drop translating by far more than the search radius:
         // nothing comes closer, nothing limits.
         let shift = uniform(&shape, |_| Point::new(0.3, -0.2));
-        let b = step_bounds(&shape, &shift, &[], &[], d_hat, radius);
+        let b = step_bounds(&shape, &shift, &none, &none, d_hat, radius);
         assert_eq!((b.impact, b.watched, b.unlisted, b.refreshable), (1.0, 1.0, 1.0, false));
         // Curve 2 falling through curve 1: its pairs are not listed, the step
         // stops with every pair still beyond d̂, and no refresh would help
@@ -470,7 +686,7 @@ mod tests {
         // refresh would list them.
         let close = uniform(&shape, |c| Point::new(0.0, if c == 0 { 0.045 } else { 0.0 }));
         assert_eq!(unlisted(&close, &cands).0, 1.0);
-        let (alpha, refreshable) = unlisted(&close, &[]);
+        let (alpha, refreshable) = unlisted(&close, &none);
         assert!(alpha < 1.0 && refreshable, "{alpha} {refreshable}");
     }
 
@@ -499,6 +715,7 @@ mod tests {
         leg.extend((0..=20).rev().map(|i| Point::new(0.05 * i as f64 + 0.002, 0.03 + 0.001 * i as f64)));
         let shape = Shape { curves: [leg, line(10, 3.0, 0.5, 2.0), line(10, 3.0, 2.5, 2.0)] };
         let (cands, watched) = candidates(&shape, radius, 0.0);
+        let (cands, watched) = (PairSet::new(cands, &shape), PairSet::new(watched, &shape));
         assert!(cands.len() > 20 && watched.len() > 20);
         // Steps squeezing the legs together (through each other in the
         // last), shearing them, wiggling every node, and both.
@@ -517,7 +734,7 @@ mod tests {
             let b = step_bounds(&shape, &dx, &cands, &watched, d_hat, radius);
             // The broad phase sees every candidate's collision, and the
             // prefilter passes only pairs that cannot limit.
-            assert_eq!(b.impact, impact_step(&shape, &dx, &cands), "step {k}");
+            assert_eq!(b.impact, impact_step(&shape, &dx, cands.iter()), "step {k}");
             let (alpha, mut limiting) = every_distance_step(&shape, &dx, &watched, d_hat);
             let mut approaching = b.approaching.clone();
             approaching.sort();

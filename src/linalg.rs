@@ -39,21 +39,49 @@ impl Pattern {
     /// Pattern holding the given (row, column) entries (duplicates merged)
     /// and the full diagonal.
     pub fn new(n: usize, entries: impl IntoIterator<Item = (usize, usize)>) -> Self {
-        let mut cols: Vec<Vec<usize>> = (0..n).map(|j| vec![j]).collect();
-        for (i, j) in entries {
+        // A counting sort by column into one buffer (the diagonal first),
+        // then each column sorted and deduplicated in place: a refresh of
+        // the contact candidates rebuilds a pattern of ≈ 60k entries.
+        let entries: Vec<(usize, usize)> = entries.into_iter().collect();
+        let mut start = vec![1usize; n + 1];
+        start[n] = 0;
+        for &(i, j) in &entries {
             assert!(i < n && j < n, "pattern entry ({i}, {j}) outside {n}×{n}");
-            cols[j].push(i);
+            start[j] += 1;
+        }
+        let mut total = 0;
+        for c in start.iter_mut() {
+            (*c, total) = (total, total + *c);
+        }
+        let mut next = start.clone();
+        let mut rows = vec![0; total];
+        for j in 0..n {
+            rows[next[j]] = j;
+            next[j] += 1;
+        }
+        for (i, j) in entries {
+            rows[next[j]] = i;
+            next[j] += 1;
         }
         let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::new();
         col_ptr.push(0);
-        for mut c in cols {
-            c.sort_unstable();
-            c.dedup();
-            row_idx.extend_from_slice(&c);
-            col_ptr.push(row_idx.len());
+        let mut len = 0;
+        for j in 0..n {
+            let col = &mut rows[start[j]..start[j + 1]];
+            col.sort_unstable();
+            let mut kept = 0;
+            for k in 0..col.len() {
+                if k == 0 || col[k] != col[kept - 1] {
+                    col[kept] = col[k];
+                    kept += 1;
+                }
+            }
+            rows.copy_within(start[j]..start[j] + kept, len);
+            len += kept;
+            col_ptr.push(len);
         }
-        Self { n, col_ptr, row_idx }
+        rows.truncate(len);
+        Self { n, col_ptr, row_idx: rows }
     }
 
     /// Matrix dimension.
