@@ -466,6 +466,17 @@ pub struct ContactModel {
     slots: Vec<PairSlots>,
 }
 
+/// One thread's share of an evaluation's contact terms (see
+/// [`Model::contact_share`]): (candidate index, jet, round-off) in
+/// candidate order, the first penetrating candidate, the first watched
+/// pair within d̂.
+#[derive(Default)]
+struct ContactShare {
+    jets: Vec<(usize, crate::energy::contact::PairJet, f64)>,
+    penetration: Option<usize>,
+    stale: Option<usize>,
+}
+
 /// The watched pairs a step wanted to bring within d̂, recorded by the step
 /// bounds through a shared model (a mutex so the model can be shared by the
 /// two halves of an evaluation, see [`crate::parallel`]).
@@ -1008,6 +1019,7 @@ impl Model {
         let offset = [0, n[0], n[0] + n[1]];
         let segments = offset[2] + n[2];
         let mut totals = vec![SegmentTotals::default(); segments];
+        let mut shares: [Option<ContactShare>; 2] = [None, None];
         let first_error = {
             let out = Sink::new(f, jac.as_deref_mut());
             // Segments [lo, hi) of the concatenated curves but the last of each.
@@ -1026,9 +1038,18 @@ impl Model {
             let (here, rest) = totals.split_at_mut(cut);
             let there = rest.get_mut(1..).unwrap_or_default();
             let (mut r_here, mut r_there) = (Ok(()), Ok(()));
+            // Each half takes every other contact pair too.
+            let share = |first| self.contact.as_ref().map(|cm| Self::contact_share(cm, &shape, first));
+            let [share_here, share_there] = &mut shares;
             crate::parallel::join(
-                || r_here = half(0, cut, here),
-                || r_there = if cut < segments { half(cut + 1, segments, there) } else { Ok(()) },
+                || {
+                    r_here = half(0, cut, here);
+                    *share_here = share(0);
+                },
+                || {
+                    r_there = if cut < segments { half(cut + 1, segments, there) } else { Ok(()) };
+                    *share_there = share(1);
+                },
             );
             let mut errors = [r_here.err(), r_there.err()].into_iter().flatten().collect::<Vec<_>>();
             let lasts = (0..3).map(|c| offset[c] + n[c] - 1);
@@ -1069,8 +1090,8 @@ impl Model {
             }
             k += n[c];
         }
-        if let Some(cm) = &self.contact {
-            self.add_contact(cm, &shape, f, jac.as_deref_mut(), &mut ev)?;
+        if let (Some(cm), [Some(a), Some(b)]) = (&self.contact, shares) {
+            self.add_contact(cm, [a, b], &shape, f, jac.as_deref_mut(), &mut ev)?;
         }
         // Wall: wetting energy, the oil column's moment and volume.
         let zw_i = self.layout.wall_index();
@@ -1221,16 +1242,12 @@ impl Model {
         Ok(())
     }
 
-    /// Barrier terms of the candidate pairs and of cap nodes near the axis.
-    fn add_contact(
-        &self,
-        cm: &ContactModel,
-        shape: &Shape,
-        f: &mut [f64],
-        mut jac: Option<&mut [f64]>,
-        ev: &mut Evaluation,
-    ) -> Result<(), InvalidState> {
-        for (pair, ps) in cm.candidates.iter().zip(&cm.slots) {
+    /// The barrier jets of every other candidate pair from `first` (the
+    /// two shares of an evaluation's halves), and the first of those pairs
+    /// that penetrates and of every other watched pair within d̂.
+    fn contact_share(cm: &ContactModel, shape: &Shape, first: usize) -> ContactShare {
+        let mut share = ContactShare::default();
+        for (k, pair) in cm.candidates.iter().enumerate().skip(first).step_by(2) {
             // Most candidates lie beyond d̂: the box gap (a lower bound of
             // the distance) passes them without the distance.
             if pair.box_gap(shape) >= cm.barrier.d_hat {
@@ -1240,18 +1257,59 @@ impl Model {
             let w = cm.weights[pair.node.0][pair.node.1];
             let (d, _) = crate::energy::contact::point_segment(p, a, b);
             if d <= 0.0 {
-                return Err(InvalidState::Penetration { curve: CURVE_NAMES[pair.node.0], node: pair.node.1 });
+                share.penetration = Some(k);
+                break;
             }
             // Within d̂ of the segment's box, not of the segment: no barrier.
             if d >= cm.barrier.d_hat {
                 continue;
             }
             let Some(jet) = cm.barrier.pair(w, p, a, b) else { continue };
-            ev.add_potential(jet.value);
             // Round-off of a barrier force: its terms are ~|∇| |x|/d.
             let gmax = jet.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
             let size = p.r.abs().max(p.z.abs()) + a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
-            ev.round_off = ev.round_off.max(f64::EPSILON * gmax * size / d);
+            share.jets.push((k, jet, f64::EPSILON * gmax * size / d));
+        }
+        share.stale = cm.watched.iter().enumerate().skip(first).step_by(2).find_map(|(k, pair)| {
+            (pair.box_gap(shape) < cm.barrier.d_hat && pair.distance(shape) < cm.barrier.d_hat).then_some(k)
+        });
+        share
+    }
+
+    /// Barrier terms of the candidate pairs (the jets of both shares, added
+    /// in candidate order: bitwise one serial loop) and of cap nodes near
+    /// the axis.
+    fn add_contact(
+        &self,
+        cm: &ContactModel,
+        shares: [ContactShare; 2],
+        shape: &Shape,
+        f: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+        ev: &mut Evaluation,
+    ) -> Result<(), InvalidState> {
+        // A serial loop stops at the first penetrating pair, then checks
+        // the watched ones in order.
+        if let Some(k) = shares.iter().filter_map(|s| s.penetration).min() {
+            let node = cm.candidates[k].node;
+            return Err(InvalidState::Penetration { curve: CURVE_NAMES[node.0], node: node.1 });
+        }
+        if let Some(k) = shares.iter().filter_map(|s| s.stale).min() {
+            return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[cm.watched[k].segment.0] });
+        }
+        let [even, odd] = shares;
+        let (mut even, mut odd) = (even.jets.into_iter().peekable(), odd.jets.into_iter().peekable());
+        loop {
+            let next = match (even.peek(), odd.peek()) {
+                (Some(e), Some(o)) if e.0 < o.0 => even.next(),
+                (Some(_), Some(_)) | (None, Some(_)) => odd.next(),
+                (Some(_), None) => even.next(),
+                (None, None) => break,
+            };
+            let (k, jet, round_off) = next.expect("peeked");
+            let ps = &cm.slots[k];
+            ev.add_potential(jet.value);
+            ev.round_off = ev.round_off.max(round_off);
             for k in 0..6 {
                 if ps.dofs[k] != FIXED {
                     f[ps.dofs[k]] += jet.grad[k];
@@ -1263,11 +1321,6 @@ impl Model {
                         j[ps.hess[k]] += jet.hess[k / 6][k % 6];
                     }
                 }
-            }
-        }
-        for pair in cm.watched.iter() {
-            if pair.box_gap(shape) < cm.barrier.d_hat && pair.distance(shape) < cm.barrier.d_hat {
-                return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[pair.segment.0] });
             }
         }
         for c in 0..2 {
@@ -1489,6 +1542,81 @@ mod tests {
         println!("{} candidates, {active} active", cm.candidates.len());
         assert!(active >= 4);
         check_jacobian(&model, &x);
+    }
+
+    /// The error of a serial pass over the pairs at `x`: the first
+    /// penetrating candidate, else the first watched pair within d̂.
+    fn serial_contact_error(model: &Model, x: &[f64]) -> Option<String> {
+        let (cm, shape) = (model.contact().unwrap(), model.layout.shape(x));
+        let first = cm.candidates.iter().find(|p| p.distance(&shape) <= 0.0);
+        let stale = cm.watched.iter().find(|p| p.distance(&shape) < cm.barrier.d_hat);
+        first
+            .map(|p| InvalidState::Penetration { curve: CURVE_NAMES[p.node.0], node: p.node.1 })
+            .or(stale.map(|p| InvalidState::StaleContacts { curve: CURVE_NAMES[p.segment.0] }))
+            .map(|e| e.to_string())
+    }
+
+    #[test]
+    fn an_evaluation_names_the_first_penetrating_pair_then_the_first_stale_watched_one() {
+        // The two halves of an evaluation take every other pair: the error
+        // must be that of one serial pass, whichever half finds it.
+        let (mut model, x) = coarse_lens_model();
+        model.enable_contact(Barrier::new(0.12, 1.0), 0.2, 0.12, &x);
+        let (cm, shape) = (model.contact().unwrap().clone(), model.layout.shape(&x));
+        let evaluate = |x: &[f64]| {
+            let mut f = vec![0.0; x.len()];
+            let mut j = vec![0.0; model.pattern().nnz()];
+            model.evaluate(x, &mut f, Some(&mut j)).err().map(|e| e.to_string())
+        };
+        assert_eq!(evaluate(&x), None);
+        // Two free nodes each put onto a segment end of a candidate, chosen
+        // so that the first penetrating candidates of the two halves' shares
+        // have different nodes.
+        let onto = |x: &mut [f64], pair: &Pair| {
+            let [Some(kr), Some(kz)] = model.layout.node_dofs(pair.node.0, pair.node.1) else { return false };
+            let a = shape.curves[pair.segment.0][pair.segment.1];
+            (x[kr], x[kz]) = (a.r, a.z);
+            true
+        };
+        let touching = |x: &[f64]| {
+            let shape = model.layout.shape(x);
+            cm.candidates
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.distance(&shape) <= 0.0)
+                .map(|(k, _)| k)
+                .collect::<Vec<_>>()
+        };
+        let x2 = (0..cm.candidates.len())
+            .flat_map(|i| (i + 1..cm.candidates.len()).map(move |j| (i, j)))
+            .find_map(|(i, j)| {
+                let mut x2 = x.clone();
+                let t =
+                    (onto(&mut x2, &cm.candidates[i]) && onto(&mut x2, &cm.candidates[j])).then(|| touching(&x2))?;
+                let first = |parity| t.iter().find(|&&k| k % 2 == parity).map(|&k| cm.candidates[k].node);
+                let shape2 = model.layout.shape(&x2);
+                let collapsed = shape2.curves.iter().any(|c| c.windows(2).any(|w| w[0].distance(w[1]) == 0.0));
+                (!collapsed && first(0).is_some() && first(1).is_some() && first(0) != first(1)).then_some(x2)
+            })
+            .expect("two moves that make candidates of both parities and different nodes penetrate");
+        let expect = serial_contact_error(&model, &x2);
+        assert!(expect.as_deref().is_some_and(|e| e.contains("reached another interface")), "{expect:?}");
+        assert_eq!(evaluate(&x2), expect);
+        // A watched pair brought within d̂ (no candidate penetrating).
+        let (k, pair) = cm
+            .watched
+            .iter()
+            .enumerate()
+            .find(|(_, p)| model.layout.node_dofs(p.node.0, p.node.1)[0].is_some())
+            .expect("a watched pair of a free node");
+        let [Some(kr), Some(kz)] = model.layout.node_dofs(pair.node.0, pair.node.1) else { unreachable!() };
+        let [_, a, b] = pair.points(&shape);
+        let mut x3 = x.clone();
+        (x3[kr], x3[kz]) = (0.5 * (a.r + b.r) + 0.01 * cm.barrier.d_hat, 0.5 * (a.z + b.z));
+        let expect = serial_contact_error(&model, &x3);
+        println!("watched {k} {pair:?}: {expect:?}");
+        assert!(expect.as_deref().is_some_and(|e| e.contains("folded onto itself")), "{expect:?}");
+        assert_eq!(evaluate(&x3), expect);
     }
 
     #[test]
