@@ -1166,6 +1166,23 @@ impl ChainSolver {
     fn factor_beside(&mut self, vals: &[f64], inertia: bool, beside: impl FnOnce() + Send) -> Result<(), LinearError> {
         let nb = self.border.len();
         let results = match self.blocks.as_mut_slice() {
+            [first, second, third, rest @ ..] if !rest.is_empty() => {
+                // A contact chain (a fourth, of a wider band): on the helper
+                // after Γ2's, `beside` here after the lockstep pair.
+                let (mut here, mut there) = (Ok(()), Ok(()));
+                crate::parallel::join(
+                    || {
+                        here = Block::factor_all(&mut [&mut *first, &mut *third], vals, nb);
+                        beside();
+                    },
+                    || {
+                        let mut theirs: Vec<&mut Block> =
+                            std::iter::once(&mut *second).chain(rest.iter_mut()).collect();
+                        there = theirs.iter_mut().try_for_each(|b| b.factor(vals, nb));
+                    },
+                );
+                [here, there]
+            }
             [first, second, rest @ ..] => {
                 let (mut here, mut there) = (Ok(()), Ok(()));
                 crate::parallel::join(
@@ -1913,6 +1930,37 @@ pub(crate) mod tests {
             lu.backward_ldl(&mut one);
             assert_eq!(bits(y), bits(&one), "backward, n = {}", lu.n);
         }
+    }
+
+    #[test]
+    fn a_fourth_chain_factored_on_the_helper_gives_the_bits_of_each_chain_alone() {
+        // Three chains and a contact chain: Γ1's and Γ3's in lockstep here,
+        // Γ2's and the fourth on the helper thread.
+        let (pattern, mut vals, structure) = structured(&[40, 31, 55, 23], 5, 11, 1);
+        // Symmetric (L D Lᵀ in the chains, the lockstep pair).
+        for (i, j, k) in pattern.entries().collect::<Vec<_>>() {
+            if i < j {
+                vals[k] = vals[pattern.slot(j, i)];
+            }
+        }
+        let kkt = block_factored(&pattern, &structure, &vals);
+        let chain = kkt.chain.as_ref().unwrap();
+        assert_eq!(chain.blocks.len(), 4);
+        assert!(chain.blocks.iter().all(|b| b.symmetric && b.lu.ldl));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let fresh = ChainSolver::new(&pattern, &structure, &[]).unwrap();
+        for (b, mut alone) in chain.blocks.iter().zip(fresh.blocks) {
+            alone.factor(&vals, chain.border.len()).unwrap();
+            assert_eq!(
+                (bits(&b.lu.ab), bits(&b.lu.inv_diag), bits(&b.w)),
+                (bits(&alone.lu.ab), bits(&alone.lu.inv_diag), bits(&alone.w))
+            );
+            let update = |b: &Block| b.update.iter().map(|&(p, v)| (p, v.to_bits())).collect::<Vec<_>>();
+            assert_eq!(update(b), update(&alone));
+        }
+        let x: Vec<f64> = (0..pattern.dim()).map(|i| (i as f64 * 0.37).cos()).collect();
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "block elimination error {err}");
     }
 
     #[test]
