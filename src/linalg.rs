@@ -1161,8 +1161,10 @@ impl ChainSolver {
         self.factor_beside(vals, inertia, || ())
     }
 
-    /// [`ChainSolver::factor`], running `beside` on the helper thread after
-    /// its chain (the shorter half).
+    /// [`ChainSolver::factor`], running `beside` on the thread with the
+    /// shorter half: on the helper after Γ2's chain, or, with a fourth
+    /// (contact) chain, which the helper takes too, here after the Γ1/Γ3
+    /// lockstep pair.
     fn factor_beside(&mut self, vals: &[f64], inertia: bool, beside: impl FnOnce() + Send) -> Result<(), LinearError> {
         let nb = self.border.len();
         let results = match self.blocks.as_mut_slice() {
