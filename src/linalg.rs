@@ -66,16 +66,21 @@ impl Pattern {
         let mut col_ptr = Vec::with_capacity(n + 1);
         col_ptr.push(0);
         let mut len = 0;
+        // Duplicates dropped before the sort (a column holds each of its
+        // ≈ 15 rows about three times).
+        let mut seen = vec![usize::MAX; n];
         for j in 0..n {
             let col = &mut rows[start[j]..start[j + 1]];
-            col.sort_unstable();
             let mut kept = 0;
             for k in 0..col.len() {
-                if k == 0 || col[k] != col[kept - 1] {
-                    col[kept] = col[k];
+                let i = col[k];
+                if seen[i] != j {
+                    seen[i] = j;
+                    col[kept] = i;
                     kept += 1;
                 }
             }
+            col[..kept].sort_unstable();
             rows.copy_within(start[j]..start[j] + kept, len);
             len += kept;
             col_ptr.push(len);
