@@ -608,7 +608,6 @@ impl Model {
                 })
                 .collect()
         });
-
         if let Some(cm) = &self.contact {
             let slots = cm
                 .candidates
@@ -620,7 +619,6 @@ impl Model {
                 .collect();
             self.contact.as_mut().unwrap().slots = slots;
         }
-
         self.wall_slots = [pattern.slot(zw, zw), pattern.slot(zw, q), pattern.slot(q, zw)];
         self.multiplier_indices = [self.layout.p_index(), self.layout.q_index()];
         self.pattern = pattern;
