@@ -1295,16 +1295,12 @@ impl Model {
         if let Some(k) = shares.iter().filter_map(|s| s.stale).min() {
             return Err(InvalidState::StaleContacts { curve: CURVE_NAMES[cm.watched[k].segment.0] });
         }
+        // The two shares' jets back in candidate order (the indices differ).
         let [even, odd] = shares;
-        let (mut even, mut odd) = (even.jets.into_iter().peekable(), odd.jets.into_iter().peekable());
-        loop {
-            let next = match (even.peek(), odd.peek()) {
-                (Some(e), Some(o)) if e.0 < o.0 => even.next(),
-                (Some(_), Some(_)) | (None, Some(_)) => odd.next(),
-                (Some(_), None) => even.next(),
-                (None, None) => break,
-            };
-            let (k, jet, round_off) = next.expect("peeked");
+        let mut jets = even.jets;
+        jets.extend(odd.jets);
+        jets.sort_unstable_by_key(|&(k, _, _)| k);
+        for (k, jet, round_off) in jets {
             let ps = &cm.slots[k];
             ev.add_potential(jet.value);
             ev.round_off = ev.round_off.max(round_off);

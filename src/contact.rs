@@ -183,7 +183,6 @@ fn sorted_by<T: Copy>(items: Vec<T>, key: impl Fn(&T) -> f64) -> Vec<T> {
     for b in 0..n {
         start[b + 1] += start[b];
     }
-
     let mut next = start.clone();
     let mut order = vec![0u32; n];
     for (i, &k) in keys.iter().enumerate() {

@@ -1185,7 +1185,7 @@ impl ChainSolver {
                     || {
                         let mut theirs: Vec<&mut Block> =
                             std::iter::once(&mut *second).chain(rest.iter_mut()).collect();
-                        there = theirs.iter_mut().try_for_each(|b| b.factor(vals, nb));
+                        there = Block::factor_all(&mut theirs, vals, nb);
                     },
                 );
                 [here, there]
