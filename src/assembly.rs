@@ -463,6 +463,8 @@ pub struct ContactModel {
     pub watched: PairSet,
     /// Watched pairs a step wanted to bring within d̂ (promoted at the next refresh).
     approaching: Approaching,
+    /// The shape the lists were made at (see [`crate::contact::step_bounds`]).
+    listed_at: Shape,
     slots: Vec<PairSlots>,
 }
 
@@ -654,6 +656,7 @@ impl Model {
             candidates: PairSet::default(),
             watched: PairSet::default(),
             approaching: Default::default(),
+            listed_at: self.layout.shape(x),
             slots: Vec::new(),
         });
         self.refresh_contact(x);
@@ -676,6 +679,7 @@ impl Model {
         });
         cm.watched = PairSet::new(watched, &shape);
         let candidates = PairSet::new(candidates, &shape);
+        cm.listed_at = shape;
         if candidates == cm.candidates {
             return false;
         }
@@ -786,7 +790,15 @@ impl Model {
         zero[..geo].copy_from_slice(&dx[..geo]);
         let (from, step) = (self.layout.shape(x), self.displacement_shape(&zero));
         let radius = cm.barrier.d_hat + cm.margin;
-        let bounds = crate::contact::step_bounds(&from, &step, &cm.candidates, &cm.watched, cm.barrier.d_hat, radius);
+        let bounds = crate::contact::step_bounds(
+            &from,
+            &step,
+            &cm.listed_at,
+            &cm.candidates,
+            &cm.watched,
+            cm.barrier.d_hat,
+            radius,
+        );
         let mut alpha = bounds.impact.min(1.0);
         for c in 0..2 {
             for (p, d) in from.curves[c].iter().zip(&step.curves[c]).skip(1) {

@@ -92,7 +92,7 @@ pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair
         let d = pair.distance(shape);
         d < 0.9 * along || d < near
     };
-    let mut near = near_pairs(shape, None, radius);
+    let mut near = near_pairs(shape, None, radius, None);
     near.sort_unstable();
     near.into_iter().partition(|p| p.node.0 != p.segment.0 || folded(p))
 }
@@ -102,8 +102,9 @@ pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair
 /// `dx` is given, at `shape` + `dx` too (the boxes swept along a step). A
 /// sort-and-sweep in r (the drops are wider than high) over the node and
 /// segment boxes; the pairs in no particular order (every caller takes a
-/// minimum over them, tests membership, or sorts them).
-fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
+/// minimum over them, tests membership, or sorts them). With `keep`, only
+/// the pairs of the nodes it marks and of the segments with a marked end.
+fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64, keep: Option<&[Vec<bool>; 3]>) -> Vec<Pair> {
     #[derive(Clone, Copy)]
     struct Item {
         id: (usize, usize),
@@ -116,12 +117,13 @@ fn near_pairs(shape: &Shape, dx: Option<&Shape>, radius: f64) -> Vec<Pair> {
         // In order of increasing r along each curve where it is monotone (the
         // caps from the axis, the meniscus from the triple line).
         let order: Vec<usize> = if c == 2 { (0..pts.len()).rev().collect() } else { (0..pts.len()).collect() };
+        let kept = |i: usize| keep.is_none_or(|k| k[c][i]);
         for i in order {
-            if !(c > 0 && is_triple(shape, (c, i))) {
+            if !(c > 0 && is_triple(shape, (c, i))) && kept(i) {
                 let [lo, hi] = node_box(shape, dx, (c, i), radius);
                 items.push(Item { id: (c, i), segment: false, lo, hi });
             }
-            if i + 1 < pts.len() {
+            if i + 1 < pts.len() && (kept(i) || kept(i + 1)) {
                 let [lo, hi] = segment_box(shape, dx, (c, i));
                 items.push(Item { id: (c, i), segment: true, lo, hi });
             }
@@ -289,7 +291,7 @@ impl std::ops::Deref for PairSet {
 /// Whether every pair within `d_hat` at `shape` is among the sorted
 /// `candidates`, i.e. the barrier misses none there.
 pub fn covers(shape: &Shape, candidates: &PairSet, d_hat: f64) -> bool {
-    near_pairs(shape, None, d_hat).iter().all(|p| candidates.contains(p) || p.distance(shape) >= d_hat)
+    near_pairs(shape, None, d_hat, None).iter().all(|p| candidates.contains(p) || p.distance(shape) >= d_hat)
 }
 
 /// Bounds on the fraction α ≤ 1 of a step `dx` (per-node displacements of
@@ -311,7 +313,8 @@ pub struct StepBounds {
 }
 
 /// The step fraction bounds of the sorted lists `candidates` and `watched`
-/// (made with search radius `radius`) along `dx`. One broad phase of the
+/// (made at the shape `listed_at` with search radius `radius`) along `dx`.
+/// One broad phase of the
 /// step's swept boxes finds the pairs that can come within `d_hat` along
 /// it (the node's swept box within d̂, in the ∞-norm, of the segment's):
 /// only those can collide, so the time of impact is sought among its
@@ -322,9 +325,20 @@ pub struct StepBounds {
 /// bound is conservative, and it damps the steps of a forming fold (bounding
 /// only the found ones took twenty benchmark draws from a median of 376 to
 /// 603 Newton iterations).
+///
+/// The broad phase is narrowed where it cannot find a limiting pair: a pair
+/// outside both lists was more than `radius` apart at `listed_at`, and along
+/// the step its distance falls by at most its relative displacement from
+/// there, max(|δp − δa|, |δp − δb|) ≤ u_p + max(u_a, u_b) with
+/// u = |x − x_listed| + |dx| per node; it can come within d̂ only where that
+/// reaches `radius` − `d_hat`, so only if u_p and u_a or u_b reach
+/// `radius` − `d_hat` − max u. The broad phase searches the pairs of those
+/// nodes (≈ 60 % of the calls' nodes along the benchmark contact draws), none
+/// when max u is below half of it, and finds every pair that can limit.
 pub fn step_bounds(
     from: &Shape,
     dx: &Shape,
+    listed_at: &Shape,
     candidates: &PairSet,
     watched: &PairSet,
     d_hat: f64,
@@ -332,17 +346,34 @@ pub fn step_bounds(
 ) -> StepBounds {
     let speeds: [Vec<f64>; 3] =
         std::array::from_fn(|c| dx.curves[c].iter().map(|d| (d.r * d.r + d.z * d.z).sqrt()).collect());
+    let meet = |p: &&Pair| boxes_meet(node_box(from, Some(dx), p.node, d_hat), segment_box(from, Some(dx), p.segment));
+    let (mut watched_step, mut impact) = ((1.0, Vec::new()), 1.0);
+    // The factor leaves room for the round-off of the distances and boxes.
+    let reach = (1.0 - 1e-9) * (radius - d_hat);
+    let drift: [Vec<f64>; 3] = std::array::from_fn(|c| {
+        let pairs = from.curves[c].iter().zip(&listed_at.curves[c]).zip(&speeds[c]);
+        pairs.map(|((p, q), s)| p.distance(*q) + s).collect()
+    });
+    let most = drift.iter().flatten().fold(0.0, |m: f64, &u| m.max(u));
+    if 2.0 * most < reach {
+        // The two independent bounds on the two threads, each as serially.
+        crate::parallel::join(
+            || watched_step = distance_step(from, dx, &speeds, watched, d_hat),
+            || impact = impact_step(from, dx, candidates.iter().filter(meet)),
+        );
+        let (watched, approaching) = watched_step;
+        return StepBounds { impact, watched, approaching, unlisted: 1.0, refreshable: false };
+    }
+    let keep = (most < reach).then(|| drift.map(|u| u.iter().map(|&u| u >= reach - most).collect::<Vec<bool>>()));
     // The broad phase here; on the helper thread (crate::parallel) the
     // watched pairs' bound and the time of impact of the candidates whose
     // swept boxes meet — those the broad phase finds among them, by its own
     // box test. Independent, each as serially.
-    let (mut near, mut watched_step, mut impact) = (Vec::new(), (1.0, Vec::new()), 1.0);
+    let mut near = Vec::new();
     crate::parallel::join(
-        || near = near_pairs(from, Some(dx), d_hat),
+        || near = near_pairs(from, Some(dx), d_hat, keep.as_ref()),
         || {
             watched_step = distance_step(from, dx, &speeds, watched, d_hat);
-            let meet =
-                |p: &&Pair| boxes_meet(node_box(from, Some(dx), p.node, d_hat), segment_box(from, Some(dx), p.segment));
             impact = impact_step(from, dx, candidates.iter().filter(meet));
         },
     );
@@ -545,7 +576,7 @@ mod tests {
             let (shape, dx) = wiggly(seed);
             for step in [None, Some(&dx)] {
                 let radius = 0.004 * (1 + seed % 4) as f64;
-                let mut found = near_pairs(&shape, step, radius);
+                let mut found = near_pairs(&shape, step, radius, None);
                 found.sort();
                 let mut brute = Vec::new();
                 for (nc, pts) in shape.curves.iter().enumerate() {
@@ -571,6 +602,66 @@ mod tests {
                 assert_eq!(found, brute, "seed {seed}, step {}", step.is_some());
             }
         }
+    }
+
+    #[test]
+    fn a_narrowed_or_skipped_broad_phase_gives_the_bounds_of_the_full_one() {
+        // Lists made at `listed_at`, steps from shapes that drifted from it:
+        // the bounds must be those of the full broad phase (forced by lists
+        // "made" at a shape far away: nothing is then narrowed).
+        let (d_hat, radius) = (0.002, 0.012);
+        let reach = radius - d_hat;
+        let (mut cases, mut limited) = ([0; 3], 0);
+        for seed in 0..40 {
+            let (listed_at, field) = wiggly(seed);
+            let (_, drift) = wiggly(seed + 1000);
+            let (cands, watched) = candidates(&listed_at, radius, 0.0);
+            let (cands, watched) = (PairSet::new(cands, &listed_at), PairSet::new(watched, &listed_at));
+            let far = nowhere(&listed_at);
+            for scale in [0.05, 0.15, 0.3, 0.6, 1.5] {
+                let from = moved(&listed_at, &drift, scale * 0.5);
+                let dx = moved(&uniform(&listed_at, |_| Point::new(0.0, 0.0)), &field, scale * 0.5);
+                let b = step_bounds(&from, &dx, &listed_at, &cands, &watched, d_hat, radius);
+                let full = step_bounds(&from, &dx, &far, &cands, &watched, d_hat, radius);
+                assert_eq!(b, full, "seed {seed}, scale {scale}");
+                let most = (0..3)
+                    .flat_map(|c| (0..from.curves[c].len()).map(move |i| (c, i)))
+                    .map(|(c, i)| {
+                        from.curves[c][i].distance(listed_at.curves[c][i])
+                            + dx.curves[c][i].distance(Point::new(0.0, 0.0))
+                    })
+                    .fold(0.0, f64::max);
+                let class = if 2.0 * most < reach {
+                    0
+                } else if most < reach {
+                    1
+                } else {
+                    2
+                };
+                cases[class] += 1;
+                limited += usize::from(full.unlisted < 1.0 && class == 1);
+            }
+        }
+        // Two caps just beyond the search radius closing on each other, each
+        // by less than reach/2 since the lists and along the step: narrowed,
+        // and the pairs across them limit.
+        let listed_at = Shape {
+            curves: [line(20, 1.0, 0.0, 1.0), line(20, 1.0 + 1.05 * radius, 0.0, 1.0), line(10, 3.0, 0.85, 0.15)],
+        };
+        let (cands, watched) = candidates(&listed_at, radius, 0.0);
+        let (cands, watched) = (PairSet::new(cands, &listed_at), PairSet::new(watched, &listed_at));
+        let far = nowhere(&listed_at);
+        let toward = |f: f64| uniform(&listed_at, move |c| Point::new(0.0, [f, -f, 0.0][c] * reach));
+        for k in 0..10 {
+            let (before, along) = (0.3 + 0.01 * k as f64, 0.26 - 0.01 * k as f64);
+            let from = moved(&listed_at, &toward(before), 1.0);
+            let b = step_bounds(&from, &toward(along), &listed_at, &cands, &watched, d_hat, radius);
+            assert_eq!(b, step_bounds(&from, &toward(along), &far, &cands, &watched, d_hat, radius), "case {k}");
+            cases[1] += 1;
+            limited += usize::from(b.unlisted < 1.0);
+        }
+        println!("skipped / narrowed / full: {cases:?}, unlisted pairs limiting {limited} narrowed ones");
+        assert!(cases.iter().all(|&n| n >= 10) && limited >= 10, "{cases:?} {limited}");
     }
 
     #[test]
@@ -651,6 +742,11 @@ mod tests {
         Shape { curves: std::array::from_fn(|c| vec![f(c); shape.curves[c].len()]) }
     }
 
+    /// `shape` moved far away: lists "made" there narrow no broad phase.
+    fn nowhere(shape: &Shape) -> Shape {
+        moved(shape, &uniform(shape, |_| Point::new(1.0, 1.0)), 10.0)
+    }
+
     #[test]
     fn steps_keep_every_unlisted_pair_beyond_d_hat_and_rigid_motion_is_free() {
         let shape = Shape { curves: [line(10, 1.0, 0.0, 1.0), line(10, 1.05, 0.0, 0.99), line(10, 3.0, 0.85, 0.15)] };
@@ -658,14 +754,17 @@ mod tests {
         let (cands, watched) = candidates(&shape, radius, 0.0);
         let (cands, watched, none) =
             (PairSet::new(cands, &shape), PairSet::new(watched, &shape), PairSet::new(vec![], &shape));
+        // Empty lists are made nowhere near: every pair outside them counts.
+        let far = nowhere(&shape);
         let unlisted = |dx: &Shape, cands: &PairSet| {
-            let b = step_bounds(&shape, dx, cands, &watched, d_hat, radius);
+            let at = if cands.is_empty() { &far } else { &shape };
+            let b = step_bounds(&shape, dx, at, cands, &watched, d_hat, radius);
             (b.unlisted, b.refreshable)
         };
         // The whole drop translating by far more than the search radius:
         // nothing comes closer, nothing limits.
         let shift = uniform(&shape, |_| Point::new(0.3, -0.2));
-        let b = step_bounds(&shape, &shift, &none, &none, d_hat, radius);
+        let b = step_bounds(&shape, &shift, &far, &none, &none, d_hat, radius);
         assert_eq!((b.impact, b.watched, b.unlisted, b.refreshable), (1.0, 1.0, 1.0, false));
         // Curve 2 falling through curve 1: its pairs are not listed, the step
         // stops with every pair still beyond d̂, and no refresh would help
@@ -730,7 +829,7 @@ mod tests {
                 let w = wiggle * ((7 * i) as f64).sin();
                 *d = Point::new(upper * sh + w, -upper * sq * 0.03 + w * ((3 * i) as f64).cos());
             }
-            let b = step_bounds(&shape, &dx, &cands, &watched, d_hat, radius);
+            let b = step_bounds(&shape, &dx, &shape, &cands, &watched, d_hat, radius);
             // The broad phase sees every candidate's collision, and the
             // prefilter passes only pairs that cannot limit.
             assert_eq!(b.impact, impact_step(&shape, &dx, cands.iter()), "step {k}");
