@@ -17,7 +17,9 @@
 //! - The contact path at N = 200 to Ṽ = 0.4 under `draws` round-off-level
 //!   perturbations of the path pinning (not with --quick): range, median
 //!   and mean of the Newton iterations — the effort is chaotic in the last
-//!   digits and heavy-tailed, so one run is one draw.
+//!   digits and heavy-tailed, so one run is one draw — and the ratio of the
+//!   draws' median time to that of runs without contact interleaved with
+//!   them (robust to the machine's drift between rows).
 //! - Sweep `paper-a` (9 points to Ṽ = 0.4, N = 200): wall time on 1 and on all
 //!   cores, without contact and (not with --quick) with the preset's contact.
 //! - Profile extraction of a 1280 × 1024 side view (the worked example at
@@ -172,6 +174,10 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
 /// at the stop), so one run is one draw; path η × (1 + k·10⁻⁹) changes the
 /// iterates at the 10⁻¹⁵ level and nothing physical (η is lowered at the stop).
 /// The median and the mean are both printed: the effort is heavy-tailed.
+/// Each draw follows a run of the same path without contact, and the ratio
+/// is that of the two medians: a shared machine's speed drifts by up to
+/// 1.5× over a bench, which a ratio of runs timed minutes apart inherits
+/// (`plain`, the earlier row's median, is printed beside it).
 fn perturbed_contact_rows(
     w: &mut impl Write,
     case: &Parameters,
@@ -180,8 +186,12 @@ fn perturbed_contact_rows(
 ) -> io::Result<()> {
     let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
     let laws = evaporation::laws(case);
-    let (mut times, mut its, mut failed, mut retries) = (Vec::new(), Vec::new(), 0, 0);
+    let (mut times, mut plain_times, mut its, mut failed, mut retries) = (Vec::new(), Vec::new(), Vec::new(), 0, 0);
     for k in 1..=draws {
+        let t = Instant::now();
+        evaporation::evaporate(&reference, laws, &[0.4], &EvaporationOptions::default(), |_| {})
+            .map_err(io::Error::other)?;
+        plain_times.push(t.elapsed());
         let mut opts = EvaporationOptions {
             contact: Some(evaporation::ContactOptions::default()),
             ..EvaporationOptions::default()
@@ -200,12 +210,16 @@ fn perturbed_contact_rows(
     its.sort_unstable();
     let summary = match (its.first(), its.last()) {
         (Some(lo), Some(hi)) => {
-            let t = median(times);
-            let ratio = plain.map_or(String::new(), |p| {
-                format!(" ({:.1}× the path without contact)", t.as_secs_f64() / p.as_secs_f64())
-            });
+            let (t, p) = (median(times), median(plain_times));
+            let earlier =
+                plain.map_or(String::new(), |e| format!("; {:.1}× the row above", t.as_secs_f64() / e.as_secs_f64()));
             let mean = its.iter().sum::<usize>() as f64 / its.len() as f64;
-            format!("Newton its {lo}…{hi} (median {}, mean {mean:.0}), median {t:.3?}{ratio}", its[its.len() / 2])
+            format!(
+                "Newton its {lo}…{hi} (median {}, mean {mean:.0}), median {t:.3?} = {:.2}× the path without contact \
+                 run before each draw (median {p:.3?}{earlier})",
+                its[its.len() / 2],
+                t.as_secs_f64() / p.as_secs_f64()
+            )
         }
         _ => "none complete".into(),
     };
