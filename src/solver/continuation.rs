@@ -437,7 +437,9 @@ struct BranchPoint {
 /// Newton solvers (with their symbolic analyses) are built once and reused
 /// by every run.
 pub struct Continuation {
-    bordered: Bordered,
+    /// The bordered pattern, built on first use (as `aug`: a refresh of the
+    /// contact candidates rebuilds the engine, ≈ 0.1 ms each time).
+    bordered: std::cell::OnceCell<Bordered>,
     base: Newton,
     /// The pseudo-arclength solver, built on first use (most evaporation
     /// paths never need it).
@@ -456,10 +458,9 @@ pub struct Continuation {
 impl Continuation {
     /// Engine for models shaped like `model`.
     pub fn new(model: &Model, settings: ContinuationSettings) -> Self {
-        let bordered = Bordered::new(model);
         let base = Newton::new(model);
         Self {
-            bordered,
+            bordered: std::cell::OnceCell::new(),
             base,
             aug: None,
             version: model.pattern_version(),
@@ -575,7 +576,7 @@ impl Continuation {
         let sys = ArcLength {
             model,
             param,
-            bordered: &self.bordered,
+            bordered: self.bordered.get_or_init(|| Bordered::new(model)),
             x0: x,
             t0: t,
             tx: tx_prev,
@@ -694,7 +695,7 @@ impl Continuation {
         let sys = ArcLength {
             model,
             param,
-            bordered: &self.bordered,
+            bordered: self.bordered.get_or_init(|| Bordered::new(model)),
             x0: &from.x,
             t0: from.t,
             tx: &from.tx,
