@@ -581,11 +581,14 @@ impl Model {
         let zw = layout.wall_index();
         entries.extend([(zw, q), (q, zw)]);
         if let Some(cm) = &self.contact {
+            // Only the node–segment couplings: the segment's own block and
+            // the node's are among the segments' entries above (every node
+            // ends a segment).
             for pair in cm.candidates.iter() {
                 let d = self.pair_dofs(pair);
-                for &i in d.iter().filter(|&&i| i != FIXED) {
-                    for &j in d.iter().filter(|&&j| j != FIXED) {
-                        entries.push((i, j));
+                for &i in d[..2].iter().filter(|&&i| i != FIXED) {
+                    for &j in d[2..].iter().filter(|&&j| j != FIXED) {
+                        entries.extend([(i, j), (j, i)]);
                     }
                 }
             }

@@ -92,9 +92,34 @@ pub fn candidates(shape: &Shape, radius: f64, near: f64) -> (Vec<Pair>, Vec<Pair
         let d = pair.distance(shape);
         d < 0.9 * along || d < near
     };
-    let mut near = near_pairs(shape, None, radius, None);
-    near.sort_unstable();
+    let near = sorted_pairs(near_pairs(shape, None, radius, None), shape);
     near.into_iter().partition(|p| p.node.0 != p.segment.0 || folded(p))
+}
+
+/// Distinct `pairs` in order: a counting sort by node, then each node's few
+/// pairs by segment (a comparison sort of the ≈ 4000 pairs of a refresh
+/// was a tenth of it).
+fn sorted_pairs(pairs: Vec<Pair>, shape: &Shape) -> Vec<Pair> {
+    let offset = [0, shape.curves[0].len(), shape.curves[0].len() + shape.curves[1].len()];
+    let flat = |p: &Pair| offset[p.node.0] + p.node.1;
+    let mut start = vec![0usize; offset[2] + shape.curves[2].len() + 1];
+    for p in &pairs {
+        start[flat(p) + 1] += 1;
+    }
+    for k in 1..start.len() {
+        start[k] += start[k - 1];
+    }
+    let mut next = start.clone();
+    let mut out = pairs.clone();
+    for p in pairs {
+        let k = &mut next[flat(&p)];
+        out[*k] = p;
+        *k += 1;
+    }
+    for w in start.windows(2) {
+        out[w[0]..w[1]].sort_unstable_by_key(|p| p.segment);
+    }
+    out
 }
 
 /// Pairs (no shared node) whose node comes within `radius` of the
@@ -662,6 +687,18 @@ mod tests {
         }
         println!("skipped / narrowed / full: {cases:?}, unlisted pairs limiting {limited} narrowed ones");
         assert!(cases.iter().all(|&n| n >= 10) && limited >= 10, "{cases:?} {limited}");
+    }
+
+    #[test]
+    fn pairs_sorted_by_node_are_in_the_order_of_a_comparison_sort() {
+        for seed in 0..10 {
+            let (shape, dx) = wiggly(seed);
+            let pairs = near_pairs(&shape, Some(&dx), 0.01, None);
+            let mut expect = pairs.clone();
+            expect.sort_unstable();
+            assert!(expect.len() > 100);
+            assert_eq!(sorted_pairs(pairs, &shape), expect, "seed {seed}");
+        }
     }
 
     #[test]
