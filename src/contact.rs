@@ -3,7 +3,8 @@
 //! over node and segment bounding boxes, the sort by buckets: O(N) for boxes
 //! spread along the curves, not all pairs), the step
 //! limit of the line search ([`step_bounds`]: a broad phase of the step's
-//! swept boxes, continuous collision detection over the candidates it
+//! swept boxes, narrowed to the nodes that can have moved far enough since
+//! the lists were made, continuous collision detection over the candidates it
 //! finds, the bound that keeps every watched pair and every pair outside
 //! the lists beyond d̂), and the contact report of a converged state.
 
