@@ -340,9 +340,9 @@ pub struct StepBounds {
 
 /// The step fraction bounds of the sorted lists `candidates` and `watched`
 /// (made at the shape `listed_at` with search radius `radius`) along `dx`.
-/// One broad phase of the
-/// step's swept boxes finds the pairs that can come within `d_hat` along
-/// it (the node's swept box within d̂, in the ∞-norm, of the segment's):
+/// One broad phase of the step's swept boxes finds the pairs that can come
+/// within `d_hat` along it (the node's swept box within d̂, in the ∞-norm,
+/// of the segment's):
 /// only those can collide, so the time of impact is sought among its
 /// candidates, and its pairs outside both lists are kept beyond d̂. A fixed
 /// candidate set stays valid for a step of any length this way: only
@@ -359,8 +359,10 @@ pub struct StepBounds {
 /// u = |x − x_listed| + |dx| per node; it can come within d̂ only where that
 /// reaches `radius` − `d_hat`, so only if u_p and u_a or u_b reach
 /// `radius` − `d_hat` − max u. The broad phase searches the pairs of those
-/// nodes (≈ 60 % of the calls' nodes along the benchmark contact draws), none
-/// when max u is below half of it, and finds every pair that can limit.
+/// nodes, none when max u is below half of it, and finds every pair that
+/// can limit. Along a benchmark contact draw (the lists made at refreshes
+/// only) 20 of 230 calls skip it and 77 are narrowed (to ≈ 60 % of the
+/// nodes); in the rest some node has moved further than `radius` − `d_hat`.
 pub fn step_bounds(
     from: &Shape,
     dx: &Shape,
@@ -377,8 +379,8 @@ pub fn step_bounds(
     // The factor leaves room for the round-off of the distances and boxes.
     let reach = (1.0 - 1e-9) * (radius - d_hat);
     let drift: [Vec<f64>; 3] = std::array::from_fn(|c| {
-        let pairs = from.curves[c].iter().zip(&listed_at.curves[c]).zip(&speeds[c]);
-        pairs.map(|((p, q), s)| p.distance(*q) + s).collect()
+        let nodes = from.curves[c].iter().zip(&listed_at.curves[c]).zip(&speeds[c]);
+        nodes.map(|((p, q), s)| p.distance(*q) + s).collect()
     });
     let most = drift.iter().flatten().fold(0.0, |m: f64, &u| m.max(u));
     if 2.0 * most < reach {
