@@ -378,6 +378,8 @@ pub fn step_bounds(
     let (mut watched_step, mut impact) = ((1.0, Vec::new()), 1.0);
     // The factor leaves room for the round-off of the distances and boxes.
     let reach = (1.0 - 1e-9) * (radius - d_hat);
+    let counts = |s: &Shape| s.curves.each_ref().map(Vec::len);
+    assert_eq!(counts(from), counts(listed_at), "the lists were made for other curves");
     let drift: [Vec<f64>; 3] = std::array::from_fn(|c| {
         let nodes = from.curves[c].iter().zip(&listed_at.curves[c]).zip(&speeds[c]);
         nodes.map(|((p, q), s)| p.distance(*q) + s).collect()
