@@ -361,7 +361,7 @@ pub struct StepBounds {
 /// `radius` − `d_hat` − max u. The broad phase searches the pairs of those
 /// nodes, none when max u is below half of it, and finds every pair that
 /// can limit. Along a benchmark contact draw (the lists made at refreshes
-/// only) 20 of 230 calls skip it and 77 are narrowed (to ≈ 60 % of the
+/// only) 20 of 230 calls skip it and 77 are narrowed (to ≈ 19 % of the
 /// nodes); in the rest some node has moved further than `radius` − `d_hat`.
 pub fn step_bounds(
     from: &Shape,

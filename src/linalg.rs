@@ -41,7 +41,7 @@ impl Pattern {
     pub fn new(n: usize, entries: impl IntoIterator<Item = (usize, usize)>) -> Self {
         // A counting sort by column into one buffer (the diagonal first),
         // then each column sorted and deduplicated in place: a refresh of
-        // the contact candidates rebuilds a pattern of ≈ 60k entries.
+        // the contact candidates rebuilds a pattern of ≈ 30k entries.
         let entries: Vec<(usize, usize)> = entries.into_iter().collect();
         let mut start = vec![1usize; n + 1];
         start[n] = 0;
@@ -67,7 +67,7 @@ impl Pattern {
         col_ptr.push(0);
         let mut len = 0;
         // Duplicates dropped before the sort (a column holds each of its
-        // ≈ 15 rows about three times).
+        // ≈ 12 rows about twice).
         let mut seen = vec![usize::MAX; n];
         for j in 0..n {
             let col = &mut rows[start[j]..start[j + 1]];
