@@ -442,6 +442,41 @@ pub struct Model {
     /// Non-penetration barrier and its candidate pairs.
     contact: Option<ContactModel>,
     pattern_version: u64,
+    /// Where the segment loop is cut, balanced by the halves' times.
+    cut: AdaptiveCut,
+}
+
+/// The segment loop's cut, moved after each evaluation towards equal
+/// times of its two halves (their costs per segment differ from machine
+/// to machine: the inner W*_ε solves are division-bound). The evaluation's
+/// result does not depend on the cut, so neither does anything else.
+#[derive(Debug, Default)]
+struct AdaptiveCut(std::sync::atomic::AtomicUsize);
+
+impl Clone for AdaptiveCut {
+    fn clone(&self) -> Self {
+        Self(std::sync::atomic::AtomicUsize::new(self.get()))
+    }
+}
+
+impl AdaptiveCut {
+    fn get(&self) -> usize {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Move the cut from `cut` (of `segments`) by a quarter of the segments
+    /// the halves' times `here` and `there` say are misplaced (at most 8,
+    /// none within 2 % of balance).
+    fn balance(&self, cut: usize, segments: usize, here: f64, there: f64) {
+        let imbalance = (here - there) / (here + there);
+        // (NaN too: an empty loop or a clock that did not move.)
+        if imbalance.is_nan() || imbalance.abs() <= 0.02 {
+            return;
+        }
+        let moved = (0.25 * imbalance * segments as f64).round().clamp(-8.0, 8.0) as isize;
+        let next = cut.saturating_add_signed(-moved).clamp(1, segments.saturating_sub(1).max(1));
+        self.0.store(next, std::sync::atomic::Ordering::Relaxed);
+    }
 }
 
 /// Non-penetration state of a model (see [`crate::energy::contact`]).
@@ -530,8 +565,10 @@ impl Model {
             consistency: None,
             contact: None,
             pattern_version: 0,
+            cut: AdaptiveCut::default(),
         };
         model.build_pattern();
+        model.cut = AdaptiveCut(model.balanced_cut().into());
         model
     }
 
@@ -995,24 +1032,35 @@ impl Model {
         f: &mut [f64],
         jac: Option<&mut [f64]>,
     ) -> Result<Evaluation, InvalidState> {
-        self.assemble_cut(ph, x, f, jac, self.balanced_cut())
+        self.assemble_cut(ph, x, f, jac.map(|j| (j, false)), self.cut.get())
     }
 
-    /// [`Model::evaluate_with`] with the segment loop cut at `cut`.
+    /// [`Model::evaluate`] into Jacobian values that are already zero (a
+    /// caller that cleared them where a thread was idle): the same bits.
+    pub fn evaluate_cleared(&self, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> Result<Evaluation, InvalidState> {
+        debug_assert!(jac.iter().all(|&v| v == 0.0), "the Jacobian values must be zero");
+        self.assemble_cut(&self.physics, x, f, Some((jac, true)), self.cut.get())
+    }
+
+    /// [`Model::evaluate_with`] with the segment loop cut at `cut`; the
+    /// Jacobian values with whether they are zero already.
     fn assemble_cut(
         &self,
         ph: &Physics,
         x: &[f64],
         f: &mut [f64],
-        mut jac: Option<&mut [f64]>,
+        jac: Option<(&mut [f64], bool)>,
         cut: usize,
     ) -> Result<Evaluation, InvalidState> {
         let shape = self.layout.shape(x);
         self.check_points(&shape)?;
         f.fill(0.0);
-        if let Some(j) = jac.as_deref_mut() {
-            j.fill(0.0);
-        }
+        let mut jac = jac.map(|(j, cleared)| {
+            if !cleared {
+                j.fill(0.0);
+            }
+            j
+        });
         let (pi, qi) = (self.layout.p_index(), self.layout.q_index());
         let q = x[qi];
         let mut ev = Evaluation::default();
@@ -1027,7 +1075,8 @@ impl Model {
         // join too, in curve order; and the totals (energy, potential,
         // volumes, the mean-length entries) are replayed in segment order.
         // The result does not depend on the cut or on who runs which half:
-        // bitwise the serial one.
+        // bitwise the serial one. So the cut may follow the halves' times
+        // ([`AdaptiveCut`]).
         let n = self.layout.elements;
         let offset = [0, n[0], n[0] + n[1]];
         let segments = offset[2] + n[2];
@@ -1054,16 +1103,22 @@ impl Model {
             // Each half takes every other contact pair too.
             let share = |first| self.contact.as_ref().map(|cm| Self::contact_share(cm, &shape, first));
             let [share_here, share_there] = &mut shares;
+            let (mut t_here, mut t_there) = (0.0, 0.0);
             crate::parallel::join(
                 || {
+                    let start = std::time::Instant::now();
                     r_here = half(0, cut, here);
                     *share_here = share(0);
+                    t_here = start.elapsed().as_secs_f64();
                 },
                 || {
+                    let start = std::time::Instant::now();
                     r_there = if cut < segments { half(cut + 1, segments, there) } else { Ok(()) };
                     *share_there = share(1);
+                    t_there = start.elapsed().as_secs_f64();
                 },
             );
+            self.cut.balance(cut, segments, t_here, t_there);
             let mut errors = [r_here.err(), r_there.err()].into_iter().flatten().collect::<Vec<_>>();
             let lasts = (0..3).map(|c| offset[c] + n[c] - 1);
             let mut deferred: Vec<usize> = lasts.chain((cut < segments).then_some(cut)).collect();
@@ -1135,10 +1190,12 @@ impl Model {
         Ok(ev)
     }
 
-    /// Where the segment loop is cut into two halves of about equal cost:
-    /// a position in the curves' concatenated segments. A membrane segment
-    /// (two inner W*_ε solves) costs about 2.25 liquid ones (profile of the
-    /// benchmark path, N = 200).
+    /// Where the segment loop is first cut into two halves of about equal
+    /// cost (then [`AdaptiveCut`] moves it): a position in the curves'
+    /// concatenated segments. A membrane segment (two inner W*_ε solves)
+    /// costs about 2.25 liquid ones (profile of the benchmark path, N = 200,
+    /// on an Intel Xeon; on an AMD EPYC the calling thread's half was 5 %
+    /// the longer at this cut).
     fn balanced_cut(&self) -> usize {
         let cost = |c: usize| match (&self.caps, c) {
             (Caps::Membrane { .. }, 0 | 1) => 9,
@@ -1716,7 +1773,7 @@ mod tests {
         let n = model.layout.dim();
         let eval = |cut: usize| {
             let (mut f, mut j) = (vec![0.0; n], vec![0.0; model.pattern().nnz()]);
-            let ev = model.assemble_cut(&model.physics, &x, &mut f, Some(&mut j), cut).unwrap();
+            let ev = model.assemble_cut(&model.physics, &x, &mut f, Some((&mut j, false)), cut).unwrap();
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             let totals = [ev.energy, ev.potential, ev.drop_volume, ev.oil_volume, ev.round_off];
             (bits(&f), bits(&j), bits(&totals))
@@ -1728,6 +1785,49 @@ mod tests {
                 assert!(eval(cut) == serial, "cut at {cut} (round {round}) differs from the serial loop");
             }
         }
+    }
+
+    #[test]
+    fn the_adaptive_cut_balances_the_halves_and_stays_inside_the_loop() {
+        // Halves timed by a cost per segment that is three times higher in
+        // the first 200 segments (membrane) than in the last 100: from
+        // either end the cut settles where the costs are within the 2 %
+        // dead band, and never leaves [1, segments − 1].
+        let cost = |e: usize| if e < 200 { 3.0 } else { 1.0 };
+        let segments = 300;
+        let times = |cut: usize| ((0..cut).map(cost).sum::<f64>(), (cut + 1..segments).map(cost).sum::<f64>());
+        for start in [1, 150, 299] {
+            let cut = AdaptiveCut(start.into());
+            for _ in 0..100 {
+                let (here, there) = times(cut.get());
+                cut.balance(cut.get(), segments, here, there);
+                assert!((1..segments).contains(&cut.get()), "cut {} from {start}", cut.get());
+            }
+            let (here, there) = times(cut.get());
+            assert!(
+                (here - there).abs() / (here + there) <= 0.02 + 3.0 / 700.0,
+                "from {start}: {here} against {there}"
+            );
+        }
+        // An empty loop's cut stays put.
+        let cut = AdaptiveCut(1.into());
+        cut.balance(1, 1, 1.0, 0.0);
+        assert_eq!(cut.get(), 1);
+    }
+
+    #[test]
+    fn an_evaluation_into_a_cleared_jacobian_gives_the_same_bits() {
+        // `evaluate_cleared` skips the zero fill of a Jacobian its caller
+        // cleared: the same F, J and totals as `evaluate` into a stale one.
+        let (model, x) = deflated_membrane_model([true; 3]);
+        let (n, nnz) = (model.layout.dim(), model.pattern().nnz());
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut f, mut j) = (vec![0.5; n], vec![0.5; nnz]);
+        let ev = model.evaluate(&x, &mut f, Some(&mut j)).unwrap();
+        let (mut fc, mut jc) = (vec![0.5; n], vec![0.0; nnz]);
+        let evc = model.evaluate_cleared(&x, &mut fc, &mut jc).unwrap();
+        assert_eq!((bits(&f), bits(&j)), (bits(&fc), bits(&jc)));
+        assert_eq!(ev, evc);
     }
 
     #[test]

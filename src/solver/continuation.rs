@@ -217,6 +217,9 @@ impl System for Model {
     fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
         Model::evaluate(self, x, f, jac).map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
     }
+    fn evaluate_cleared(&self, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> Result<Eval, InvalidState> {
+        Model::evaluate_cleared(self, x, f, jac).map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
+    }
     fn multipliers(&self) -> &[usize] {
         Model::multipliers(self)
     }

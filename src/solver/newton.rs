@@ -57,6 +57,12 @@ pub trait System {
     }
     /// Residual and, when asked, Jacobian values at `x`.
     fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState>;
+    /// [`System::evaluate`] into Jacobian values that are zero already
+    /// (cleared while a thread was idle), for a system that would clear
+    /// them first; the same result.
+    fn evaluate_cleared(&self, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> Result<Eval, InvalidState> {
+        self.evaluate(x, f, Some(jac))
+    }
     /// For a constrained minimisation: the indices k whose residual is −c_k
     /// (a constraint) and whose unknown x_k is its multiplier. Together with
     /// [`Eval::potential`] they define the line-search merit.
@@ -209,6 +215,8 @@ pub struct Newton {
     lu: KktSolver,
     jac: Vec<f64>,
     jac_trial: Vec<f64>,
+    /// Whether `jac_trial` is all zero (cleared beside the last solve).
+    trial_cleared: bool,
     mat: Vec<f64>,
     f: Vec<f64>,
     f_trial: Vec<f64>,
@@ -233,6 +241,7 @@ impl Newton {
             lu: KktSolver::new(pattern, sys.structure().as_ref()),
             jac: vec![0.0; nnz],
             jac_trial: vec![0.0; nnz],
+            trial_cleared: true,
             mat: vec![0.0; nnz],
             f: vec![0.0; n],
             f_trial: vec![0.0; n],
@@ -301,7 +310,21 @@ impl Newton {
                 for (d, f) in self.dx.iter_mut().zip(&self.f) {
                     *d = -f;
                 }
-                self.lu.solve(&mut self.dx)
+                // The solve is serial: the helper thread clears the trial
+                // Jacobian meanwhile, off the evaluation's critical path.
+                let (lu, dx, trial) = (&mut self.lu, &mut self.dx, &mut self.jac_trial);
+                let mut solved = Ok(());
+                let cleared = !self.trial_cleared;
+                crate::parallel::join(
+                    || solved = lu.solve(dx),
+                    || {
+                        if cleared {
+                            trial.fill(0.0);
+                        }
+                    },
+                );
+                self.trial_cleared = true;
+                solved
             });
             let accepted = match solved {
                 Err(LinearError::Backend(e)) => return Err(NewtonError::Linear(LinearError::Backend(e))),
@@ -415,7 +438,12 @@ impl Newton {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
                 *t = xi + alpha * di;
             }
-            match sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)) {
+            let evaluated = if std::mem::take(&mut self.trial_cleared) {
+                sys.evaluate_cleared(&self.x_trial, &mut self.f_trial, &mut self.jac_trial)
+            } else {
+                sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial))
+            };
+            match evaluated {
                 Err(e) => *reason = e.to_string(),
                 Ok(eval) => {
                     let (ok, violation_grew) = accepts(&self.f_trial, &eval, alpha, reason);
@@ -545,6 +573,8 @@ mod tests {
         pattern: Pattern,
         limit: f64,
         evaluations: std::cell::Cell<usize>,
+        /// Evaluations into a Jacobian the solver had cleared.
+        cleared: std::cell::Cell<usize>,
     }
 
     impl System for Cubic {
@@ -558,6 +588,11 @@ mod tests {
                 j[0] = 3.0 * x[0] * x[0];
             }
             Ok(Eval::default())
+        }
+        fn evaluate_cleared(&self, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> Result<Eval, InvalidState> {
+            assert!(jac.iter().all(|&v| v == 0.0), "a Jacobian said to be cleared holds {jac:?}");
+            self.cleared.set(self.cleared.get() + 1);
+            self.evaluate(x, f, Some(jac))
         }
         fn residual_norm(&self, f: &[f64]) -> f64 {
             f[0].abs()
@@ -620,11 +655,15 @@ mod tests {
 
     #[test]
     fn converges_quadratically_and_a_zero_step_limit_blocks_instead_of_accepting_nothing() {
-        let mut sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into() };
+        let mut sys =
+            Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into(), cleared: 0.into() };
         let mut newton = Newton::new(&sys);
         let mut x = [3.0];
         let report = newton.solve(&sys, &mut x, &NewtonSettings::default()).unwrap();
         assert!((x[0] - 2.0).abs() < 1e-12);
+        // Every iteration's first trial went into the Jacobian cleared beside
+        // its solve (a stale one would have tripped the system's assertion).
+        assert_eq!(sys.cleared.get(), report.iterations);
         // Quadratic convergence: each residual ≲ C × the previous squared.
         let h = &report.history;
         let tail = &h[h.len() - 3..];
@@ -640,7 +679,7 @@ mod tests {
 
     #[test]
     fn a_primed_start_is_reused_only_from_the_same_point() {
-        let sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into() };
+        let sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into(), cleared: 0.into() };
         let mut newton = Newton::new(&sys);
         let settings = NewtonSettings::default();
         let (mut plain, mut primed, mut other) = ([3.0], [3.0], [3.0]);
@@ -659,7 +698,7 @@ mod tests {
 
     #[test]
     fn the_jacobian_at_a_solution_is_reused_only_there_and_gives_the_same_solve() {
-        let sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into() };
+        let sys = Cubic { pattern: Pattern::new(1, [(0, 0)]), limit: 1.0, evaluations: 0.into(), cleared: 0.into() };
         let mut newton = Newton::new(&sys);
         let mut x = [3.0];
         newton.solve(&sys, &mut x, &NewtonSettings::default()).unwrap();
