@@ -314,15 +314,11 @@ impl Newton {
                 // Jacobian meanwhile, off the evaluation's critical path.
                 let (lu, dx, trial) = (&mut self.lu, &mut self.dx, &mut self.jac_trial);
                 let mut solved = Ok(());
-                let cleared = !self.trial_cleared;
-                crate::parallel::join(
-                    || solved = lu.solve(dx),
-                    || {
-                        if cleared {
-                            trial.fill(0.0);
-                        }
-                    },
-                );
+                if self.trial_cleared {
+                    solved = lu.solve(dx);
+                } else {
+                    crate::parallel::join(|| solved = lu.solve(dx), || trial.fill(0.0));
+                }
                 self.trial_cleared = true;
                 solved
             });
