@@ -99,31 +99,36 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
     writeln!(w, "\nevaporation path (D = 0.6, γ1 = 2.5, γ2 = 1.8, Bo = 1, θw = −π/25, E = 18, ν = 0.5):")?;
     writeln!(
         w,
-        "{:>6} {:>6} {:>8} {:>8} {:>12} {:>12} {:>8} {:>10} {:>14}",
-        "N", "to Ṽ", "contact", "threads", "median", "best", "steps", "Newton its", "its per step"
+        "{:>6} {:>6} {:>8} {:>7} {:>8} {:>12} {:>12} {:>8} {:>10} {:>10} {:>14}",
+        "N", "to Ṽ", "contact", "levels", "threads", "median", "best", "steps", "Newton its", "at N/2", "its per step"
     )?;
     let case = evaporation_case();
     let per_solve = crate::parallel::threads_per_solve();
-    // (N, target, contact, threads per solve)
-    let mut runs: Vec<(usize, f64, bool, usize)> =
-        vec![(100, 0.69, false, per_solve), (100, 0.69, true, per_solve), (200, 0.4, false, per_solve)];
+    // (N, target, contact, threads per solve, two-level path without contact)
+    let mut runs: Vec<(usize, f64, bool, usize, bool)> = vec![
+        (100, 0.69, false, per_solve, true),
+        (100, 0.69, true, per_solve, true),
+        (200, 0.4, false, per_solve, true),
+        (200, 0.4, false, per_solve, false),
+    ];
     if per_solve > 1 {
-        runs.push((200, 0.4, false, 1));
+        runs.push((200, 0.4, false, 1, true));
     }
-    runs.push((200, 0.4, true, per_solve));
+    runs.push((200, 0.4, true, per_solve, true));
     if !quick {
-        runs.push((400, 0.4, true, per_solve));
-        runs.push((800, 0.4, false, per_solve));
+        runs.push((400, 0.4, true, per_solve, true));
+        runs.push((800, 0.4, false, per_solve, true));
     }
     // One thread per solve: inside a one-thread rayon pool (see crate::parallel).
     let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(io::Error::other)?;
     // The N = 200 path without contact, for the contact ratio below.
     let mut plain_200 = None;
-    for (n, target, contact, threads) in runs {
+    for (n, target, contact, threads, two_level) in runs {
         let reference = reference::solve(&case, &ReferenceOptions::new([n; 3])).map_err(io::Error::other)?;
         let laws = evaporation::laws(&case);
         let opts = EvaporationOptions {
             contact: contact.then(evaporation::ContactOptions::default),
+            two_level,
             ..EvaporationOptions::default()
         };
         // The short paths are repeated more: on a shared machine the best
@@ -143,18 +148,20 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
             result = Some(r);
         }
         let on = if contact { "on" } else { "off" };
-        if (n, contact, threads) == (200, false, per_solve) {
+        if (n, contact, threads, two_level) == (200, false, per_solve, true) {
             plain_200 = Some(median(times.clone()));
         }
         match result.unwrap() {
             Ok(stats) => writeln!(
                 w,
-                "{n:>6} {target:>6} {on:>8} {threads:>8} {:>12.3?} {:>12.3?} {:>8} {:>10} {:>14.1}",
+                "{n:>6} {target:>6} {on:>8} {levels:>7} {threads:>8} {:>12.3?} {:>12.3?} {:>8} {:>10} {:>10} {:>14.1}",
                 median(times.clone()),
                 times.iter().min().expect("at least one run"),
                 stats.steps,
                 stats.newton_iterations,
-                stats.newton_iterations as f64 / stats.steps.max(1) as f64
+                stats.coarse_newton_iterations,
+                stats.newton_iterations as f64 / stats.steps.max(1) as f64,
+                levels = if stats.coarse_newton_iterations > 0 { 2 } else { 1 },
             )?,
             Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} {threads:>8} failed after {:.3?}: {e}", median(times))?,
         }
@@ -174,8 +181,9 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
 /// at the stop), so one run is one draw; path η × (1 + k·10⁻⁹) changes the
 /// iterates at the 10⁻¹⁵ level and nothing physical (η is lowered at the stop).
 /// The median and the mean are both printed: the effort is heavy-tailed.
-/// Each draw follows a run of the same path without contact, and the ratio
-/// is that of the two medians: a shared machine's speed drifts by up to
+/// Each draw follows a run of the same path without contact (the default
+/// two-level path, then the single-level one), and the ratio is that of
+/// the medians: a shared machine's speed drifts by up to
 /// 1.5× over a bench, which a ratio of runs timed minutes apart inherits
 /// (`plain`, the earlier row's median, is printed beside it).
 fn perturbed_contact_rows(
@@ -187,11 +195,14 @@ fn perturbed_contact_rows(
     let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
     let laws = evaporation::laws(case);
     let (mut times, mut plain_times, mut its, mut failed, mut retries) = (Vec::new(), Vec::new(), Vec::new(), 0, 0);
+    let mut single_times = Vec::new();
     for k in 1..=draws {
-        let t = Instant::now();
-        evaporation::evaporate(&reference, laws, &[0.4], &EvaporationOptions::default(), |_| {})
-            .map_err(io::Error::other)?;
-        plain_times.push(t.elapsed());
+        for (two_level, times) in [(true, &mut plain_times), (false, &mut single_times)] {
+            let opts = EvaporationOptions { two_level, ..EvaporationOptions::default() };
+            let t = Instant::now();
+            evaporation::evaporate(&reference, laws, &[0.4], &opts, |_| {}).map_err(io::Error::other)?;
+            times.push(t.elapsed());
+        }
         let mut opts = EvaporationOptions {
             contact: Some(evaporation::ContactOptions::default()),
             ..EvaporationOptions::default()
@@ -210,15 +221,17 @@ fn perturbed_contact_rows(
     its.sort_unstable();
     let summary = match (its.first(), its.last()) {
         (Some(lo), Some(hi)) => {
-            let (t, p) = (median(times), median(plain_times));
+            let (t, p, single) = (median(times), median(plain_times), median(single_times));
             let earlier =
                 plain.map_or(String::new(), |e| format!("; {:.1}× the row above", t.as_secs_f64() / e.as_secs_f64()));
             let mean = its.iter().sum::<usize>() as f64 / its.len() as f64;
             format!(
                 "Newton its {lo}…{hi} (median {}, mean {mean:.0}), median {t:.3?} = {:.2}× the path without contact \
-                 run before each draw (median {p:.3?}{earlier})",
+                 run before each draw (two-level, median {p:.3?}{earlier}), {:.2}× its single-level run \
+                 (median {single:.3?})",
                 its[its.len() / 2],
-                t.as_secs_f64() / p.as_secs_f64()
+                t.as_secs_f64() / p.as_secs_f64(),
+                t.as_secs_f64() / single.as_secs_f64()
             )
         }
         _ => "none complete".into(),

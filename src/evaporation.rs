@@ -19,9 +19,9 @@ use crate::config::Parameters;
 use crate::energy::contact::Barrier;
 use crate::energy::membrane::Membrane;
 use crate::energy::regularisation::Spacing;
-use crate::geometry::{EXPOSED, MENISCUS, SUBMERGED};
+use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape, arc_fractions, resample};
 use crate::reference::ReferenceState;
-use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats};
+use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats, log};
 
 /// Options of an evaporation path.
 #[derive(Clone, Debug)]
@@ -35,6 +35,11 @@ pub struct EvaporationOptions {
     /// Non-penetration, when on (`None`, the default here, is the source
     /// paper's model; configurations default to `contact = true`).
     pub contact: Option<ContactOptions>,
+    /// Follow a path without contact on a coarse mesh of
+    /// [`COARSE_ELEMENTS`] per curve (where the full mesh has at least four
+    /// times as many) and sharpen each requested state on the full mesh
+    /// (the module's two-level path).
+    pub two_level: bool,
 }
 
 /// Non-penetration settings of an evaporation path.
@@ -61,6 +66,7 @@ impl Default for EvaporationOptions {
             smoothing: 1e-10,
             continuation: ContinuationSettings { initial_step: 0.02, max_step: 0.1, ..Default::default() },
             contact: None,
+            two_level: true,
         }
     }
 }
@@ -124,7 +130,154 @@ pub struct CurrentState<'a> {
 
 /// Follow the evaporation path through `volume_ratios` (ordered away from 1,
 /// as [`crate::config::Problem`] keeps them), calling `on_state` for each.
+/// Without contact and with [`EvaporationOptions::two_level`], the path
+/// runs on the coarse mesh; should that fail anywhere, the requested
+/// states not yet handed over are computed by the path on the full mesh.
 pub fn evaporate(
+    reference: &ReferenceState,
+    laws: [Membrane; 2],
+    volume_ratios: &[f64],
+    opts: &EvaporationOptions,
+    mut on_state: impl FnMut(CurrentState<'_>),
+) -> Result<Stats, ContinuationError> {
+    let mut done = vec![false; volume_ratios.len()];
+    let mut spent = Stats::default();
+    if let Some(elements) = coarse_elements(reference, opts) {
+        match two_level(reference, elements, laws, volume_ratios, opts, &mut on_state, &mut done) {
+            Ok(stats) => return Ok(stats),
+            Err(stats) => {
+                log(|| "  two-level path failed: the path on the full mesh takes over".into());
+                spent = stats;
+            }
+        }
+    }
+    let rest: Vec<f64> = volume_ratios.iter().zip(&done).filter(|(_, d)| !**d).map(|(v, _)| *v).collect();
+    let index_of = |j: usize| volume_ratios.iter().position(|v| *v == rest[j]);
+    let mut stats = single_level(reference, laws, &rest, opts, |st| {
+        let mut stats = st.stats.clone();
+        stats.absorb(&spent);
+        on_state(CurrentState { index: st.index.and_then(index_of), model: st.model, x: st.x, stats: &stats })
+    })?;
+    stats.absorb(&spent);
+    Ok(stats)
+}
+
+/// Smoothing ε at which a two-level path hands a requested state from the
+/// coarse mesh to the full one: after the lowering's first stage below the
+/// path ε, its costly part (at ε = 1e-3 the slack of Γ2 sits in a few
+/// compressed elements at the triple line, at 1e-4 it has formed the fold:
+/// 39 of the benchmark path's 151 Newton iterations at N = 200), done on
+/// the coarse mesh. At 1e-5 the benchmark path is as fast, but the full
+/// mesh failed to converge the handed-over state at 4 of 144 sweep points
+/// (D = 0.6, γ2 = 1.96), which 1e-4 converges in 9–12 iterations.
+pub const HANDOVER_SMOOTHING: f64 = 1e-4;
+
+/// Elements per curve of a two-level path's coarse mesh.
+pub const COARSE_ELEMENTS: usize = 25;
+
+/// The coarse mesh of a two-level path ([`COARSE_ELEMENTS`] per curve), if
+/// `opts` asks for one and every curve of `reference` has at least four
+/// times as many elements.
+fn coarse_elements(reference: &ReferenceState, opts: &EvaporationOptions) -> Option<[usize; 3]> {
+    let fits = reference.model.layout.elements.iter().all(|&n| n >= 4 * COARSE_ELEMENTS);
+    // A path at (or below) the handover ε throughout is the plain path.
+    let smoothed_path = opts.smoothing < HANDOVER_SMOOTHING && opts.continuation.path_smoothing > HANDOVER_SMOOTHING;
+    (opts.two_level && opts.contact.is_none() && smoothed_path && fits).then_some([COARSE_ELEMENTS; 3])
+}
+
+/// The two-level path: the whole path, and each requested state's lowering
+/// down to ε = [`HANDOVER_SMOOTHING`] (the path pinning kept), on the
+/// coarse mesh; each such state mapped onto the full mesh ([`prolong`]),
+/// converged there and lowered to the model's ε and η. `done` marks the
+/// requested states handed over; `Err` carries the effort when the path
+/// failed on either mesh.
+fn two_level(
+    reference: &ReferenceState,
+    elements: [usize; 3],
+    laws: [Membrane; 2],
+    volume_ratios: &[f64],
+    opts: &EvaporationOptions,
+    on_state: &mut impl FnMut(CurrentState<'_>),
+    done: &mut [bool],
+) -> Result<Stats, Stats> {
+    let coarse =
+        crate::reference::resampled(reference, elements, opts.continuation.clone()).map_err(|_| Stats::default())?;
+    let path_pinning = opts.continuation.path_pinning.max(opts.pinning);
+    let coarse_opts =
+        EvaporationOptions { smoothing: HANDOVER_SMOOTHING, pinning: path_pinning, two_level: false, ..opts.clone() };
+    let (mut fine, start) = current_model(reference, laws, opts.pinning);
+    let settings =
+        ContinuationSettings { path_smoothing: HANDOVER_SMOOTHING, path_pinning, ..opts.continuation.clone() };
+    let mut cont = Continuation::new(&fine, settings);
+    let (coarse_shape, fine_shape) = (coarse.shape(), reference.shape());
+    let mut failed = false;
+    let coarse_stats = single_level(&coarse, laws, volume_ratios, &coarse_opts, |st| {
+        let Some(k) = st.index.filter(|_| !failed) else { return };
+        let volume = st.model.physics.drop_volume;
+        let mut x = start.clone();
+        prolong(st.model, st.x, &coarse_shape, &fine, &fine_shape, &mut x);
+        fine.physics.set(Parameter::DropVolume, volume);
+        fine.physics.smoothing = HANDOVER_SMOOTHING;
+        fine.set_pinning(path_pinning);
+        // The consistency load's weights from this state (then from its
+        // convergence at the handover ε), as the single-level path takes
+        // them from its last path state; at Ṽ = 1 the path has not moved
+        // and they stay 1.
+        if volume != 1.0 {
+            fine.update_consistency_weights(&x);
+        }
+        let converged = cont.solve(&mut fine, &mut x);
+        log(|| {
+            format!("  two-level: state at {volume} on the full mesh: {:?}", converged.as_ref().map(|r| r.iterations))
+        });
+        if converged.is_err() {
+            failed = true;
+            return;
+        }
+        if volume != 1.0 {
+            fine.update_consistency_weights(&x);
+        }
+        fine.physics.smoothing = opts.smoothing;
+        fine.set_pinning(opts.pinning);
+        let mut coarse_effort = st.stats.clone();
+        coarse_effort.coarse_newton_iterations = coarse_effort.newton_iterations;
+        let lowered = cont.natural_path(&mut fine, Parameter::DropVolume, &[volume], &mut x, |_, m, x, s| {
+            let mut stats = s.clone();
+            stats.absorb(&coarse_effort);
+            on_state(CurrentState { index: Some(k), model: m, x, stats: &stats });
+            done[k] = true;
+        });
+        failed = lowered.is_err();
+    });
+    let mut stats = cont.stats.clone();
+    let coarse_stats = coarse_stats.unwrap_or_default();
+    stats.absorb(&Stats { coarse_newton_iterations: coarse_stats.newton_iterations, ..coarse_stats });
+    if failed || done.iter().any(|d| !d) { Err(stats) } else { Ok(stats) }
+}
+
+/// The coarse current state `xc` of the model `coarse` (on the reference
+/// curves `coarse_ref`) mapped onto the unknowns `x` of `fine` (on
+/// `fine_ref`): the caps' nodes are material points and are placed by
+/// reference arc length, Γ3's by its equidistribution weights, linearly
+/// between coarse nodes; p and q are copied and Γ3's mean length reset.
+pub fn prolong(coarse: &Model, xc: &[f64], coarse_ref: &Shape, fine: &Model, fine_ref: &Shape, x: &mut [f64]) {
+    let shape = coarse.layout.shape(xc);
+    let curves: [Vec<Point>; 3] = std::array::from_fn(|c| {
+        if c == MENISCUS {
+            let (nc, nf) = (coarse.layout.elements[c], fine.layout.elements[c]);
+            resample(&coarse.spacing[c].fractions(nc), &shape.curves[c], &fine.spacing[c].fractions(nf))
+        } else {
+            resample(&arc_fractions(&coarse_ref.curves[c]), &shape.curves[c], &arc_fractions(&fine_ref.curves[c]))
+        }
+    });
+    fine.layout.set_shape(&Shape { curves }, x);
+    x[fine.layout.p_index()] = xc[coarse.layout.p_index()];
+    x[fine.layout.q_index()] = xc[coarse.layout.q_index()];
+    fine.init_means(x);
+}
+
+/// The path on the mesh of `reference` ([`evaporate`] without the coarse level).
+fn single_level(
     reference: &ReferenceState,
     laws: [Membrane; 2],
     volume_ratios: &[f64],

@@ -18,7 +18,7 @@ use crate::analytic::Lens;
 use crate::assembly::{Caps, Layout, Model, Parameter, Physics};
 use crate::config::Parameters;
 use crate::energy::regularisation::Spacing;
-use crate::geometry::{MENISCUS, SUBMERGED, Shape};
+use crate::geometry::{MENISCUS, Point, SUBMERGED, Shape};
 use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats};
 use crate::solver::newton::NewtonError;
 
@@ -174,6 +174,35 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
     let state = ReferenceState { model, x, stats };
     check_container(&state.shape(), params.container_radius, "")?;
     Ok(state)
+}
+
+/// The reference state of `reference`'s model on a mesh of `elements` per
+/// curve: its curves resampled at that mesh's equidistributed nodes (by the
+/// weights of [`Spacing::fractions`], linearly in between), its multipliers
+/// kept, and converged there by Newton (the lens continuation of [`solve`]
+/// is not repeated). The coarse level of a two-level evaporation path
+/// ([`crate::evaporation`]).
+pub fn resampled(
+    reference: &ReferenceState,
+    elements: [usize; 3],
+    settings: ContinuationSettings,
+) -> Result<ReferenceState, NewtonError> {
+    let rm = &reference.model;
+    let layout = Layout::new(elements, [true; 3], rm.layout.container_radius);
+    let mut model = Model::new(layout, rm.physics.clone(), Caps::Liquid, rm.spacing.clone());
+    let fine = reference.shape();
+    let curves: [Vec<Point>; 3] = std::array::from_fn(|c| {
+        let from = rm.spacing[c].fractions(rm.layout.elements[c]);
+        crate::geometry::resample(&from, &fine.curves[c], &rm.spacing[c].fractions(elements[c]))
+    });
+    let mut x = vec![0.0; model.layout.dim()];
+    model.layout.set_shape(&Shape { curves }, &mut x);
+    x[model.layout.p_index()] = reference.x[rm.layout.p_index()];
+    x[model.layout.q_index()] = reference.x[rm.layout.q_index()];
+    model.init_means(&mut x);
+    let mut cont = Continuation::new(&model, settings);
+    cont.solve(&mut model, &mut x)?;
+    Ok(ReferenceState { model, x, stats: cont.stats })
 }
 
 /// Floor, wall and oil-layer checks of a converged state.

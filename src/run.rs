@@ -66,6 +66,7 @@ pub fn evaporation_options(problem: &Problem) -> EvaporationOptions {
             stiffness: problem.solver.contact_stiffness,
             ..Default::default()
         }),
+        two_level: problem.solver.two_level,
     }
 }
 

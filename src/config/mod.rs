@@ -100,6 +100,10 @@ pub struct SolverSettings {
     pub initial_volume_step: f64,
     /// Largest step in Ṽ.
     pub max_volume_step: f64,
+    /// Without contact, follow the path on a mesh of half the elements
+    /// per curve (when that leaves at least 100) and sharpen each reported
+    /// state on the full mesh.
+    pub two_level: bool,
 }
 
 impl Default for SolverSettings {
@@ -120,6 +124,7 @@ impl Default for SolverSettings {
             contact_stiffness: c.stiffness,
             initial_volume_step: e.continuation.initial_step,
             max_volume_step: e.continuation.max_step,
+            two_level: e.two_level,
         }
     }
 }

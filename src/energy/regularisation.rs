@@ -149,6 +149,16 @@ impl Spacing {
             Spacing::Graded(a) => 1.0 + a * (std::f64::consts::PI * (j as f64 + 0.5) / n as f64).cos(),
         }
     }
+
+    /// Normalised cumulative weights of the nodes of `n` segments: where
+    /// the equidistributed nodes sit along their curve's arc length (0 … 1).
+    pub fn fractions(&self, n: usize) -> Vec<f64> {
+        let mut s = vec![0.0; n + 1];
+        for j in 0..n {
+            s[j + 1] = s[j] + self.weight(j, n);
+        }
+        s.iter().map(|v| v / s[n]).collect()
+    }
 }
 
 #[cfg(test)]

@@ -55,7 +55,8 @@ pub fn set_verbose(on: bool) {
     VERBOSE.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
-fn log(msg: impl FnOnce() -> String) {
+/// Print `msg` when verbose.
+pub(crate) fn log(msg: impl FnOnce() -> String) {
     if VERBOSE.load(std::sync::atomic::Ordering::Relaxed) {
         eprintln!("{}", msg());
     }
@@ -129,6 +130,9 @@ pub struct Stats {
     pub rejected: usize,
     /// Failures retried with the path pinning perturbed ([`PERTURBATIONS`]).
     pub retries: usize,
+    /// Of `newton_iterations`, those on the coarse mesh of a two-level
+    /// evaporation path ([`crate::evaporation`]).
+    pub coarse_newton_iterations: usize,
 }
 
 impl Stats {
@@ -147,6 +151,7 @@ impl Stats {
         self.newton_iterations += other.newton_iterations;
         self.rejected += other.rejected;
         self.retries += other.retries;
+        self.coarse_newton_iterations += other.coarse_newton_iterations;
     }
 }
 

@@ -237,7 +237,10 @@ fn inactive_contact_changes_nothing() {
     // contact on and off must agree to solver tolerance.
     let p = floatdrop::config::Problem::worked_example().parameters;
     let ratios = [0.84, 0.75];
-    let free = path(&p, 100, &ratios, &EvaporationOptions::default());
+    // Contact paths are single-level, so is the path compared with (the
+    // two-level one's states differ by ≈ 1e-7: its consistency-load weights
+    // come from the coarse path).
+    let free = path(&p, 100, &ratios, &EvaporationOptions { two_level: false, ..Default::default() });
     let constrained = path(&p, 100, &ratios, &with_contact(0.1));
     for (f, c) in free.iter().zip(&constrained) {
         let (report, _) = state::contact_report(&c.model, &c.x).unwrap();

@@ -316,3 +316,49 @@ fn path_regularisation_does_not_change_the_reported_states() {
         assert!(d.iter().all(|v| *v < 1e-5), "path regularisation changes a reported state: {d:?}");
     }
 }
+
+#[test]
+fn the_two_level_path_reaches_the_states_of_the_full_mesh_path() {
+    // Without contact at N = 200 the path, and each stop's first lowering
+    // stage (to ε = 1e-4), run on a mesh of 25 elements per curve; each
+    // requested state is mapped onto N = 200, converged there and lowered
+    // to the model's ε and η. It must be the equilibrium the path on
+    // N = 200 throughout reaches (measured on the benchmark case: p 1e-8
+    // apart, nodes 1e-8), far closer than the mesh effect N = 100 → 200,
+    // with every element in the same regime.
+    let mut p = params(1.8, 1.0, -PI / 25.0, 0.6);
+    p.young = Some([18.0, 18.0]);
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let run = |two_level: bool| {
+        let opts = EvaporationOptions { two_level, ..Default::default() };
+        let mut out = Vec::new();
+        let stats = evaporate(&reference, laws(&p), &[0.75, 0.4], &opts, |s| {
+            out.push((
+                s.x.to_vec(),
+                std::array::from_fn::<_, 2, _>(|c| s.model.regimes(&s.model.layout.shape(s.x), c).unwrap()),
+            ))
+        })
+        .unwrap();
+        (out, stats)
+    };
+    let ((two, two_stats), (one, one_stats)) = (run(true), run(false));
+    println!(
+        "Newton iterations: two-level {} ({} of them at N = 100), full mesh {}",
+        two_stats.newton_iterations, two_stats.coarse_newton_iterations, one_stats.newton_iterations
+    );
+    assert!(two_stats.coarse_newton_iterations > 0 && one_stats.coarse_newton_iterations == 0);
+    let coarse = &path(&p, 100, &[0.75, 0.4], &EvaporationOptions::default());
+    let layout = floatdrop::evaporation::current_model(&reference, laws(&p), 1e-6).0.layout;
+    let pi = layout.p_index();
+    for (k, ((xa, ra), (xb, rb))) in two.iter().zip(&one).enumerate() {
+        let (a, b) = (layout.shape(xa), layout.shape(xb));
+        let nodes = (0..3)
+            .flat_map(|c| a.curves[c].iter().zip(&b.curves[c]).map(|(u, v)| u.distance(*v)).collect::<Vec<_>>())
+            .fold(0.0, f64::max);
+        let dp = (xa[pi] - xb[pi]).abs();
+        let mesh = (coarse[k].x[coarse[k].model.layout.p_index()] - xb[pi]).abs();
+        println!("state {k}: nodes {nodes:.1e}, p {dp:.1e} (N = 100 → 200 moves p {mesh:.1e})");
+        assert_eq!(ra, rb, "state {k}: an element's regime differs");
+        assert!(nodes < 1e-6 && dp < 1e-7 && dp < 1e-3 * mesh, "state {k}: nodes {nodes:.2e}, p {dp:.2e}");
+    }
+}

@@ -4,7 +4,7 @@
 use crate::common::{orders, params, sci};
 use floatdrop::analytic::{Lens, planar_meniscus_rise};
 use floatdrop::energy::regularisation::Spacing;
-use floatdrop::reference::{ReferenceOptions, solve};
+use floatdrop::reference::{ReferenceOptions, resampled, solve};
 use floatdrop::state::{summary, triple_line_balance, wall_slope};
 use std::f64::consts::PI;
 
@@ -323,4 +323,31 @@ fn a_saddle_is_left_along_its_unstable_mode_for_the_minimum() {
     assert_eq!(left, Some(0));
     assert!(after.energy < before);
     assert!((after.triple_line.r - stable.triple_line.r).abs() < 1e-8 && (after.energy - stable.energy).abs() < 1e-9);
+}
+
+#[test]
+fn a_resampled_reference_is_the_reference_solved_on_its_mesh() {
+    // The coarse level of a two-level evaporation path: the N = 200
+    // reference resampled at N = 100 and converged by Newton is the N = 100
+    // reference solved from the lens (the equilibrium is unique), to solver
+    // tolerance, in a few Newton iterations; with graded spacing as well.
+    for spacing in [Spacing::Uniform, Spacing::Graded(0.5)] {
+        let p = params(1.8, 1.0, -PI / 25.0, 0.6);
+        let opts = |n: usize| ReferenceOptions {
+            spacing: [Spacing::Uniform, spacing.clone(), spacing.clone()],
+            ..ReferenceOptions::new([n; 3])
+        };
+        let fine = solve(&p, &opts(200)).unwrap();
+        let direct = solve(&p, &opts(100)).unwrap();
+        let coarse = resampled(&fine, [100; 3], opts(100).continuation).unwrap();
+        let (a, b) = (coarse.shape(), direct.shape());
+        let d = (0..3)
+            .flat_map(|c| a.curves[c].iter().zip(&b.curves[c]).map(|(u, v)| u.distance(*v)).collect::<Vec<_>>())
+            .fold(0.0, f64::max);
+        let pi = coarse.model.layout.p_index();
+        let dp = (coarse.x[pi] - direct.x[pi]).abs();
+        println!("{spacing:?}: nodes {d:.1e}, p {dp:.1e}, {} Newton iterations", coarse.stats.newton_iterations);
+        assert!(d < 1e-9 && dp < 1e-9, "the resampled reference is another state: nodes {d:.2e}, p {dp:.2e}");
+        assert!(coarse.stats.newton_iterations <= 6);
+    }
 }
