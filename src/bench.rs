@@ -100,7 +100,7 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
     writeln!(
         w,
         "{:>6} {:>6} {:>8} {:>7} {:>8} {:>12} {:>12} {:>8} {:>10} {:>10} {:>14}",
-        "N", "to Ṽ", "contact", "levels", "threads", "median", "best", "steps", "Newton its", "at N/2", "its per step"
+        "N", "to Ṽ", "contact", "levels", "threads", "median", "best", "steps", "Newton its", "coarse", "its per step"
     )?;
     let case = evaporation_case();
     let per_solve = crate::parallel::threads_per_solve();
