@@ -22,6 +22,7 @@ use crate::energy::regularisation::Spacing;
 use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape, arc_fractions, resample};
 use crate::reference::ReferenceState;
 use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats, log};
+use crate::solver::newton::NewtonError;
 
 /// Options of an evaporation path.
 #[derive(Clone, Debug)]
@@ -142,8 +143,8 @@ pub fn evaporate(
 ) -> Result<Stats, ContinuationError> {
     let mut done = vec![false; volume_ratios.len()];
     let mut spent = Stats::default();
-    if let Some(elements) = coarse_elements(reference, opts) {
-        match two_level(reference, elements, laws, volume_ratios, opts, &mut on_state, &mut done) {
+    if let Some(meshes) = coarse_elements(reference, opts) {
+        match two_level(reference, &meshes, laws, volume_ratios, opts, &mut on_state, &mut done) {
             Ok(stats) => return Ok(stats),
             Err(stats) => {
                 log(|| "  two-level path failed: the path on the full mesh takes over".into());
@@ -175,82 +176,143 @@ pub const HANDOVER_SMOOTHING: f64 = 1e-4;
 /// Elements per curve of a two-level path's coarse mesh.
 pub const COARSE_ELEMENTS: usize = 25;
 
-/// The coarse mesh of a two-level path ([`COARSE_ELEMENTS`] per curve), if
-/// `opts` asks for one and every curve of `reference` has at least four
-/// times as many elements.
-fn coarse_elements(reference: &ReferenceState, opts: &EvaporationOptions) -> Option<[usize; 3]> {
-    let fits = reference.model.layout.elements.iter().all(|&n| n >= 4 * COARSE_ELEMENTS);
+/// The meshes of a two-level path below the full one, if `opts` asks for
+/// one and every curve of `reference` has at least four times
+/// [`COARSE_ELEMENTS`]: the path's mesh of [`COARSE_ELEMENTS`] per curve,
+/// then doubled while at most half the full mesh's smallest curve.
+fn coarse_elements(reference: &ReferenceState, opts: &EvaporationOptions) -> Option<Vec<usize>> {
+    let smallest = *reference.model.layout.elements.iter().min().expect("three curves");
     // A path at (or below) the handover ε throughout is the plain path.
     let smoothed_path = opts.smoothing < HANDOVER_SMOOTHING && opts.continuation.path_smoothing > HANDOVER_SMOOTHING;
-    (opts.two_level && opts.contact.is_none() && smoothed_path && fits).then_some([COARSE_ELEMENTS; 3])
+    if !(opts.two_level && opts.contact.is_none() && smoothed_path && smallest >= 4 * COARSE_ELEMENTS) {
+        return None;
+    }
+    Some(std::iter::successors(Some(COARSE_ELEMENTS), |n| Some(2 * n)).take_while(|n| 2 * n <= smallest).collect())
+}
+
+/// One mesh of a two-level path that converges the handed-over states:
+/// its model (the unknowns at Ṽ = 1 beside it), its solver and its
+/// reference curves.
+struct Level {
+    model: Model,
+    start: Vec<f64>,
+    cont: Continuation,
+    reference: Shape,
+}
+
+impl Level {
+    fn new(
+        reference: &ReferenceState,
+        laws: [Membrane; 2],
+        opts: &EvaporationOptions,
+        settings: ContinuationSettings,
+    ) -> Self {
+        let (mut model, start) = current_model(reference, laws, opts.pinning);
+        model.physics.smoothing = opts.smoothing;
+        let cont = Continuation::new(&model, settings);
+        Self { model, start, cont, reference: reference.shape() }
+    }
+
+    /// The state `x` of `from` (on the reference curves `from_ref`) mapped
+    /// onto this mesh and converged at the handover ε and the path η; the
+    /// consistency load's weights from it, as the single-level path takes
+    /// them from its last path state (at Ṽ = 1 the path has not moved and
+    /// they stay 1).
+    fn converge(&mut self, from: &Model, x: &[f64], from_ref: &Shape, pinning: f64) -> Result<Vec<f64>, NewtonError> {
+        let volume = from.physics.drop_volume;
+        let mut y = self.start.clone();
+        prolong(from, x, from_ref, &self.model, &self.reference, &mut y);
+        self.model.physics.set(Parameter::DropVolume, volume);
+        self.model.physics.smoothing = HANDOVER_SMOOTHING;
+        self.model.set_pinning(pinning);
+        if volume != 1.0 {
+            self.model.update_consistency_weights(&y);
+        }
+        let converged = self.cont.solve(&mut self.model, &mut y);
+        log(|| {
+            let n = self.model.layout.elements;
+            format!(
+                "  two-level: state at {volume} converged on {n:?} elements: {:?}",
+                converged.as_ref().map(|r| r.iterations)
+            )
+        });
+        converged?;
+        if volume != 1.0 {
+            self.model.update_consistency_weights(&y);
+        }
+        Ok(y)
+    }
 }
 
 /// The two-level path: the whole path, and each requested state's lowering
 /// down to ε = [`HANDOVER_SMOOTHING`] (the path pinning kept), on the
-/// coarse mesh; each such state mapped onto the full mesh ([`prolong`]),
-/// converged there and lowered to the model's ε and η. `done` marks the
-/// requested states handed over; `Err` carries the effort when the path
-/// failed on either mesh.
+/// coarsest of `meshes`; each such state mapped onto the next mesh
+/// ([`prolong`]) and converged there, up to the full mesh, where it is
+/// lowered to the model's ε and η (nested iteration: each mapping at most
+/// doubles the elements, except the first onto a full mesh four to eight
+/// times the coarse one). `done` marks the requested states handed over;
+/// `Err` carries the effort when the path failed on any mesh.
 fn two_level(
     reference: &ReferenceState,
-    elements: [usize; 3],
+    meshes: &[usize],
     laws: [Membrane; 2],
     volume_ratios: &[f64],
     opts: &EvaporationOptions,
     on_state: &mut impl FnMut(CurrentState<'_>),
     done: &mut [bool],
 ) -> Result<Stats, Stats> {
-    let coarse =
-        crate::reference::resampled(reference, elements, opts.continuation.clone()).map_err(|_| Stats::default())?;
+    let resampled = |n: usize| crate::reference::resampled(reference, [n; 3], opts.continuation.clone());
+    let coarse = resampled(meshes[0]).map_err(|_| Stats::default())?;
     let path_pinning = opts.continuation.path_pinning.max(opts.pinning);
     let coarse_opts =
         EvaporationOptions { smoothing: HANDOVER_SMOOTHING, pinning: path_pinning, two_level: false, ..opts.clone() };
-    let (mut fine, start) = current_model(reference, laws, opts.pinning);
     let settings =
         ContinuationSettings { path_smoothing: HANDOVER_SMOOTHING, path_pinning, ..opts.continuation.clone() };
-    let mut cont = Continuation::new(&fine, settings);
-    let (coarse_shape, fine_shape) = (coarse.shape(), reference.shape());
+    let mut between = Vec::new();
+    for &n in &meshes[1..] {
+        let r = resampled(n).map_err(|_| Stats::default())?;
+        between.push(Level::new(&r, laws, opts, settings.clone()));
+    }
+    let mut full = Level::new(reference, laws, opts, settings);
+    let coarse_shape = coarse.shape();
+    let mut between_effort = Stats::default();
     let mut failed = false;
     let coarse_stats = single_level(&coarse, laws, volume_ratios, &coarse_opts, |st| {
         let Some(k) = st.index.filter(|_| !failed) else { return };
-        let volume = st.model.physics.drop_volume;
-        let mut x = start.clone();
-        prolong(st.model, st.x, &coarse_shape, &fine, &fine_shape, &mut x);
-        fine.physics.set(Parameter::DropVolume, volume);
-        fine.physics.smoothing = HANDOVER_SMOOTHING;
-        fine.set_pinning(path_pinning);
-        // The consistency load's weights from this state (then from its
-        // convergence at the handover ε), as the single-level path takes
-        // them from its last path state; at Ṽ = 1 the path has not moved
-        // and they stay 1.
-        if volume != 1.0 {
-            fine.update_consistency_weights(&x);
+        // Up the meshes to the full one.
+        let mut state = (st.model, st.x.to_vec(), &coarse_shape);
+        for level in &mut between {
+            let before = level.cont.stats.newton_iterations;
+            let converged = level.converge(state.0, &state.1, state.2, path_pinning);
+            between_effort.newton_iterations += level.cont.stats.newton_iterations - before;
+            let Ok(y) = converged else {
+                failed = true;
+                return;
+            };
+            state = (&level.model, y, &level.reference);
         }
-        let converged = cont.solve(&mut fine, &mut x);
-        log(|| {
-            format!("  two-level: state at {volume} on the full mesh: {:?}", converged.as_ref().map(|r| r.iterations))
-        });
-        if converged.is_err() {
+        let Ok(mut x) = full.converge(state.0, &state.1, state.2, path_pinning) else {
             failed = true;
             return;
-        }
-        if volume != 1.0 {
-            fine.update_consistency_weights(&x);
-        }
-        fine.physics.smoothing = opts.smoothing;
-        fine.set_pinning(opts.pinning);
+        };
+        full.model.physics.smoothing = opts.smoothing;
+        full.model.set_pinning(opts.pinning);
         let mut coarse_effort = st.stats.clone();
+        coarse_effort.absorb(&between_effort);
         coarse_effort.coarse_newton_iterations = coarse_effort.newton_iterations;
-        let lowered = cont.natural_path(&mut fine, Parameter::DropVolume, &[volume], &mut x, |_, m, x, s| {
-            let mut stats = s.clone();
-            stats.absorb(&coarse_effort);
-            on_state(CurrentState { index: Some(k), model: m, x, stats: &stats });
-            done[k] = true;
-        });
+        let volume = st.model.physics.drop_volume;
+        let lowered =
+            full.cont.natural_path(&mut full.model, Parameter::DropVolume, &[volume], &mut x, |_, m, x, s| {
+                let mut stats = s.clone();
+                stats.absorb(&coarse_effort);
+                on_state(CurrentState { index: Some(k), model: m, x, stats: &stats });
+                done[k] = true;
+            });
         failed = lowered.is_err();
     });
-    let mut stats = cont.stats.clone();
-    let coarse_stats = coarse_stats.unwrap_or_default();
+    let mut stats = full.cont.stats.clone();
+    let mut coarse_stats = coarse_stats.unwrap_or_default();
+    coarse_stats.absorb(&between_effort);
     stats.absorb(&Stats { coarse_newton_iterations: coarse_stats.newton_iterations, ..coarse_stats });
     if failed || done.iter().any(|d| !d) { Err(stats) } else { Ok(stats) }
 }
