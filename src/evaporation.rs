@@ -12,6 +12,15 @@
 //! retries ([`crate::solver::continuation`]); each requested state is handed
 //! over as soon as it converges, so a path that cannot go on keeps them.
 //!
+//! Two-level path (without contact, every curve ≥ 4 × [`COARSE_ELEMENTS`]):
+//! the path, and each stop's first lowering stage to ε =
+//! [`HANDOVER_SMOOTHING`], run on a mesh of [`COARSE_ELEMENTS`] per curve
+//! (its reference resampled from the full one); each stop's state is
+//! mapped ([`prolong`]) up nested meshes of twice the elements, converged
+//! on each, and on the full mesh lowered to the model's ε and η. The
+//! reported states are equilibria of the full mesh, as on the single-level
+//! path; only the route to them is coarse (docs/method.md §4).
+//!
 //! Reference: SPEC §4 (quasi-static evaporation); source paper §3.4.2.
 
 use crate::assembly::{Caps, Layout, Model, Parameter};

@@ -100,9 +100,9 @@ pub struct SolverSettings {
     pub initial_volume_step: f64,
     /// Largest step in Ṽ.
     pub max_volume_step: f64,
-    /// Without contact, follow the path on a mesh of half the elements
-    /// per curve (when that leaves at least 100) and sharpen each reported
-    /// state on the full mesh.
+    /// Without contact, follow the path on a mesh of 25 elements per curve
+    /// (when every curve has at least 100) and converge and sharpen each
+    /// reported state on the full mesh (see `evaporation`).
     pub two_level: bool,
 }
 

@@ -130,7 +130,7 @@ pub struct Stats {
     pub rejected: usize,
     /// Failures retried with the path pinning perturbed ([`PERTURBATIONS`]).
     pub retries: usize,
-    /// Of `newton_iterations`, those on the coarse mesh of a two-level
+    /// Of `newton_iterations`, those on the coarser meshes of a two-level
     /// evaporation path ([`crate::evaporation`]).
     pub coarse_newton_iterations: usize,
 }
