@@ -148,11 +148,24 @@ pub fn evaporate(
     laws: [Membrane; 2],
     volume_ratios: &[f64],
     opts: &EvaporationOptions,
+    on_state: impl FnMut(CurrentState<'_>),
+) -> Result<Stats, ContinuationError> {
+    evaporate_on(reference, coarse_elements(reference, opts), laws, volume_ratios, opts, on_state)
+}
+
+/// [`evaporate`] with the coarser meshes of a two-level path given (`None`:
+/// the single-level path).
+fn evaporate_on(
+    reference: &ReferenceState,
+    meshes: Option<Vec<usize>>,
+    laws: [Membrane; 2],
+    volume_ratios: &[f64],
+    opts: &EvaporationOptions,
     mut on_state: impl FnMut(CurrentState<'_>),
 ) -> Result<Stats, ContinuationError> {
     let mut done = vec![false; volume_ratios.len()];
     let mut spent = Stats::default();
-    if let Some(meshes) = coarse_elements(reference, opts) {
+    if let Some(meshes) = meshes {
         match two_level(reference, &meshes, laws, volume_ratios, opts, &mut on_state, &mut done) {
             Ok(stats) => return Ok(stats),
             Err(stats) => {
@@ -396,4 +409,46 @@ fn single_level(
         }
     }
     Ok(cont.stats.clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reference::{ReferenceOptions, solve};
+
+    #[test]
+    fn a_failing_two_level_path_hands_the_remaining_states_to_the_single_level_one() {
+        // Coarse meshes too coarse to carry the benchmark path (3 and 6
+        // elements per curve): the two-level path reaches Ṽ = 0.75 and
+        // fails on the way to 0.4; every requested state must still come,
+        // once, in order, the rest from the single-level path, with the
+        // failed attempt's effort counted.
+        let p = crate::bench::evaporation_case();
+        let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+        let ratios = [0.75, 0.4];
+        let run = |meshes: Option<Vec<usize>>| {
+            let mut states = Vec::new();
+            let stats = evaporate_on(&reference, meshes, laws(&p), &ratios, &EvaporationOptions::default(), |s| {
+                states.push((s.index, s.x.to_vec()))
+            })
+            .unwrap();
+            (states, stats)
+        };
+        let (single, single_stats) = run(None);
+        let (fallen, fallen_stats) = run(Some(vec![3, 6]));
+        assert_eq!(fallen.iter().map(|s| s.0).collect::<Vec<_>>(), vec![Some(0), Some(1)]);
+        assert!(fallen_stats.coarse_newton_iterations > 0, "the coarse attempt's effort is counted");
+        assert!(fallen_stats.newton_iterations > single_stats.newton_iterations);
+        let d: Vec<f64> = fallen
+            .iter()
+            .zip(&single)
+            .map(|((_, a), (_, b))| a.iter().zip(b).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max))
+            .collect();
+        println!("states differ from the single-level ones by {:.2e} and {:.2e}", d[0], d[1]);
+        // Measured: Ṽ = 0.75 handed over by the two-level path (6e-8, its
+        // usual difference), Ṽ = 0.4 by the single-level path after the
+        // fallback (2e-14: the same path but for the stop at 0.75).
+        assert!(d[0] < 1e-6, "the two-level state differs by {:.2e}", d[0]);
+        assert!(d[1] < 1e-10, "Ṽ = 0.4 did not come from the single-level path: {:.2e}", d[1]);
+    }
 }
