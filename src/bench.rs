@@ -163,7 +163,12 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
                 stats.newton_iterations as f64 / stats.steps.max(1) as f64,
                 levels = if stats.coarse_newton_iterations > 0 { 2 } else { 1 },
             )?,
-            Err(e) => writeln!(w, "{n:>6} {target:>6} {on:>8} {threads:>8} failed after {:.3?}: {e}", median(times))?,
+            Err(e) => writeln!(
+                w,
+                "{n:>6} {target:>6} {on:>8} {:>7} {threads:>8} failed after {:.3?}: {e}",
+                "",
+                median(times)
+            )?,
         }
     }
     let more = if quick { format!("the full bench adds {draws} draws") } else { format!("{draws} draws below") };

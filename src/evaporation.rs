@@ -28,7 +28,7 @@ use crate::config::Parameters;
 use crate::energy::contact::Barrier;
 use crate::energy::membrane::Membrane;
 use crate::energy::regularisation::Spacing;
-use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape, arc_fractions, resample};
+use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape, resample};
 use crate::reference::ReferenceState;
 use crate::solver::continuation::{Continuation, ContinuationError, ContinuationSettings, Stats, log};
 use crate::solver::newton::NewtonError;
@@ -229,8 +229,7 @@ impl Level {
         opts: &EvaporationOptions,
         settings: ContinuationSettings,
     ) -> Self {
-        let (mut model, start) = current_model(reference, laws, opts.pinning);
-        model.physics.smoothing = opts.smoothing;
+        let (model, start) = current_model(reference, laws, opts.pinning);
         let cont = Continuation::new(&model, settings);
         Self { model, start, cont, reference: reference.shape() }
     }
@@ -319,9 +318,7 @@ fn two_level(
         };
         full.model.physics.smoothing = opts.smoothing;
         full.model.set_pinning(opts.pinning);
-        let mut coarse_effort = st.stats.clone();
-        coarse_effort.absorb(&between_effort);
-        coarse_effort.coarse_newton_iterations = coarse_effort.newton_iterations;
+        let coarse_effort = on_coarser_meshes(st.stats, &between_effort);
         let volume = st.model.physics.drop_volume;
         let lowered =
             full.cont.natural_path(&mut full.model, Parameter::DropVolume, &[volume], &mut x, |_, m, x, s| {
@@ -333,10 +330,17 @@ fn two_level(
         failed = lowered.is_err();
     });
     let mut stats = full.cont.stats.clone();
-    let mut coarse_stats = coarse_stats.unwrap_or_default();
-    coarse_stats.absorb(&between_effort);
-    stats.absorb(&Stats { coarse_newton_iterations: coarse_stats.newton_iterations, ..coarse_stats });
+    stats.absorb(&on_coarser_meshes(&coarse_stats.unwrap_or_default(), &between_effort));
     if failed || done.iter().any(|d| !d) { Err(stats) } else { Ok(stats) }
+}
+
+/// The effort of the coarse path and of the convergences between it and
+/// the full mesh, all counted as on the coarser meshes.
+fn on_coarser_meshes(path: &Stats, between: &Stats) -> Stats {
+    let mut effort = path.clone();
+    effort.absorb(between);
+    effort.coarse_newton_iterations = effort.newton_iterations;
+    effort
 }
 
 /// The coarse current state `xc` of the model `coarse` (on the reference
@@ -351,7 +355,8 @@ pub fn prolong(coarse: &Model, xc: &[f64], coarse_ref: &Shape, fine: &Model, fin
             let (nc, nf) = (coarse.layout.elements[c], fine.layout.elements[c]);
             resample(&coarse.spacing[c].fractions(nc), &shape.curves[c], &fine.spacing[c].fractions(nf))
         } else {
-            resample(&arc_fractions(&coarse_ref.curves[c]), &shape.curves[c], &arc_fractions(&fine_ref.curves[c]))
+            let s0 = |cap: &[Point]| crate::state::reference_arclength(cap);
+            resample(&s0(&coarse_ref.curves[c]), &shape.curves[c], &s0(&fine_ref.curves[c]))
         }
     });
     fine.layout.set_shape(&Shape { curves }, x);

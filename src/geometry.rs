@@ -173,41 +173,20 @@ pub fn polyline_sum(points: &[Point], f: impl Fn(Point, Point) -> SegmentJet) ->
     points.windows(2).map(|w| f(w[0], w[1]).value).sum()
 }
 
-/// Normalised cumulative arc length of a polyline's nodes: 0 at the first,
-/// 1 at the last.
-pub fn arc_fractions(points: &[Point]) -> Vec<f64> {
-    let mut s = Vec::with_capacity(points.len());
-    s.push(0.0);
-    for w in points.windows(2) {
-        s.push(s[s.len() - 1] + w[0].distance(w[1]));
-    }
-    let total = s[s.len() - 1];
-    s.iter().map(|v| v / total).collect()
-}
-
-/// The piecewise linear function with `values` at the increasing
-/// parameters `from` (0 … 1), evaluated at the parameters `to`: the end
-/// values are kept exactly.
-pub fn interpolate(from: &[f64], values: &[f64], to: &[f64]) -> Vec<f64> {
-    assert_eq!(from.len(), values.len(), "one parameter per value");
+/// The polyline through `points`, whose nodes sit at the increasing
+/// parameters `from` (0 … 1), evaluated at the parameters `to`: linear
+/// between nodes, so the end points are kept exactly and every new node
+/// lies on the old polyline.
+pub fn resample(from: &[f64], points: &[Point], to: &[f64]) -> Vec<Point> {
+    assert_eq!(from.len(), points.len(), "one parameter per node");
     to.iter()
         .map(|&u| {
             let j = from.partition_point(|&v| v <= u).clamp(1, from.len() - 1) - 1;
             let t = ((u - from[j]) / (from[j + 1] - from[j])).clamp(0.0, 1.0);
-            let (a, b) = (values[j], values[j + 1]);
-            if t == 1.0 { b } else { a + t * (b - a) }
+            let (a, b) = (points[j], points[j + 1]);
+            if t == 1.0 { b } else { Point::new(a.r + t * (b.r - a.r), a.z + t * (b.z - a.z)) }
         })
         .collect()
-}
-
-/// The polyline through `points`, whose nodes sit at the increasing
-/// parameters `from` (0 … 1), evaluated at the parameters `to`
-/// ([`interpolate`] of r and z): the end points are kept exactly and
-/// every new node lies on the old polyline.
-pub fn resample(from: &[f64], points: &[Point], to: &[f64]) -> Vec<Point> {
-    let r = interpolate(from, &points.iter().map(|p| p.r).collect::<Vec<_>>(), to);
-    let z = interpolate(from, &points.iter().map(|p| p.z).collect::<Vec<_>>(), to);
-    r.into_iter().zip(z).map(|(r, z)| Point::new(r, z)).collect()
 }
 
 /// Whether the closed segments [a, b] and [c, d] intersect (touching counts).
@@ -394,8 +373,8 @@ pub(crate) mod tests {
             (0..=n).map(|i| (i as f64 / n as f64) * PI / 2.0).map(|t| Point::new(t.sin(), t.cos())).collect()
         };
         let coarse = arc(32);
-        let to: Vec<f64> = (0..=64).map(|i| i as f64 / 64.0).collect();
-        let fine = resample(&arc_fractions(&coarse), &coarse, &to);
+        let fractions = |n: usize| -> Vec<f64> { (0..=n).map(|i| i as f64 / n as f64).collect() };
+        let fine = resample(&fractions(32), &coarse, &fractions(64));
         assert_eq!((fine[0], fine[64]), (coarse[0], coarse[32]));
         let h = coarse[0].distance(coarse[1]);
         for (i, q) in fine.iter().enumerate() {

@@ -239,7 +239,8 @@ fn inactive_contact_changes_nothing() {
     let ratios = [0.84, 0.75];
     // Contact paths are single-level, so is the path compared with (the
     // two-level one's states differ by ≈ 1e-7: its consistency-load weights
-    // come from the coarse path).
+    // come from the state handed over at ε = 1e-4, not from the path's at
+    // 1e-3).
     let free = path(&p, 100, &ratios, &EvaporationOptions { two_level: false, ..Default::default() });
     let constrained = path(&p, 100, &ratios, &with_contact(0.1));
     for (f, c) in free.iter().zip(&constrained) {

@@ -343,7 +343,7 @@ fn the_two_level_path_reaches_the_states_of_the_full_mesh_path() {
     };
     let ((two, two_stats), (one, one_stats)) = (run(true), run(false));
     println!(
-        "Newton iterations: two-level {} ({} of them at N = 100), full mesh {}",
+        "Newton iterations: two-level {} ({} of them on the coarser meshes), full mesh {}",
         two_stats.newton_iterations, two_stats.coarse_newton_iterations, one_stats.newton_iterations
     );
     assert!(two_stats.coarse_newton_iterations > 0 && one_stats.coarse_newton_iterations == 0);
