@@ -20,6 +20,9 @@
 //!   digits and heavy-tailed, so one run is one draw — and the ratio of the
 //!   draws' median time to that of runs without contact interleaved with
 //!   them (robust to the machine's drift between rows).
+//! - Parts of one Newton iteration at that path's contact state (not with
+//!   --quick): evaluation, factorisation, solve and step limit, with and
+//!   without the contact model, best of repeated calls.
 //! - Sweep `paper-a` (9 points to Ṽ = 0.4, N = 200): wall time on 1 and on all
 //!   cores, without contact and (not with --quick) with the preset's contact.
 //! - Profile extraction of a 1280 × 1024 side view (the worked example at
@@ -175,6 +178,7 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
     writeln!(w, "(a contact row is one draw of an effort chaotic in the last digits: {more})")?;
     if !quick {
         perturbed_contact_rows(w, &case, plain_200, draws)?;
+        contact_part_rows(w, &case)?;
     }
     sweep_rows(w, quick)?;
     extraction_rows(w, quick)?;
@@ -245,6 +249,61 @@ fn perturbed_contact_rows(
         w,
         "contact, N = 200, to Ṽ = 0.4, {draws} draws of path η × (1 + k·1e-9): {summary}, {retries} retries, {failed} stopped"
     )
+}
+
+/// Where a contact iteration's time goes: at the contact path's state at
+/// Ṽ = 0.4 (N = 200), the best of repeated calls of each part of a Newton
+/// iteration — evaluation of F and J, factorisation, solve, the collision
+/// check's step limit — with the contact model and with the same state's
+/// model without contact. An iteration of the contact path makes ≈ 1.6
+/// evaluations, 1.2 step limits, 1 factorisation and 1.5 solves
+/// (docs/method.md §4, "Where a contact iteration's time goes").
+fn contact_part_rows(w: &mut impl Write, case: &Parameters) -> io::Result<()> {
+    let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
+    let laws = evaporation::laws(case);
+    let opts = EvaporationOptions { contact: Some(evaporation::ContactOptions::default()), ..Default::default() };
+    let mut state = None;
+    evaporation::evaporate(&reference, laws, &[0.4], &opts, |st| state = Some((st.model.clone(), st.x.to_vec())))
+        .map_err(io::Error::other)?;
+    let (with, x) = state.expect("the stop is handed out");
+    let (mut without, _) = evaporation::current_model(&reference, laws, with.physics.pinning);
+    without.physics = with.physics.clone();
+    without.update_consistency_weights(&x);
+    let pairs = with.contact().map_or(0, |cm| cm.candidates.len());
+    writeln!(
+        w,
+        "\nparts of a Newton iteration at the contact state (N = 200, Ṽ = 0.4, {pairs} candidate pairs), best of 15 × 200 calls:"
+    )?;
+    writeln!(w, "{:>10} {:>12} {:>12} {:>12} {:>12}", "contact", "evaluation", "factor", "solve", "step limit")?;
+    let best = |f: &mut dyn FnMut()| {
+        (0..15)
+            .map(|_| {
+                let t = Instant::now();
+                (0..200).for_each(|_| f());
+                t.elapsed() / 200
+            })
+            .min()
+            .expect("fifteen rounds")
+    };
+    for (name, model) in [("on", &with), ("off", &without)] {
+        let (mut f, mut jac) = (vec![0.0; x.len()], vec![0.0; model.pattern().nnz()]);
+        let mut ok = true;
+        let evaluation = best(&mut || ok &= model.evaluate(&x, &mut f, Some(&mut jac)).is_ok());
+        let mut lu = crate::linalg::KktSolver::new(model.pattern(), Some(&model.structure()));
+        let factor = best(&mut || ok &= lu.factor(&jac).is_ok());
+        let mut dx = f.clone();
+        let solve = best(&mut || {
+            dx.copy_from_slice(&f);
+            ok &= lu.solve(&mut dx).is_ok();
+        });
+        dx.iter_mut().for_each(|v| *v = -*v);
+        let limit = best(&mut || ok &= model.contact_step_limit(&x, &dx) > 0.0);
+        if !ok {
+            return Err(io::Error::other("a part of a Newton iteration failed at the converged contact state"));
+        }
+        writeln!(w, "{name:>10} {evaluation:>12.1?} {factor:>12.1?} {solve:>12.1?} {limit:>12.1?}")?;
+    }
+    Ok(())
 }
 
 /// Wall time of the paper-a sweep into a fresh temporary directory.
