@@ -407,6 +407,14 @@ pub enum InvalidState {
         /// Node index.
         node: usize,
     },
+    /// Two segments of the curves cross (a state mapped from another mesh).
+    #[error("{curve_a} crosses {curve_b}")]
+    Crossing {
+        /// First curve's name.
+        curve_a: &'static str,
+        /// Second curve's name.
+        curve_b: &'static str,
+    },
 }
 
 /// Slots of one segment: its four unknowns and where its Hessian and its

@@ -17,13 +17,16 @@
 //! [`HANDOVER_SMOOTHING`], run on a mesh of [`COARSE_ELEMENTS`] per curve
 //! (its reference resampled from the full one); each stop's state is
 //! mapped ([`prolong`]) up nested meshes of twice the elements, converged
-//! on each, and on the full mesh lowered to the model's ε and η. The
+//! on each, and on the full mesh lowered to the model's ε and η. With
+//! contact (every curve ≥ 2 × [`CONTACT_COARSE_ELEMENTS`]) likewise from
+//! [`CONTACT_COARSE_ELEMENTS`] per curve, handing over at ε =
+//! [`CONTACT_HANDOVER_SMOOTHING`], each mesh with its own barrier. The
 //! reported states are equilibria of the full mesh, as on the single-level
 //! path; only the route to them is coarse (docs/method.md §4).
 //!
 //! Reference: SPEC §4 (quasi-static evaporation); source paper §3.4.2.
 
-use crate::assembly::{Caps, Layout, Model, Parameter};
+use crate::assembly::{Caps, InvalidState, Layout, Model, Parameter};
 use crate::config::Parameters;
 use crate::energy::contact::Barrier;
 use crate::energy::membrane::Membrane;
@@ -45,10 +48,11 @@ pub struct EvaporationOptions {
     /// Non-penetration, when on (`None`, the default here, is the source
     /// paper's model; configurations default to `contact = true`).
     pub contact: Option<ContactOptions>,
-    /// Follow a path without contact on a coarse mesh of
+    /// Follow the path on a coarse mesh — without contact of
     /// [`COARSE_ELEMENTS`] per curve (where the full mesh has at least four
-    /// times as many) and sharpen each requested state on the full mesh
-    /// (the module's two-level path).
+    /// times as many), with contact of [`CONTACT_COARSE_ELEMENTS`] (where
+    /// it has at least twice as many) — and sharpen each requested state on
+    /// the full mesh (the module's two-level path).
     pub two_level: bool,
 }
 
@@ -140,8 +144,8 @@ pub struct CurrentState<'a> {
 
 /// Follow the evaporation path through `volume_ratios` (ordered away from 1,
 /// as [`crate::config::Problem`] keeps them), calling `on_state` for each.
-/// Without contact and with [`EvaporationOptions::two_level`], the path
-/// runs on the coarse mesh; should that fail anywhere, the requested
+/// With [`EvaporationOptions::two_level`] and a fine enough mesh, the path
+/// runs on a coarse mesh; should that fail anywhere, the requested
 /// states not yet handed over are computed by the path on the full mesh.
 pub fn evaporate(
     reference: &ReferenceState,
@@ -153,11 +157,11 @@ pub fn evaporate(
     evaporate_on(reference, coarse_elements(reference, opts), laws, volume_ratios, opts, on_state)
 }
 
-/// [`evaporate`] with the coarser meshes of a two-level path given (`None`:
-/// the single-level path).
+/// [`evaporate`] with the two-level path's plan given (`None`: the
+/// single-level path).
 fn evaporate_on(
     reference: &ReferenceState,
-    meshes: Option<Vec<usize>>,
+    plan: Option<Plan>,
     laws: [Membrane; 2],
     volume_ratios: &[f64],
     opts: &EvaporationOptions,
@@ -165,12 +169,12 @@ fn evaporate_on(
 ) -> Result<Stats, ContinuationError> {
     let mut done = vec![false; volume_ratios.len()];
     let mut spent = Stats::default();
-    if let Some(meshes) = meshes {
-        match two_level(reference, &meshes, laws, volume_ratios, opts, &mut on_state, &mut done) {
+    if let Some(plan) = plan {
+        match two_level(reference, &plan, laws, volume_ratios, opts, &mut on_state, &mut done) {
             Ok(stats) => return Ok(stats),
             Err(stats) => {
                 log(|| "  two-level path failed: the path on the full mesh takes over".into());
-                spent = stats;
+                spent = Stats { fallbacks: stats.fallbacks + 1, ..stats };
             }
         }
     }
@@ -198,18 +202,64 @@ pub const HANDOVER_SMOOTHING: f64 = 1e-4;
 /// Elements per curve of a two-level path's coarse mesh.
 pub const COARSE_ELEMENTS: usize = 25;
 
-/// The meshes of a two-level path below the full one, if `opts` asks for
-/// one and every curve of `reference` has at least four times
-/// [`COARSE_ELEMENTS`]: the path's mesh of [`COARSE_ELEMENTS`] per curve,
-/// then doubled while at most half the full mesh's smallest curve.
-fn coarse_elements(reference: &ReferenceState, opts: &EvaporationOptions) -> Option<Vec<usize>> {
+/// Smoothing ε at which a two-level contact path hands a requested state
+/// to the full mesh: after the lowering's first (thousandfold) stage, the
+/// costly one, where the slack of Γ2 folds and presses against itself, Γ1
+/// and Γ3. At ε = 1e-4 the pressed fold of the coarser mesh (d̂ scales with
+/// it) is not the full mesh's, and the full mesh took as long to lower it
+/// again (docs/method.md §4, "Two-level contact path").
+pub const CONTACT_HANDOVER_SMOOTHING: f64 = 1e-6;
+
+/// Fewest elements per curve of a two-level contact path's coarser mesh:
+/// from 200 on the single-level contact path's lowering takes its
+/// thousandfold stages (from 100 onto 200 the two-level path took
+/// 0.75–0.9 of the time and ended 6.1e-7 higher in energy; from 50 or 25
+/// the full mesh did not converge the mapped state).
+pub const CONTACT_COARSE_ELEMENTS: usize = 200;
+
+/// The coarser meshes of a two-level path and the smoothing ε at which
+/// each requested state is handed from one to the next.
+#[derive(Clone, Debug, PartialEq)]
+struct Plan {
+    /// Elements per curve of each mesh below the full one, coarsest first.
+    meshes: Vec<usize>,
+    /// ε of the handover ([`HANDOVER_SMOOTHING`], or
+    /// [`CONTACT_HANDOVER_SMOOTHING`] with contact).
+    handover: f64,
+    /// Whether the coarse mesh lowers the pinning η to the model's too, so
+    /// that the full mesh lowers ε only (with contact: lowering η at a
+    /// pressed fold of the full mesh after the handover stalled for
+    /// thousands of iterations at some points; on the coarse mesh it takes
+    /// a few).
+    lower_pinning: bool,
+}
+
+/// The two-level path of `opts` on `reference`, if it asks for one and the
+/// mesh allows it. Without contact, when every curve has at least four
+/// times [`COARSE_ELEMENTS`]: the path's mesh of [`COARSE_ELEMENTS`] per
+/// curve, then doubled while at most half the full mesh's smallest curve.
+/// With contact, when every curve has at least twice
+/// [`CONTACT_COARSE_ELEMENTS`]: the path's mesh of
+/// [`CONTACT_COARSE_ELEMENTS`], doubled likewise.
+fn coarse_elements(reference: &ReferenceState, opts: &EvaporationOptions) -> Option<Plan> {
     let smallest = *reference.model.layout.elements.iter().min().expect("three curves");
-    // A path at (or below) the handover ε throughout is the plain path.
-    let smoothed_path = opts.smoothing < HANDOVER_SMOOTHING && opts.continuation.path_smoothing > HANDOVER_SMOOTHING;
-    if !(opts.two_level && opts.contact.is_none() && smoothed_path && smallest >= 4 * COARSE_ELEMENTS) {
+    if !opts.two_level {
         return None;
     }
-    Some(std::iter::successors(Some(COARSE_ELEMENTS), |n| Some(2 * n)).take_while(|n| 2 * n <= smallest).collect())
+    let contact = opts.contact.is_some();
+    let (coarsest, handover) = match contact {
+        false => (COARSE_ELEMENTS, HANDOVER_SMOOTHING),
+        true => (CONTACT_COARSE_ELEMENTS, CONTACT_HANDOVER_SMOOTHING),
+    };
+    // A path at (or below) the handover ε throughout is the plain path; at
+    // the full mesh a lowering follows the handover.
+    let smoothed_path = opts.smoothing < handover && opts.continuation.path_smoothing > handover;
+    let least = if contact { 2 * coarsest } else { 4 * coarsest };
+    if !(smoothed_path && smallest >= least) {
+        return None;
+    }
+    let meshes = std::iter::successors(Some(coarsest), |n| Some(2 * n)).take_while(|n| 2 * n <= smallest).collect();
+    Some(Plan { meshes, handover, lower_pinning: contact })
 }
 
 /// One mesh of a two-level path that converges the handed-over states:
@@ -220,6 +270,8 @@ struct Level {
     start: Vec<f64>,
     cont: Continuation,
     reference: Shape,
+    /// ε at which handed-over states are converged.
+    handover: f64,
 }
 
 impl Level {
@@ -229,22 +281,38 @@ impl Level {
         opts: &EvaporationOptions,
         settings: ContinuationSettings,
     ) -> Self {
-        let (model, start) = current_model(reference, laws, opts.pinning);
+        let (mut model, start) = current_model(reference, laws, opts.pinning);
+        if let Some(c) = &opts.contact {
+            enable_contact(&mut model, reference, c, &start);
+        }
+        let handover = settings.path_smoothing;
         let cont = Continuation::new(&model, settings);
-        Self { model, start, cont, reference: reference.shape() }
+        Self { model, start, cont, reference: reference.shape(), handover }
     }
 
     /// The state `x` of `from` (on the reference curves `from_ref`) mapped
-    /// onto this mesh and converged at the handover ε and the path η; the
+    /// onto this mesh and converged at the handover ε and `pinning`; the
     /// consistency load's weights from it, as the single-level path takes
     /// them from its last path state (at Ṽ = 1 the path has not moved and
-    /// they stay 1).
+    /// they stay 1). With contact the mapped state must not cross, the
+    /// candidates are rebuilt at it, and a solve that does not converge
+    /// hands on its last iterate.
     fn converge(&mut self, from: &Model, x: &[f64], from_ref: &Shape, pinning: f64) -> Result<Vec<f64>, NewtonError> {
         let volume = from.physics.drop_volume;
         let mut y = self.start.clone();
         prolong(from, x, from_ref, &self.model, &self.reference, &mut y);
+        if self.model.contact().is_some() {
+            // The finer polyline is inscribed in the coarser one: it can
+            // cut a corner through a pressed neighbour.
+            if let Some(c) = crate::state::crossings(&self.model.layout.shape(&y)).first() {
+                let crossing = InvalidState::Crossing { curve_a: c.curve_a, curve_b: c.curve_b };
+                log(|| format!("  two-level: the mapped state is invalid: {crossing}"));
+                return Err(NewtonError::InvalidStart(crossing));
+            }
+            self.cont.refresh(&mut self.model, &y);
+        }
         self.model.physics.set(Parameter::DropVolume, volume);
-        self.model.physics.smoothing = HANDOVER_SMOOTHING;
+        self.model.physics.smoothing = self.handover;
         self.model.set_pinning(pinning);
         if volume != 1.0 {
             self.model.update_consistency_weights(&y);
@@ -257,7 +325,18 @@ impl Level {
                 converged.as_ref().map(|r| r.iterations)
             )
         });
-        converged?;
+        match converged {
+            // A fold mapped onto a finer mesh has a small Newton basin at
+            // the handover ε; the full mesh's lowering, with its retries,
+            // starts from the last iterate instead (a failure there falls
+            // back to the single-level path).
+            Err(e) if self.model.contact().is_some() => {
+                log(|| format!("  two-level: not converged at the handover ({e}): lowered from the last iterate"));
+            }
+            converged => {
+                converged?;
+            }
+        }
         if volume != 1.0 {
             self.model.update_consistency_weights(&y);
         }
@@ -266,29 +345,32 @@ impl Level {
 }
 
 /// The two-level path: the whole path, and each requested state's lowering
-/// down to ε = [`HANDOVER_SMOOTHING`] (the path pinning kept), on the
-/// coarsest of `meshes`; each such state mapped onto the next mesh
+/// down to the plan's handover ε (at the path pinning, or lowered to the
+/// model's with `lower_pinning`), on the
+/// coarsest of its meshes; each such state mapped onto the next mesh
 /// ([`prolong`]) and converged there, up to the full mesh, where it is
-/// lowered to the model's ε and η (nested iteration: each mapping at most
-/// doubles the elements, except the first onto a full mesh four to eight
-/// times the coarse one). `done` marks the requested states handed over;
+/// lowered to the model's ε and η (nested iteration: each mapping doubles
+/// the elements, the last one onto the full mesh less than quadruples
+/// them). `done` marks the requested states handed over;
 /// `Err` carries the effort when the path failed on any mesh.
 fn two_level(
     reference: &ReferenceState,
-    meshes: &[usize],
+    plan: &Plan,
     laws: [Membrane; 2],
     volume_ratios: &[f64],
     opts: &EvaporationOptions,
     on_state: &mut impl FnMut(CurrentState<'_>),
     done: &mut [bool],
 ) -> Result<Stats, Stats> {
+    let (meshes, handover) = (&plan.meshes, plan.handover);
     let resampled = |n: usize| crate::reference::resampled(reference, [n; 3], opts.continuation.clone());
     let coarse = resampled(meshes[0]).map_err(|_| Stats::default())?;
-    let path_pinning = opts.continuation.path_pinning.max(opts.pinning);
+    // The pinning of the coarse path's stops and of the handover: the
+    // path's, or with `lower_pinning` the model's.
+    let path_pinning = if plan.lower_pinning { opts.pinning } else { opts.continuation.path_pinning.max(opts.pinning) };
     let coarse_opts =
-        EvaporationOptions { smoothing: HANDOVER_SMOOTHING, pinning: path_pinning, two_level: false, ..opts.clone() };
-    let settings =
-        ContinuationSettings { path_smoothing: HANDOVER_SMOOTHING, path_pinning, ..opts.continuation.clone() };
+        EvaporationOptions { smoothing: handover, pinning: path_pinning, two_level: false, ..opts.clone() };
+    let settings = ContinuationSettings { path_smoothing: handover, path_pinning, ..opts.continuation.clone() };
     let mut between = Vec::new();
     for &n in &meshes[1..] {
         let r = resampled(n).map_err(|_| Stats::default())?;
@@ -365,6 +447,14 @@ pub fn prolong(coarse: &Model, xc: &[f64], coarse_ref: &Shape, fine: &Model, fin
     fine.init_means(x);
 }
 
+/// Switch on non-penetration in `model` (on the mesh of `reference`, at
+/// the state `x`): d̂, the search margin and the near distance scale with
+/// the caps' mean reference segment length.
+fn enable_contact(model: &mut Model, reference: &ReferenceState, c: &ContactOptions, x: &[f64]) {
+    let h = mean_cap_segment(&reference.shape());
+    model.enable_contact(Barrier::new(c.distance * h, c.stiffness), c.margin * h, 0.5 * h, x);
+}
+
 /// The path on the mesh of `reference` ([`evaporate`] without the coarse level).
 fn single_level(
     reference: &ReferenceState,
@@ -376,8 +466,7 @@ fn single_level(
     let (mut model, mut x) = current_model(reference, laws, opts.pinning);
     model.physics.smoothing = opts.smoothing;
     if let Some(c) = &opts.contact {
-        let h = mean_cap_segment(&reference.shape());
-        model.enable_contact(Barrier::new(c.distance * h, c.stiffness), c.margin * h, 0.5 * h, &x);
+        enable_contact(&mut model, reference, c, &x);
     }
     let mut cont = Continuation::new(&model, opts.continuation.clone());
     // Ṽ = 1: the reference is the solution up to the pinning's tension;
@@ -431,18 +520,20 @@ mod tests {
         let p = crate::bench::evaporation_case();
         let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
         let ratios = [0.75, 0.4];
-        let run = |meshes: Option<Vec<usize>>| {
+        let run = |plan: Option<Plan>| {
             let mut states = Vec::new();
-            let stats = evaporate_on(&reference, meshes, laws(&p), &ratios, &EvaporationOptions::default(), |s| {
+            let stats = evaporate_on(&reference, plan, laws(&p), &ratios, &EvaporationOptions::default(), |s| {
                 states.push((s.index, s.x.to_vec()))
             })
             .unwrap();
             (states, stats)
         };
         let (single, single_stats) = run(None);
-        let (fallen, fallen_stats) = run(Some(vec![3, 6]));
+        let (fallen, fallen_stats) =
+            run(Some(Plan { meshes: vec![3, 6], handover: HANDOVER_SMOOTHING, lower_pinning: false }));
         assert_eq!(fallen.iter().map(|s| s.0).collect::<Vec<_>>(), vec![Some(0), Some(1)]);
         assert!(fallen_stats.coarse_newton_iterations > 0, "the coarse attempt's effort is counted");
+        assert_eq!((fallen_stats.fallbacks, single_stats.fallbacks), (1, 0));
         assert!(fallen_stats.newton_iterations > single_stats.newton_iterations);
         let d: Vec<f64> = fallen
             .iter()

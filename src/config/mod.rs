@@ -100,9 +100,10 @@ pub struct SolverSettings {
     pub initial_volume_step: f64,
     /// Largest step in Ṽ.
     pub max_volume_step: f64,
-    /// Without contact, follow the path on a mesh of 25 elements per curve
-    /// (when every curve has at least 100) and converge and sharpen each
-    /// reported state on the full mesh (see `evaporation`).
+    /// Follow the path on a coarser mesh and converge and sharpen each
+    /// reported state on the full mesh (see `evaporation`): without contact
+    /// on 25 elements per curve (when every curve has at least 100), with
+    /// contact on 200 (when every curve has at least 400).
     pub two_level: bool,
 }
 

@@ -133,6 +133,9 @@ pub struct Stats {
     /// Of `newton_iterations`, those on the coarser meshes of a two-level
     /// evaporation path ([`crate::evaporation`]).
     pub coarse_newton_iterations: usize,
+    /// Two-level paths that failed and handed their remaining states to
+    /// the single-level path.
+    pub fallbacks: usize,
 }
 
 impl Stats {
@@ -152,6 +155,7 @@ impl Stats {
         self.rejected += other.rejected;
         self.retries += other.retries;
         self.coarse_newton_iterations += other.coarse_newton_iterations;
+        self.fallbacks += other.fallbacks;
     }
 }
 
@@ -495,7 +499,7 @@ impl Continuation {
     /// accepted iterates the step limit keeps every pair outside the
     /// candidates beyond d̂, and that refresh measured slower (two 12 × 12
     /// contact sweeps 181 → 155 CPU-s without it, 2 → 0 paths stopped).
-    fn refresh(&mut self, model: &mut Model, x: &[f64]) {
+    pub(crate) fn refresh(&mut self, model: &mut Model, x: &[f64]) {
         model.refresh_contact(x);
         self.sync(model);
     }

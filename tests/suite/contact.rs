@@ -381,3 +381,59 @@ fn contact_states_lowered_in_thousandfold_or_tenfold_stages_differ_by_less_than_
         "the thousandfold N = 200 state is no closer to N = 400 than N = 100 is"
     );
 }
+
+#[test]
+fn a_two_level_contact_path_ends_on_a_full_mesh_state_as_low_as_the_single_level_one() {
+    // From N = 400 a contact path runs on 200 elements per curve and lowers
+    // ε there to 1e-6, the first thousandfold stage, where the fold forms;
+    // the full mesh takes the state from there. The reported state must be
+    // an intersection-free equilibrium of the full mesh, with contact, whose
+    // energy differs from the single-level path's by a small fraction of the
+    // N = 200 → 400 change. Both end on one of the fold's nearby minima,
+    // chosen by the last digits of the iterates (twenty-fourth session, ten
+    // draws: the two-level state lower in energy in nine, by up to 2.3e-7,
+    // higher by 8.3e-8 in one; p 1.4e-7 … 6.0e-6 apart, while N = 100 → 400
+    // moves it by 2.5e-5).
+    let p = benchmark();
+    let run = |n: usize, two_level: bool| {
+        let reference = solve(&p, &ReferenceOptions::new([n; 3])).unwrap();
+        let opts = EvaporationOptions { two_level, ..with_contact(0.1) };
+        let mut out = None;
+        let stats = evaporate(&reference, laws(&p), &[0.4], &opts, |s| {
+            if s.index.is_some() {
+                assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0, "N = {n}, two-level {two_level}");
+                let mut f = vec![0.0; s.x.len()];
+                s.model.evaluate(s.x, &mut f, None).unwrap();
+                let residual = f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                out = Some((state::summary(s.model, s.x), residual));
+            }
+        })
+        .unwrap();
+        let (summary, residual) = out.expect("the state at Ṽ = 0.4");
+        (summary, residual, stats)
+    };
+    let (two, residual, stats) = run(400, true);
+    let (single, _, single_stats) = run(400, false);
+    let (mid, _, _) = run(200, true);
+    let (coarse, _, _) = run(100, true);
+    println!(
+        "N = 400: two-level E = {:.10}, p = {:.9} ({} Newton iterations, {} on 200 elements), single-level E = {:.10}, \
+         p = {:.9} ({} iterations); N = 200: E = {:.10}; N = 100: p = {:.9}",
+        two.energy,
+        two.p,
+        stats.newton_iterations,
+        stats.coarse_newton_iterations,
+        single.energy,
+        single.p,
+        single_stats.newton_iterations,
+        mid.energy,
+        coarse.p
+    );
+    assert_eq!(stats.fallbacks, 0, "the two-level path fell back: the test no longer exercises it");
+    assert!(stats.coarse_newton_iterations > 0 && single_stats.coarse_newton_iterations == 0);
+    assert!(residual < 1e-8, "the reported state is not an equilibrium of the full mesh: |F| = {residual:.2e}");
+    let (route, mesh) = ((two.energy - single.energy).abs(), (single.energy - mid.energy).abs());
+    assert!(route < 0.05 * mesh, "energies {route:.2e} apart, the mesh N = 200 → 400 changes it by {mesh:.2e}");
+    let (dp, mesh_p) = ((two.p - single.p).abs(), (single.p - coarse.p).abs());
+    assert!(dp < mesh_p, "p {dp:.2e} apart, more than N = 100 → 400 moves it ({mesh_p:.2e})");
+}
