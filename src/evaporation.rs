@@ -327,11 +327,12 @@ impl Level {
         });
         match converged {
             // A fold mapped onto a finer mesh has a small Newton basin at
-            // the handover ε; the full mesh's lowering, with its retries,
-            // starts from the last iterate instead (a failure there falls
-            // back to the single-level path).
-            Err(e) if self.model.contact().is_some() => {
-                log(|| format!("  two-level: not converged at the handover ({e}): lowered from the last iterate"));
+            // the handover ε; the next mesh, or the full mesh's lowering
+            // with its retries, starts from the last iterate instead (a
+            // failure there falls back to the single-level path). A state
+            // that cannot be evaluated is no start.
+            Err(e) if self.model.contact().is_some() && !matches!(e, NewtonError::InvalidStart(_)) => {
+                log(|| format!("  two-level: not converged at the handover ({e}): handed on from the last iterate"));
             }
             converged => {
                 converged?;
@@ -367,10 +368,10 @@ fn two_level(
     let coarse = resampled(meshes[0]).map_err(|_| Stats::default())?;
     // The pinning of the coarse path's stops and of the handover: the
     // path's, or with `lower_pinning` the model's.
-    let path_pinning = if plan.lower_pinning { opts.pinning } else { opts.continuation.path_pinning.max(opts.pinning) };
-    let coarse_opts =
-        EvaporationOptions { smoothing: handover, pinning: path_pinning, two_level: false, ..opts.clone() };
-    let settings = ContinuationSettings { path_smoothing: handover, path_pinning, ..opts.continuation.clone() };
+    let pinning = if plan.lower_pinning { opts.pinning } else { opts.continuation.path_pinning.max(opts.pinning) };
+    let coarse_opts = EvaporationOptions { smoothing: handover, pinning, two_level: false, ..opts.clone() };
+    let settings =
+        ContinuationSettings { path_smoothing: handover, path_pinning: pinning, ..opts.continuation.clone() };
     let mut between = Vec::new();
     for &n in &meshes[1..] {
         let r = resampled(n).map_err(|_| Stats::default())?;
@@ -386,7 +387,7 @@ fn two_level(
         let mut state = (st.model, st.x.to_vec(), &coarse_shape);
         for level in &mut between {
             let before = level.cont.stats.newton_iterations;
-            let converged = level.converge(state.0, &state.1, state.2, path_pinning);
+            let converged = level.converge(state.0, &state.1, state.2, pinning);
             between_effort.newton_iterations += level.cont.stats.newton_iterations - before;
             let Ok(y) = converged else {
                 failed = true;
@@ -394,7 +395,7 @@ fn two_level(
             };
             state = (&level.model, y, &level.reference);
         }
-        let Ok(mut x) = full.converge(state.0, &state.1, state.2, path_pinning) else {
+        let Ok(mut x) = full.converge(state.0, &state.1, state.2, pinning) else {
             failed = true;
             return;
         };
