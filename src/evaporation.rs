@@ -212,9 +212,10 @@ pub const CONTACT_HANDOVER_SMOOTHING: f64 = 1e-6;
 
 /// Fewest elements per curve of a two-level contact path's coarser mesh:
 /// from 200 on the single-level contact path's lowering takes its
-/// thousandfold stages (from 100 onto 200 the two-level path took
-/// 0.75–0.9 of the time and ended 6.1e-7 higher in energy; from 50 or 25
-/// the full mesh did not converge the mapped state).
+/// thousandfold stages (from 100 onto 200, handed over as from 200, the
+/// benchmark path took 0.8 of the time and every state ended 4.4e-7 …
+/// 6.2e-7 higher in energy; from 50 or 25 the full mesh did not converge
+/// the mapped state).
 pub const CONTACT_COARSE_ELEMENTS: usize = 200;
 
 /// The coarser meshes of a two-level path and the smoothing ε at which
