@@ -194,7 +194,9 @@ pub fn run(w: &mut impl Write, quick: bool, draws: usize) -> io::Result<()> {
 /// two-level path, then the single-level one), and the ratio is that of
 /// the medians: a shared machine's speed drifts by up to
 /// 1.5× over a bench, which a ratio of runs timed minutes apart inherits
-/// (`plain`, the earlier row's median, is printed beside it).
+/// (`plain`, the earlier row's median, is printed beside it). Each draw is
+/// followed by the same draw on the single-level contact path (the default
+/// one runs its coarse levels without contact at N = 200).
 fn perturbed_contact_rows(
     w: &mut impl Write,
     case: &Parameters,
@@ -204,7 +206,7 @@ fn perturbed_contact_rows(
     let reference = reference::solve(case, &ReferenceOptions::new([200; 3])).map_err(io::Error::other)?;
     let laws = evaporation::laws(case);
     let (mut times, mut plain_times, mut its, mut failed, mut retries) = (Vec::new(), Vec::new(), Vec::new(), 0, 0);
-    let mut single_times = Vec::new();
+    let (mut single_times, mut single_contact_times) = (Vec::new(), Vec::new());
     for k in 1..=draws {
         for (two_level, times) in [(true, &mut plain_times), (false, &mut single_times)] {
             let opts = EvaporationOptions { two_level, ..EvaporationOptions::default() };
@@ -226,18 +228,34 @@ fn perturbed_contact_rows(
             }
             Err(_) => failed += 1,
         }
+        // The same draw on the single-level contact path (below N = 400 a
+        // contact path's coarse levels run without contact).
+        let t = Instant::now();
+        if evaporation::evaporate(&reference, laws, &[0.4], &EvaporationOptions { two_level: false, ..opts }, |_| {})
+            .is_ok()
+        {
+            single_contact_times.push(t.elapsed());
+        }
     }
     its.sort_unstable();
     let summary = match (its.first(), its.last()) {
         (Some(lo), Some(hi)) => {
             let (t, p, single) = (median(times), median(plain_times), median(single_times));
+            let single_contact = match single_contact_times.is_empty() {
+                true => "the single-level contact path run after each draw stopped every time".to_string(),
+                false => {
+                    let sc = median(single_contact_times);
+                    let ratio = t.as_secs_f64() / sc.as_secs_f64();
+                    format!("{ratio:.2}× the single-level contact path run after each draw (median {sc:.3?})")
+                }
+            };
             let earlier =
                 plain.map_or(String::new(), |e| format!("; {:.1}× the row above", t.as_secs_f64() / e.as_secs_f64()));
             let mean = its.iter().sum::<usize>() as f64 / its.len() as f64;
             format!(
                 "Newton its {lo}…{hi} (median {}, mean {mean:.0}), median {t:.3?} = {:.2}× the path without contact \
                  run before each draw (two-level, median {p:.3?}{earlier}), {:.2}× its single-level run \
-                 (median {single:.3?})",
+                 (median {single:.3?}); {single_contact}",
                 its[its.len() / 2],
                 t.as_secs_f64() / p.as_secs_f64(),
                 t.as_secs_f64() / single.as_secs_f64()

@@ -20,7 +20,11 @@
 //! on each, and on the full mesh lowered to the model's ε and η. With
 //! contact (every curve ≥ 2 × [`CONTACT_COARSE_ELEMENTS`]) likewise from
 //! [`CONTACT_COARSE_ELEMENTS`] per curve, handing over at ε =
-//! [`CONTACT_HANDOVER_SMOOTHING`], each mesh with its own barrier. The
+//! [`CONTACT_HANDOVER_SMOOTHING`], each mesh with its own barrier; with
+//! fewer (every curve ≥ [`CONTACT_COARSE_ELEMENTS`]) the path of
+//! [`COARSE_ELEMENTS`] per curve runs without contact and hands each stop
+//! over at the path ε, where no pair is within d̂ yet (the fold forms in
+//! the lowering): the full mesh switches contact on there and lowers. The
 //! reported states are equilibria of the full mesh, as on the single-level
 //! path; only the route to them is coarse (docs/method.md §4).
 //!
@@ -48,11 +52,13 @@ pub struct EvaporationOptions {
     /// Non-penetration, when on (`None`, the default here, is the source
     /// paper's model; configurations default to `contact = true`).
     pub contact: Option<ContactOptions>,
-    /// Follow the path on a coarse mesh — without contact of
-    /// [`COARSE_ELEMENTS`] per curve (where the full mesh has at least four
-    /// times as many), with contact of [`CONTACT_COARSE_ELEMENTS`] (where
-    /// it has at least twice as many) — and sharpen each requested state on
-    /// the full mesh (the module's two-level path).
+    /// Follow the path on a coarse mesh — of [`COARSE_ELEMENTS`] per curve
+    /// without contact (where the full mesh has at least four times as
+    /// many; with contact, where it has at least
+    /// [`CONTACT_COARSE_ELEMENTS`], the coarse path without contact), of
+    /// [`CONTACT_COARSE_ELEMENTS`] with contact (where it has at least
+    /// twice as many) — and sharpen each requested state on the full mesh
+    /// (the module's two-level path).
     pub two_level: bool,
 }
 
@@ -210,12 +216,15 @@ pub const COARSE_ELEMENTS: usize = 25;
 /// again (docs/method.md §4, "Two-level contact path").
 pub const CONTACT_HANDOVER_SMOOTHING: f64 = 1e-6;
 
-/// Fewest elements per curve of a two-level contact path's coarser mesh:
-/// from 200 on the single-level contact path's lowering takes its
-/// thousandfold stages (from 100 onto 200, handed over as from 200, the
-/// benchmark path took 0.8 of the time and every state ended 4.4e-7 …
-/// 6.2e-7 higher in energy; from 50 or 25 the full mesh did not converge
-/// the mapped state).
+/// Fewest elements per curve of a two-level contact path's coarser mesh
+/// with contact: from 200 on the single-level contact path's lowering
+/// takes its thousandfold stages (from 100 onto 200, handed over as from
+/// 200, the benchmark path took 0.8 of the time and every state ended
+/// 4.4e-7 … 6.2e-7 higher in energy; from 50 or 25 the full mesh did not
+/// converge the mapped state). Also the fewest elements of a full mesh on
+/// which a contact path's coarse levels run without contact: at N = 100
+/// that saves nothing (the path's iterations are cheap there: 0.050 against
+/// 0.048 s on four draws of the benchmark).
 pub const CONTACT_COARSE_ELEMENTS: usize = 200;
 
 /// The coarser meshes of a two-level path and the smoothing ε at which
@@ -233,34 +242,63 @@ struct Plan {
     /// thousands of iterations at some points; on the coarse mesh it takes
     /// a few).
     lower_pinning: bool,
+    /// Whether the coarser meshes carry non-penetration too (without it,
+    /// only the full mesh does).
+    coarse_contact: bool,
 }
 
 /// The two-level path of `opts` on `reference`, if it asks for one and the
-/// mesh allows it. Without contact, when every curve has at least four
-/// times [`COARSE_ELEMENTS`]: the path's mesh of [`COARSE_ELEMENTS`] per
-/// curve, then doubled while at most half the full mesh's smallest curve.
-/// With contact, when every curve has at least twice
-/// [`CONTACT_COARSE_ELEMENTS`]: the path's mesh of
-/// [`CONTACT_COARSE_ELEMENTS`], doubled likewise.
+/// mesh allows it (each mesh list: doubled while at most half the full
+/// mesh's smallest curve). Without contact, when every curve has at least
+/// four times [`COARSE_ELEMENTS`]: the path's mesh of [`COARSE_ELEMENTS`]
+/// per curve, handing over at [`HANDOVER_SMOOTHING`]. With contact, when
+/// every curve has at least twice [`CONTACT_COARSE_ELEMENTS`]: the path's
+/// mesh of [`CONTACT_COARSE_ELEMENTS`], handing over at
+/// [`CONTACT_HANDOVER_SMOOTHING`]; below that, down to
+/// [`CONTACT_COARSE_ELEMENTS`], the path of [`COARSE_ELEMENTS`] without
+/// contact, handing over at the path ε, where the path's states have no
+/// contact pair within d̂ yet (the fold forms in the lowering's first
+/// stage, on the full mesh; a mapped state that crosses falls back). A
+/// handover below the path ε there (a coarse lowering without contact to
+/// 3e-4 or 1e-4) left the full mesh ≈ 190 iterations against 141.
 fn coarse_elements(reference: &ReferenceState, opts: &EvaporationOptions) -> Option<Plan> {
     let smallest = *reference.model.layout.elements.iter().min().expect("three curves");
-    if !opts.two_level {
+    let path_smoothing = opts.continuation.path_smoothing;
+    if !opts.two_level || path_smoothing <= opts.smoothing {
         return None;
     }
+    let doubled =
+        |c: usize| std::iter::successors(Some(c), |n| Some(2 * n)).take_while(|n| 2 * n <= smallest).collect();
     let contact = opts.contact.is_some();
-    let (coarsest, handover) = match contact {
-        false => (COARSE_ELEMENTS, HANDOVER_SMOOTHING),
-        true => (CONTACT_COARSE_ELEMENTS, CONTACT_HANDOVER_SMOOTHING),
-    };
     // A path at (or below) the handover ε throughout is the plain path; at
     // the full mesh a lowering follows the handover.
-    let smoothed_path = opts.smoothing < handover && opts.continuation.path_smoothing > handover;
-    let least = if contact { 2 * coarsest } else { 4 * coarsest };
-    if !(smoothed_path && smallest >= least) {
-        return None;
+    let smoothed_path = |handover: f64| opts.smoothing < handover && path_smoothing > handover;
+    if !contact {
+        let fits = smoothed_path(HANDOVER_SMOOTHING) && smallest >= 4 * COARSE_ELEMENTS;
+        let plan = Plan {
+            meshes: doubled(COARSE_ELEMENTS),
+            handover: HANDOVER_SMOOTHING,
+            lower_pinning: false,
+            coarse_contact: false,
+        };
+        return fits.then_some(plan);
     }
-    let meshes = std::iter::successors(Some(coarsest), |n| Some(2 * n)).take_while(|n| 2 * n <= smallest).collect();
-    Some(Plan { meshes, handover, lower_pinning: contact })
+    if smallest >= 2 * CONTACT_COARSE_ELEMENTS {
+        let plan = Plan {
+            meshes: doubled(CONTACT_COARSE_ELEMENTS),
+            handover: CONTACT_HANDOVER_SMOOTHING,
+            lower_pinning: true,
+            coarse_contact: true,
+        };
+        return smoothed_path(CONTACT_HANDOVER_SMOOTHING).then_some(plan);
+    }
+    let plan = Plan {
+        meshes: doubled(COARSE_ELEMENTS),
+        handover: path_smoothing,
+        lower_pinning: false,
+        coarse_contact: false,
+    };
+    (smallest >= CONTACT_COARSE_ELEMENTS).then_some(plan)
 }
 
 /// One mesh of a two-level path that converges the handed-over states:
@@ -281,9 +319,10 @@ impl Level {
         laws: [Membrane; 2],
         opts: &EvaporationOptions,
         settings: ContinuationSettings,
+        contact: bool,
     ) -> Self {
         let (mut model, start) = current_model(reference, laws, opts.pinning);
-        if let Some(c) = &opts.contact {
+        if let Some(c) = opts.contact.as_ref().filter(|_| contact) {
             enable_contact(&mut model, reference, c, &start);
         }
         let handover = settings.path_smoothing;
@@ -370,15 +409,21 @@ fn two_level(
     // The pinning of the coarse path's stops and of the handover: the
     // path's, or with `lower_pinning` the model's.
     let pinning = if plan.lower_pinning { opts.pinning } else { opts.continuation.path_pinning.max(opts.pinning) };
-    let coarse_opts = EvaporationOptions { smoothing: handover, pinning, two_level: false, ..opts.clone() };
+    let coarse_opts = EvaporationOptions {
+        smoothing: handover,
+        pinning,
+        two_level: false,
+        contact: opts.contact.clone().filter(|_| plan.coarse_contact),
+        ..opts.clone()
+    };
     let settings =
         ContinuationSettings { path_smoothing: handover, path_pinning: pinning, ..opts.continuation.clone() };
     let mut between = Vec::new();
     for &n in &meshes[1..] {
         let r = resampled(n).map_err(|_| Stats::default())?;
-        between.push(Level::new(&r, laws, opts, settings.clone()));
+        between.push(Level::new(&r, laws, opts, settings.clone(), plan.coarse_contact));
     }
-    let mut full = Level::new(reference, laws, opts, settings);
+    let mut full = Level::new(reference, laws, opts, settings, true);
     let coarse_shape = coarse.shape();
     let mut between_effort = Stats::default();
     let mut failed = false;
@@ -513,6 +558,51 @@ mod tests {
     use crate::reference::{ReferenceOptions, solve};
 
     #[test]
+    fn below_400_elements_the_contact_path_hands_over_the_single_level_contact_state_at_the_path_smoothing() {
+        // Below 2 × CONTACT_COARSE_ELEMENTS the coarse path runs without
+        // contact and hands each stop to the full mesh at the path ε: that
+        // is the contact path only while no pair is within d̂ there (the
+        // fold forms in the lowering, on the full mesh). With the model's ε
+        // and η set to the path's (nothing lowered after the handover), the
+        // handed-over state of the benchmark at Ṽ = 0.4, N = 200, must be
+        // the single-level contact path's to solver tolerance, and its
+        // closest pair outside d̂.
+        let p = crate::bench::evaporation_case();
+        let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+        let mut opts = EvaporationOptions { contact: Some(ContactOptions::default()), ..Default::default() };
+        let plan = coarse_elements(&reference, &opts).expect("a two-level plan at N = 200 with contact");
+        assert_eq!((&plan.meshes[..], plan.coarse_contact), (&[25, 50, 100][..], false));
+        assert_eq!(plan.handover, opts.continuation.path_smoothing);
+        opts.smoothing = opts.continuation.path_smoothing;
+        opts.pinning = opts.continuation.path_pinning;
+        let run = |plan: Option<Plan>| {
+            let mut out = None;
+            let stats = evaporate_on(&reference, plan, laws(&p), &[0.4], &opts, |s| {
+                let cm = s.model.contact().expect("contact on the full mesh");
+                let shape = s.model.layout.shape(s.x);
+                let closest = cm.candidates.iter().map(|q| q.distance(&shape)).fold(f64::INFINITY, f64::min);
+                out = Some((s.x.to_vec(), closest / cm.barrier.d_hat));
+            })
+            .unwrap();
+            (out.expect("the state at Ṽ = 0.4"), stats)
+        };
+        let ((two, closest), stats) = run(Some(plan));
+        let ((single, _), _) = run(None);
+        let dx = two.iter().zip(&single).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        println!(
+            "handed over with {} Newton iterations on the full mesh ({} coarse); closest pair at {closest:.3} d̂; \
+             the single-level state {dx:.2e} away",
+            stats.newton_iterations - stats.coarse_newton_iterations,
+            stats.coarse_newton_iterations
+        );
+        assert_eq!(stats.fallbacks, 0);
+        assert!(closest > 1.0, "a pair within d̂ at the path ε: {closest:.3} d̂");
+        // Measured: 1.7e-9 (both are path states, converged to the path
+        // steps' tolerance; the mesh N = 200 → 400 moves the nodes by 1e-3).
+        assert!(dx < 1e-7, "the handed-over state is {dx:.2e} from the single-level contact path's");
+    }
+
+    #[test]
     fn a_failing_two_level_path_hands_the_remaining_states_to_the_single_level_one() {
         // Coarse meshes too coarse to carry the benchmark path (3 and 6
         // elements per curve): the two-level path reaches Ṽ = 0.75 and
@@ -531,8 +621,12 @@ mod tests {
             (states, stats)
         };
         let (single, single_stats) = run(None);
-        let (fallen, fallen_stats) =
-            run(Some(Plan { meshes: vec![3, 6], handover: HANDOVER_SMOOTHING, lower_pinning: false }));
+        let (fallen, fallen_stats) = run(Some(Plan {
+            meshes: vec![3, 6],
+            handover: HANDOVER_SMOOTHING,
+            lower_pinning: false,
+            coarse_contact: false,
+        }));
         assert_eq!(fallen.iter().map(|s| s.0).collect::<Vec<_>>(), vec![Some(0), Some(1)]);
         assert!(fallen_stats.coarse_newton_iterations > 0, "the coarse attempt's effort is counted");
         assert_eq!((fallen_stats.fallbacks, single_stats.fallbacks), (1, 0));

@@ -103,7 +103,9 @@ pub struct SolverSettings {
     /// Follow the path on a coarser mesh and converge and sharpen each
     /// reported state on the full mesh (see `evaporation`): without contact
     /// on 25 elements per curve (when every curve has at least 100), with
-    /// contact on 200 (when every curve has at least 400).
+    /// contact on 200 (when every curve has at least 400) or, when every
+    /// curve has 200 to 399, on 25 without contact up to the stop, where
+    /// the full mesh switches contact on.
     pub two_level: bool,
 }
 

@@ -386,7 +386,8 @@ fn contact_states_lowered_in_thousandfold_or_tenfold_stages_differ_by_less_than_
 fn a_two_level_contact_path_ends_on_a_full_mesh_state_as_low_as_the_single_level_one() {
     // From N = 400 a contact path runs on 200 elements per curve and lowers
     // ε there to 1e-6, the first thousandfold stage, where the fold forms;
-    // the full mesh takes the state from there. The reported state must be
+    // the full mesh takes the state from there (at N = 200 the coarse path
+    // runs without contact, the full mesh takes it at the path ε). The reported state must be
     // an intersection-free equilibrium of the full mesh, with contact, whose
     // energy differs from the single-level path's by a small fraction of the
     // N = 200 → 400 change. Both end on one of the fold's nearby minima,
@@ -414,11 +415,13 @@ fn a_two_level_contact_path_ends_on_a_full_mesh_state_as_low_as_the_single_level
     };
     let (two, residual, stats) = run(400, true);
     let (single, _, single_stats) = run(400, false);
-    let (mid, _, _) = run(200, true);
+    let (mid, mid_residual, mid_stats) = run(200, true);
+    let (mid_single, _, _) = run(200, false);
     let (coarse, _, _) = run(100, true);
     println!(
         "N = 400: two-level E = {:.10}, p = {:.9} ({} Newton iterations, {} on 200 elements), single-level E = {:.10}, \
-         p = {:.9} ({} iterations); N = 200: E = {:.10}; N = 100: p = {:.9}",
+         p = {:.9} ({} iterations); N = 200: two-level E = {:.10} ({} on coarser meshes), single-level E = {:.10}; \
+         N = 100: p = {:.9}",
         two.energy,
         two.p,
         stats.newton_iterations,
@@ -427,6 +430,8 @@ fn a_two_level_contact_path_ends_on_a_full_mesh_state_as_low_as_the_single_level
         single.p,
         single_stats.newton_iterations,
         mid.energy,
+        mid_stats.coarse_newton_iterations,
+        mid_single.energy,
         coarse.p
     );
     assert_eq!(stats.fallbacks, 0, "the two-level path fell back: the test no longer exercises it");
@@ -436,4 +441,15 @@ fn a_two_level_contact_path_ends_on_a_full_mesh_state_as_low_as_the_single_level
     assert!(route < 0.05 * mesh, "energies {route:.2e} apart, the mesh N = 200 → 400 changes it by {mesh:.2e}");
     let (dp, mesh_p) = ((two.p - single.p).abs(), (single.p - coarse.p).abs());
     assert!(dp < mesh_p, "p {dp:.2e} apart, more than N = 100 → 400 moves it ({mesh_p:.2e})");
+    // N = 200: the coarse levels without contact up to the stop (the full
+    // mesh switches contact on at the path ε and lowers it all). Measured:
+    // the same state as the single-level path (E 1.4e-14 apart).
+    assert_eq!(mid_stats.fallbacks, 0, "the N = 200 two-level contact path fell back");
+    assert!(mid_stats.coarse_newton_iterations > 0, "N = 200 with contact is no longer two-level");
+    assert!(mid_residual < 1e-8, "N = 200: |F| = {mid_residual:.2e} at the reported state");
+    let (route, mesh) = ((mid.energy - mid_single.energy).abs(), (mid_single.energy - single.energy).abs());
+    assert!(
+        route < 0.05 * mesh,
+        "N = 200: energies {route:.2e} apart, the mesh N = 200 → 400 changes it by {mesh:.2e}"
+    );
 }
