@@ -808,6 +808,15 @@ impl Model {
         self.contact.as_ref().is_some_and(|cm| !cm.candidates.is_empty())
     }
 
+    /// Number of candidate pairs within the barrier distance d̂ at `x` (the
+    /// pairs the barrier presses; 0 without contact).
+    pub fn pressed_pairs(&self, x: &[f64]) -> usize {
+        self.contact.as_ref().map_or(0, |cm| {
+            let shape = self.layout.shape(x);
+            cm.candidates.iter().filter(|p| p.distance(&shape) < cm.barrier.d_hat).count()
+        })
+    }
+
     /// Largest step fraction along `dx` from `x` that keeps the curves
     /// apart (0.8 of the first time of impact of a candidate pair), cap nodes
     /// off the axis, watched pairs and every pair outside the candidates

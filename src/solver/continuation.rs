@@ -136,6 +136,9 @@ pub struct Stats {
     /// Two-level paths that failed and handed their remaining states to
     /// the single-level path.
     pub fallbacks: usize,
+    /// Big lowering stages retried after stalling at a pressed fold
+    /// ([`Continuation::lower`]).
+    pub stage_retries: usize,
 }
 
 impl Stats {
@@ -156,6 +159,7 @@ impl Stats {
         self.retries += other.retries;
         self.coarse_newton_iterations += other.coarse_newton_iterations;
         self.fallbacks += other.fallbacks;
+        self.stage_retries += other.stage_retries;
     }
 }
 
@@ -278,6 +282,28 @@ const STAGE_FACTOR: f64 = 10.0;
 /// a point where tenfold stages take 8–9 each (40 × 40 contact sweep at
 /// N = 100: 425.0k against 419.9k iterations, 155 against 130 CPU-s).
 const BIG_STAGE_MIN_TIME_STEP: f64 = 1.0;
+
+/// Relative nudge of the target of a retried big lowering stage: it
+/// changes the iterates in their last digits and nothing physical (the
+/// next stage starts from the state at the nudged value).
+const RETRY_NUDGE: f64 = 1e-9;
+
+/// Whether a failed lowering stage got its residual below a tenth of the
+/// residual at its start `good` (at the stage's target, held by `model`).
+/// A big stage that stalls after such progress with contact pairs pressed
+/// is in a fold's chaotic reconfiguration, one that stalls without either
+/// in the round-off stall where no fold forms (docs/method.md §4,
+/// "Retried thousandfold stages").
+fn stage_progressed(model: &Model, good: &[f64], e: &NewtonError) -> bool {
+    let reached = match e {
+        NewtonError::Stalled { residual, .. }
+        | NewtonError::MaximumIterations { residual, .. }
+        | NewtonError::Blocked { residual, .. } => *residual,
+        NewtonError::InvalidStart(_) | NewtonError::Linear(_) => return false,
+    };
+    let mut f = vec![0.0; good.len()];
+    model.evaluate(good, &mut f, None).is_ok_and(|_| reached < 0.1 * model.residual_norm(&f))
+}
 
 /// Relative perturbation of the path pinning per retry.
 const PERTURBATION: f64 = 1e-9;
@@ -1079,7 +1105,10 @@ impl Continuation {
     /// fails, a long gradient flow from the last good state), the
     /// intermediate ones away from contact to [`INTERMEDIATE_TOLERANCE`]
     /// only; a failed stage is retried from the last good state with the
-    /// square root of its factor (a failed big one with tenfold stages), and
+    /// square root of its factor (a failed big one with tenfold stages; but
+    /// once per lowering a big one that stalled with contact pairs pressed
+    /// after lowering its residual tenfold is first retried to a target
+    /// nudged by [`RETRY_NUDGE`]), and
     /// the factor regrows (squared, at most the stage factor) after a
     /// success. When the factor falls below 1.1 the branch is followed by
     /// pseudo-arclength in the log of the parameter (folds of the branch,
@@ -1110,9 +1139,13 @@ impl Continuation {
         // The previous stage's state and value, for the predictor.
         let mut before: Option<(Vec<f64>, f64)> = None;
         let mut switches = 0;
+        // Whether a failed big stage has been retried, and the factor of the
+        // next stage's target (1 but for a retry).
+        let (mut retried, mut nudge) = (false, 1.0);
         while value > to {
             // Land on `to` exactly rather than a rounding error above it.
             let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
+            let next = next * std::mem::replace(&mut nudge, 1.0);
             let big = value / next > STAGE_FACTOR * (1.0 + 1e-9);
             // No contact pair near: the stages need no care for folds.
             let smooth = !model.contact_pairs_near();
@@ -1183,12 +1216,23 @@ impl Continuation {
                     factor = (factor * factor).min(max_factor);
                 }
                 Err(e) => {
+                    let pressed = model.pressed_pairs(x);
                     x.copy_from_slice(&good);
                     if let Some(m) = saved {
-                        // A failed big stage: tenfold stages from here.
                         *model = m;
                         self.sync(model);
-                        (max_factor, factor) = (STAGE_FACTOR, STAGE_FACTOR);
+                        if !retried && pressed > 0 && stage_progressed(model, &good, &e) {
+                            // Stalled far into a pressed fold's
+                            // reconfiguration: chaotic in the last digits,
+                            // retried once to a target nudged by 1e-9.
+                            log(|| format!("  {name}: big stage stalled with {pressed} pairs pressed: retried"));
+                            retried = true;
+                            nudge = 1.0 + RETRY_NUDGE;
+                            self.stats.stage_retries += 1;
+                        } else {
+                            // A failed big stage: tenfold stages from here.
+                            (max_factor, factor) = (STAGE_FACTOR, STAGE_FACTOR);
+                        }
                     } else {
                         factor = factor.sqrt();
                     }

@@ -353,6 +353,44 @@ fn a_failed_thousandfold_lowering_stage_goes_on_in_tenfold_stages() {
 }
 
 #[test]
+fn a_thousandfold_stage_that_stalls_at_a_pressed_fold_is_retried_and_ends_on_the_usual_state() {
+    // Draw k = 27 of the bench's perturbations of the benchmark path (path
+    // η × (1 + 27e-9), N = 200): its thousandfold stage ε = 1e-3 → 1e-6
+    // stalls after lowering the residual from 0.21 to 2e-4 with 35 pairs
+    // pressed — the fold's chaotic reconfiguration, not the round-off stall
+    // where no fold forms (the test above, no pair pressed: not retried).
+    // Retried once to a target nudged by 1e-9 it passes and ends on the
+    // state most draws reach, the unperturbed draw's (before the retry it
+    // went on in tenfold stages: 762 iterations, 6.8e-7 higher in energy).
+    // If this draw's big stage passes one day, pick another that stalls
+    // (six of the bench's forty draws k = 21…60 did).
+    let p = benchmark();
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let run = |k: f64| {
+        let mut opts = with_contact(0.1);
+        opts.continuation.path_pinning *= 1.0 + k * 1e-9;
+        let mut energy = None;
+        let stats = evaporate(&reference, laws(&p), &[0.4], &opts, |s| {
+            if s.index.is_some() {
+                assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0);
+                energy = Some(state::summary(s.model, s.x).energy);
+            }
+        })
+        .unwrap();
+        (energy.expect("the state at Ṽ = 0.4"), stats)
+    };
+    let (usual, usual_stats) = run(0.0);
+    let (retried, stats) = run(27.0);
+    println!(
+        "unperturbed E = {usual:.10} ({} its), draw 27 E = {retried:.10} ({} its, {} stage retries)",
+        usual_stats.newton_iterations, stats.newton_iterations, stats.stage_retries
+    );
+    assert_eq!(usual_stats.stage_retries, 0);
+    assert_eq!(stats.stage_retries, 1, "draw 27's big stage did not stall: the test no longer exercises the retry");
+    assert!(retried < usual + 1e-9, "the retried draw ends {:.2e} above the usual state", retried - usual);
+}
+
+#[test]
 fn contact_states_lowered_in_thousandfold_or_tenfold_stages_differ_by_less_than_the_mesh_error() {
     // The benchmark case at Ṽ = 0.4 folds Γ2 under Γ1 at the triple line;
     // the lowering's stages reconfigure the fold, and tenfold and
