@@ -353,6 +353,31 @@ fn a_failed_thousandfold_lowering_stage_goes_on_in_tenfold_stages() {
 }
 
 #[test]
+fn a_contact_path_whose_coarse_path_without_contact_crosses_falls_back_to_the_single_level_path() {
+    // From N = 200 a contact path's coarser meshes run without contact up
+    // to each stop; deep enough (benchmark, Ṽ = 0.05) the coarse state's Γ2
+    // folds through itself already at the path ε, the state mapped onto
+    // the full mesh crosses, and the stop must come from the single-level
+    // contact path instead: intersection-free, with the fallback counted.
+    let p = benchmark();
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let mut crossings = None;
+    let stats = evaporate(&reference, laws(&p), &[0.05], &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            crossings = Some(brute_force_crossings(&s.model.layout.shape(s.x)));
+        }
+    })
+    .unwrap();
+    println!(
+        "{} Newton iterations, {} on the coarser meshes, {} fallbacks",
+        stats.newton_iterations, stats.coarse_newton_iterations, stats.fallbacks
+    );
+    assert_eq!(stats.fallbacks, 1, "the coarse path's state at Ṽ = 0.05 no longer crosses: pick a deeper stop");
+    assert!(stats.coarse_newton_iterations > 0);
+    assert_eq!(crossings, Some(0), "the reported state crosses");
+}
+
+#[test]
 fn a_thousandfold_stage_that_stalls_at_a_pressed_fold_is_retried_and_ends_on_the_usual_state() {
     // Draw k = 27 of the bench's perturbations of the benchmark path (path
     // η × (1 + 27e-9), N = 200): its thousandfold stage ε = 1e-3 → 1e-6
