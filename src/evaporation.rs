@@ -234,13 +234,16 @@ struct Plan {
     /// Elements per curve of each mesh below the full one, coarsest first.
     meshes: Vec<usize>,
     /// ε of the handover ([`HANDOVER_SMOOTHING`], or
-    /// [`CONTACT_HANDOVER_SMOOTHING`] with contact).
+    /// [`CONTACT_HANDOVER_SMOOTHING`] with contact on the coarser meshes,
+    /// or the path ε with contact on the full mesh only).
     handover: f64,
     /// Whether the coarse mesh lowers the pinning η to the model's too, so
-    /// that the full mesh lowers ε only (with contact: lowering η at a
-    /// pressed fold of the full mesh after the handover stalled for
-    /// thousands of iterations at some points; on the coarse mesh it takes
-    /// a few).
+    /// that the full mesh lowers ε only (with contact on the coarser
+    /// meshes: lowering η at a pressed fold of the full mesh after the
+    /// handover stalled for thousands of iterations at some points; on the
+    /// coarse mesh it takes a few). With contact on the full mesh only, the
+    /// full mesh lowers both, as the single-level path does (η lowered on
+    /// the coarse path first: twenty draws median 103 against 72 ms).
     lower_pinning: bool,
     /// Whether the coarser meshes carry non-penetration too (without it,
     /// only the full mesh does).
