@@ -312,8 +312,6 @@ struct Level {
     start: Vec<f64>,
     cont: Continuation,
     reference: Shape,
-    /// ε at which handed-over states are converged.
-    handover: f64,
 }
 
 impl Level {
@@ -328,9 +326,8 @@ impl Level {
         if let Some(c) = opts.contact.as_ref().filter(|_| contact) {
             enable_contact(&mut model, reference, c, &start);
         }
-        let handover = settings.path_smoothing;
         let cont = Continuation::new(&model, settings);
-        Self { model, start, cont, reference: reference.shape(), handover }
+        Self { model, start, cont, reference: reference.shape() }
     }
 
     /// The state `x` of `from` (on the reference curves `from_ref`) mapped
@@ -355,7 +352,8 @@ impl Level {
             self.cont.refresh(&mut self.model, &y);
         }
         self.model.physics.set(Parameter::DropVolume, volume);
-        self.model.physics.smoothing = self.handover;
+        // The level's path ε is the handover's.
+        self.model.physics.smoothing = self.cont.settings.path_smoothing;
         self.model.set_pinning(pinning);
         if volume != 1.0 {
             self.model.update_consistency_weights(&y);
@@ -487,7 +485,7 @@ pub fn prolong(coarse: &Model, xc: &[f64], coarse_ref: &Shape, fine: &Model, fin
             let (nc, nf) = (coarse.layout.elements[c], fine.layout.elements[c]);
             resample(&coarse.spacing[c].fractions(nc), &shape.curves[c], &fine.spacing[c].fractions(nf))
         } else {
-            let s0 = |cap: &[Point]| crate::state::reference_arclength(cap);
+            let s0 = crate::state::reference_arclength;
             resample(&s0(&coarse_ref.curves[c]), &shape.curves[c], &s0(&fine_ref.curves[c]))
         }
     });

@@ -1216,12 +1216,14 @@ impl Continuation {
                     factor = (factor * factor).min(max_factor);
                 }
                 Err(e) => {
-                    let pressed = model.pressed_pairs(x);
+                    // Pairs pressed at the failed iterate, counted only for a
+                    // big stage that may still be retried.
+                    let pressed = if saved.is_some() && !retried { model.pressed_pairs(x) } else { 0 };
                     x.copy_from_slice(&good);
                     if let Some(m) = saved {
                         *model = m;
                         self.sync(model);
-                        if !retried && pressed > 0 && stage_progressed(model, &good, &e) {
+                        if pressed > 0 && stage_progressed(model, &good, &e) {
                             // Stalled far into a pressed fold's
                             // reconfiguration: chaotic in the last digits,
                             // retried once to a target nudged by 1e-9.
