@@ -16,14 +16,18 @@
 //!
 //! The distance is the point–line distance when the projection falls inside
 //! the segment, the point–end-point distance otherwise (C¹ across the switch,
-//! like IPC's piecewise distance). Derivatives come from automatic
-//! differentiation (num-dual, second-order dual numbers in six variables).
+//! like IPC's piecewise distance). Derivatives in closed form through the
+//! squared distance q (quadratic, or c²/ℓ with c bilinear on the interior
+//! branch): ∇B = B_q ∇q, ∇²B = B_qq ∇q∇qᵀ + B_q ∇²q, checked against
+//! automatic differentiation (num-dual, tests) and finite differences.
 //!
 //! Reference: Li, Ferguson, Schneider, Langlois, Zorin, Panozzo, Jiang &
 //! Kaufman, *Incremental Potential Contact*, ACM Trans. Graph. 39 (2020).
 
 use crate::geometry::Point;
+#[cfg(test)]
 use nalgebra::SVector;
+#[cfg(test)]
 use num_dual::{Dual2SVec64, DualNum, hessian};
 
 /// Barrier parameters.
@@ -73,11 +77,16 @@ pub struct PairJet {
     pub distance: f64,
 }
 
+/// b(d) in any number type (the AD reference of the tests).
+#[cfg(test)]
 fn barrier_of<D: DualNum<Primitive = f64>>(d: D, d_hat: f64) -> D {
     let g = d.clone() - d_hat;
     -(g.clone() * g) * (d / d_hat).ln()
 }
 
+/// Squared distance of the branch `closest` in any number type (the AD
+/// reference of the tests).
+#[cfg(test)]
 fn squared_distance<D: DualNum<Primitive = f64>>(x: &SVector<D, 6>, closest: Closest) -> D {
     let [pr, pz, ar, az, br, bz]: [D; 6] = std::array::from_fn(|i| x[i].clone());
     let sq = |u: D| u.clone() * u;
@@ -88,6 +97,75 @@ fn squared_distance<D: DualNum<Primitive = f64>>(x: &SVector<D, 6>, closest: Clo
             let (ur, uz) = (br - ar.clone(), bz - az.clone());
             let c = (pr - ar) * uz.clone() - (pz - az) * ur.clone();
             sq(c) / (sq(ur) + sq(uz))
+        }
+    }
+}
+
+/// A scalar linear in x = (p_r, p_z, a_r, a_z, b_r, b_z): value and the
+/// constant gradient (its entries ±1 or 0).
+#[derive(Clone, Copy)]
+struct Linear(f64, [f64; 6]);
+
+impl Linear {
+    /// x_i − x_j.
+    fn difference(x: &[f64; 6], i: usize, j: usize) -> Self {
+        let mut g = [0.0; 6];
+        (g[i], g[j]) = (1.0, -1.0);
+        Self(x[i] - x[j], g)
+    }
+}
+
+type Mat6 = [[f64; 6]; 6];
+
+/// m += w (g hᵀ + h gᵀ).
+fn add_sym(m: &mut Mat6, w: f64, g: &[f64; 6], h: &[f64; 6]) {
+    for i in 0..6 {
+        for j in 0..6 {
+            m[i][j] += w * (g[i] * h[j] + h[i] * g[j]);
+        }
+    }
+}
+
+/// Squared length of (u, v) with its gradient and Hessian (quadratic in x).
+fn squared_norm(u: Linear, v: Linear) -> (f64, [f64; 6], Mat6) {
+    let grad = std::array::from_fn(|i| 2.0 * (u.0 * u.1[i] + v.0 * v.1[i]));
+    let mut hess = [[0.0; 6]; 6];
+    add_sym(&mut hess, 1.0, &u.1, &u.1);
+    add_sym(&mut hess, 1.0, &v.1, &v.1);
+    (u.0 * u.0 + v.0 * v.0, grad, hess)
+}
+
+/// Squared distance q of the branch `closest` with its gradient and
+/// Hessian in x (closed form; equal to the AD of [`squared_distance`] to
+/// round-off, tested). Interior: q = c²/ℓ with c = (p − a) × (b − a)
+/// (bilinear) and ℓ = |b − a|².
+fn squared_distance_jet(x: &[f64; 6], closest: Closest) -> (f64, [f64; 6], Mat6) {
+    match closest {
+        Closest::A => squared_norm(Linear::difference(x, 0, 2), Linear::difference(x, 1, 3)),
+        Closest::B => squared_norm(Linear::difference(x, 0, 4), Linear::difference(x, 1, 5)),
+        Closest::Interior => {
+            let (wr, wz) = (Linear::difference(x, 0, 2), Linear::difference(x, 1, 3));
+            let (ur, uz) = (Linear::difference(x, 4, 2), Linear::difference(x, 5, 3));
+            let c = wr.0 * uz.0 - wz.0 * ur.0;
+            let gc: [f64; 6] =
+                std::array::from_fn(|i| uz.0 * wr.1[i] + wr.0 * uz.1[i] - ur.0 * wz.1[i] - wz.0 * ur.1[i]);
+            let mut hc = [[0.0; 6]; 6];
+            add_sym(&mut hc, 1.0, &wr.1, &uz.1);
+            add_sym(&mut hc, -1.0, &wz.1, &ur.1);
+            let (l, gl, hl) = squared_norm(ur, uz);
+            let m = 1.0 / l;
+            let q = c * c * m;
+            let grad = std::array::from_fn(|i| 2.0 * c * m * gc[i] - q * m * gl[i]);
+            // ∇²q = (2∇c∇cᵀ + 2c∇²c)/ℓ − 2c(∇c∇ℓᵀ + ∇ℓ∇cᵀ)/ℓ² − c²∇²ℓ/ℓ² + 2c²∇ℓ∇ℓᵀ/ℓ³.
+            let mut hess = [[0.0; 6]; 6];
+            for i in 0..6 {
+                for j in 0..6 {
+                    hess[i][j] =
+                        2.0 * m * (gc[i] * gc[j] + c * hc[i][j]) - q * m * hl[i][j] + 2.0 * q * m * m * gl[i] * gl[j];
+                }
+            }
+            add_sym(&mut hess, -2.0 * c * m * m, &gc, &gl);
+            (q, grad, hess)
         }
     }
 }
@@ -105,7 +183,8 @@ impl Barrier {
         } else if d <= 0.0 {
             f64::INFINITY
         } else {
-            barrier_of(d, self.d_hat)
+            let g = d - self.d_hat;
+            -(g * g) * (d / self.d_hat).ln()
         }
     }
 
@@ -124,17 +203,21 @@ impl Barrier {
         if d >= self.d_hat {
             return None;
         }
-        let x = SVector::from([p.r, p.z, a.r, a.z, b.r, b.z]);
-        let d_hat = self.d_hat;
+        // B = s φ(√q): ∇B = B_q ∇q, ∇²B = B_qq ∇q∇qᵀ + B_q ∇²q with
+        // B_q = s φ′/(2d), B_qq = s (φ″ − φ′/d)/(4d²).
+        let (q, gq, hq) = squared_distance_jet(&[p.r, p.z, a.r, a.z, b.r, b.z], closest);
+        let root = q.sqrt();
         let scale = self.kappa * weight;
-        let (v, g, h) = hessian(
-            |x: SVector<Dual2SVec64<6>, 6>| barrier_of(squared_distance(&x, closest).sqrt(), d_hat) * scale,
-            &x,
-        );
+        let (g, l) = (root - self.d_hat, (root / self.d_hat).ln());
+        let phi = -(g * g) * l;
+        let dphi = -2.0 * g * l - g * g / root;
+        let d2phi = -2.0 * l - 4.0 * g / root + g * g / q;
+        let bq = scale * dphi / (2.0 * root);
+        let bqq = scale * (d2phi - dphi / root) / (4.0 * q);
         Some(PairJet {
-            value: v,
-            grad: std::array::from_fn(|i| g[i]),
-            hess: std::array::from_fn(|i| std::array::from_fn(|j| h[(i, j)])),
+            value: scale * phi,
+            grad: std::array::from_fn(|i| bq * gq[i]),
+            hess: std::array::from_fn(|i| std::array::from_fn(|j| bqq * gq[i] * gq[j] + bq * hq[i][j])),
             distance: d,
         })
     }
@@ -235,6 +318,68 @@ mod tests {
         assert!(((p[0] - m[0]) / (2.0 * h) - d).abs() < 1e-5 * d.abs());
         assert!(((p[1] - m[1]) / (2.0 * h) - dd).abs() < 1e-5 * dd.abs());
         assert!(v > 0.0);
+    }
+
+    /// The pair jet by forward-mode AD (second-order dual numbers in six
+    /// variables), the reference of the closed form.
+    fn pair_by_ad(barrier: &Barrier, weight: f64, p: Point, a: Point, b: Point) -> Option<PairJet> {
+        let (d, closest) = point_segment(p, a, b);
+        if d >= barrier.d_hat {
+            return None;
+        }
+        let x = SVector::from([p.r, p.z, a.r, a.z, b.r, b.z]);
+        let (d_hat, scale) = (barrier.d_hat, barrier.kappa * weight);
+        let (v, g, h) = hessian(
+            |x: SVector<Dual2SVec64<6>, 6>| barrier_of(squared_distance(&x, closest).sqrt(), d_hat) * scale,
+            &x,
+        );
+        Some(PairJet {
+            value: v,
+            grad: std::array::from_fn(|i| g[i]),
+            hess: std::array::from_fn(|i| std::array::from_fn(|j| h[(i, j)])),
+            distance: d,
+        })
+    }
+
+    #[test]
+    fn the_closed_form_pair_jet_is_the_automatic_derivative_on_every_branch() {
+        let barrier = Barrier::new(0.05, 2.0);
+        // A deterministic scatter of nodes near segments of every slope.
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut seen = [0; 3];
+        for _ in 0..3000 {
+            let a = Point::new(uniform(), uniform());
+            let angle = std::f64::consts::TAU * uniform();
+            let len = 0.01 + 0.2 * uniform();
+            let b = Point::new(a.r + len * angle.cos(), a.z + len * angle.sin());
+            let t = -0.3 + 1.6 * uniform();
+            let off = 0.05 * (2.0 * uniform() - 1.0);
+            let p = Point::new(a.r + t * (b.r - a.r) - off * angle.sin(), a.z + t * (b.z - a.z) + off * angle.cos());
+            let (Some(jet), Some(ad)) = (barrier.pair(1.7, p, a, b), pair_by_ad(&barrier, 1.7, p, a, b)) else {
+                assert_eq!(barrier.pair(1.7, p, a, b), None);
+                continue;
+            };
+            seen[point_segment(p, a, b).1 as usize] += 1;
+            let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-11 * scale;
+            assert!(close(jet.value, ad.value, ad.value.abs()), "{p:?} {a:?} {b:?}");
+            assert_eq!(jet.distance, ad.distance);
+            let gmax = ad.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+            let hmax = ad.hess.iter().flatten().fold(0.0f64, |m, h| m.max(h.abs()));
+            for i in 0..6 {
+                assert!(close(jet.grad[i], ad.grad[i], gmax), "grad[{i}] {} vs {}", jet.grad[i], ad.grad[i]);
+                for j in 0..6 {
+                    let (h, r) = (jet.hess[i][j], ad.hess[i][j]);
+                    assert!(close(h, r, hmax), "hess[{i}][{j}] {h} vs {r} at {p:?} {a:?} {b:?}");
+                }
+            }
+        }
+        assert!(seen.iter().all(|&n| n > 100), "branches seen {seen:?}");
     }
 
     #[test]
