@@ -996,7 +996,9 @@ impl Continuation {
     /// mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest node
     /// displacement), each start moved back onto the volume constraints,
     /// and from each a descent (Newton steps accepted only where they lower
-    /// the merit), then Newton to convergence; the first equilibrium
+    /// the merit), then Newton to convergence (where Newton fails below the
+    /// saddle's potential, a rescue's long gradient flow from its last
+    /// iterate, [`ContinuationSettings::rescue_iterations`]); the first equilibrium
     /// reached with no unstable mode whose potential is not above the
     /// saddle's beyond round-off is kept (else the one with fewest modes,
     /// no more than the saddle's, then lowest potential, strictly below),
@@ -1025,6 +1027,8 @@ impl Continuation {
             };
             let (modes, Some((lambda, w))) = (found.count, found.most_unstable) else { return Some(found.count) };
             let before = potential(model, x);
+            // Round-off of the potential.
+            let slack = 1e-13 * before.abs();
             let mut best: Option<(f64, usize, Vec<f64>)> = None;
             'trials: for s in [1.0, 3.0, 0.3, 0.1] {
                 for sign in [1.0, -1.0] {
@@ -1038,10 +1042,18 @@ impl Continuation {
                     // Downhill first (a Newton solve alone may climb back
                     // over the saddle to a higher minimum), then Newton to
                     // convergence from wherever the descent got.
-                    let r = match self.solve_with(model, &mut xt, &descent) {
+                    let mut r = match self.solve_with(model, &mut xt, &descent) {
                         Ok(r) => Ok(r),
                         Err(_) => self.solve(model, &mut xt),
                     };
+                    // Newton can fail from well below the saddle (a fold
+                    // still reconfiguring): the long gradient flow of a
+                    // rescue goes on from there.
+                    if r.is_err() && potential(model, &xt) < before - slack {
+                        let rescue = self.rescue_settings(&self.settings.newton);
+                        r = self.solve_with(model, &mut xt, &rescue);
+                        log(|| format!("  saddle: rescue from below it: {:?}", r.as_ref().map(|r| r.iterations)));
+                    }
                     // The count (a factorisation) only for a converged trial.
                     let left = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &xt));
                     let after = potential(model, &xt);
@@ -1056,7 +1068,6 @@ impl Continuation {
                     // A minimum is taken unless its potential is above the
                     // saddle's beyond round-off (the two can be that close
                     // along a fold's soft mode); fewer modes must descend.
-                    let slack = 1e-13 * before.abs();
                     let lower = if left == Some(0) { after < before + slack } else { after < before - slack };
                     // A lower saddle with as many modes is progress too (the
                     // next round leaves it): fewer modes first, then lower Π.

@@ -116,8 +116,19 @@ fn contact_states_that_end_on_saddles_leave_them_for_minima() {
     // the saddle). At (γ2, Bo) = (1.85, 1.6), Ṽ = 0.4 (a point of the 8 × 8
     // sweep) every trial from the one-mode saddle reaches another one-mode
     // saddle or none: the exit must pass through the lowest of them. Before
-    // both (twelfth session) the two states were reported as saddles.
-    for (p, v) in [(benchmark(), 0.69), (params(1.85, 1.6, -PI / 25.0, 0.6), 0.4)] {
+    // both (twelfth session) the two states were reported as saddles. At
+    // (γ2, Bo) = (1.9286, 0.9143), Ṽ = 0.4 (another point of that sweep)
+    // six of the eight trials descend 2.4e-6 … 3.6e-6 below the one-mode
+    // saddle but Newton does not converge from there in 60 iterations, and
+    // the other two return to saddles: the exit needs the long gradient flow
+    // of a rescue from below (twenty-sixth session; which points lower onto
+    // a saddle moves with the iterates' last bits).
+    let cases = [
+        (benchmark(), 0.69),
+        (params(1.85, 1.6, -PI / 25.0, 0.6), 0.4),
+        (params(1.9286, 0.9143, -PI / 25.0, 0.6), 0.4),
+    ];
+    for (p, v) in cases {
         let states = path(&p, 200, &[v], &with_contact(0.1));
         let modes = state::unstable_modes(&states[0].model, &states[0].x);
         assert_eq!(modes, Some(0), "γ2 = {}, Bo = {}, Ṽ = {v}", p.gamma2, p.bond);
