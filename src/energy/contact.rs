@@ -183,9 +183,15 @@ impl Barrier {
         } else if d <= 0.0 {
             f64::INFINITY
         } else {
-            let g = d - self.d_hat;
-            -(g * g) * (d / self.d_hat).ln()
+            self.profile(d, d * d)[0]
         }
+    }
+
+    /// b(d) = −(d − d̂)² ln(d/d̂) and its first two derivatives, for
+    /// 0 < d < d̂, with `d2` = d² as the caller has it.
+    fn profile(&self, d: f64, d2: f64) -> [f64; 3] {
+        let (g, l) = (d - self.d_hat, (d / self.d_hat).ln());
+        [-(g * g) * l, -2.0 * g * l - g * g / d, -2.0 * l - 4.0 * g / d + g * g / d2]
     }
 
     /// −b'(d) ≥ 0, the barrier's repulsion per unit κ w.
@@ -193,8 +199,7 @@ impl Barrier {
         if d >= self.d_hat || d <= 0.0 {
             return 0.0;
         }
-        let g = d - self.d_hat;
-        2.0 * g * (d / self.d_hat).ln() + g * g / d
+        -self.profile(d, d * d)[1]
     }
 
     /// κ w b(d(p, [a, b])) with its derivatives; `None` when d ≥ d̂.
@@ -208,10 +213,7 @@ impl Barrier {
         let (q, gq, hq) = squared_distance_jet(&[p.r, p.z, a.r, a.z, b.r, b.z], closest);
         let root = q.sqrt();
         let scale = self.kappa * weight;
-        let (g, l) = (root - self.d_hat, (root / self.d_hat).ln());
-        let phi = -(g * g) * l;
-        let dphi = -2.0 * g * l - g * g / root;
-        let d2phi = -2.0 * l - 4.0 * g / root + g * g / q;
+        let [phi, dphi, d2phi] = self.profile(root, q);
         let bq = scale * dphi / (2.0 * root);
         let bqq = scale * (d2phi - dphi / root) / (4.0 * q);
         Some(PairJet {
@@ -227,11 +229,8 @@ impl Barrier {
         if r >= self.d_hat {
             return None;
         }
-        let (g, l) = (r - self.d_hat, (r / self.d_hat).ln());
         let c = self.kappa * weight;
-        let b = -(g * g) * l;
-        let db = -2.0 * g * l - g * g / r;
-        let d2b = -2.0 * l - 4.0 * g / r + g * g / (r * r);
+        let [b, db, d2b] = self.profile(r, r * r);
         Some([c * b, c * db, c * d2b])
     }
 }
