@@ -117,6 +117,20 @@ impl Linear {
 
 type Mat6 = [[f64; 6]; 6];
 
+/// The symmetric matrix with entries `f(i, j)` for i ≤ j, mirrored: exactly
+/// symmetric, as the chains' L D Lᵀ (and the stability count) need — a
+/// product like w gᵢ gⱼ rounds differently from w gⱼ gᵢ.
+fn symmetric(f: impl Fn(usize, usize) -> f64) -> Mat6 {
+    let mut m = [[0.0; 6]; 6];
+    for i in 0..6 {
+        for j in i..6 {
+            m[i][j] = f(i, j);
+            m[j][i] = m[i][j];
+        }
+    }
+    m
+}
+
 /// m += w (g hᵀ + h gᵀ).
 fn add_sym(m: &mut Mat6, w: f64, g: &[f64; 6], h: &[f64; 6]) {
     for i in 0..6 {
@@ -157,13 +171,9 @@ fn squared_distance_jet(x: &[f64; 6], closest: Closest) -> (f64, [f64; 6], Mat6)
             let q = c * c * m;
             let grad = std::array::from_fn(|i| 2.0 * c * m * gc[i] - q * m * gl[i]);
             // ∇²q = (2∇c∇cᵀ + 2c∇²c)/ℓ − 2c(∇c∇ℓᵀ + ∇ℓ∇cᵀ)/ℓ² − c²∇²ℓ/ℓ² + 2c²∇ℓ∇ℓᵀ/ℓ³.
-            let mut hess = [[0.0; 6]; 6];
-            for i in 0..6 {
-                for j in 0..6 {
-                    hess[i][j] =
-                        2.0 * m * (gc[i] * gc[j] + c * hc[i][j]) - q * m * hl[i][j] + 2.0 * q * m * m * gl[i] * gl[j];
-                }
-            }
+            let mut hess = symmetric(|i, j| {
+                2.0 * m * (gc[i] * gc[j] + c * hc[i][j]) - q * m * hl[i][j] + 2.0 * q * m * m * gl[i] * gl[j]
+            });
             add_sym(&mut hess, -2.0 * c * m * m, &gc, &gl);
             (q, grad, hess)
         }
@@ -219,7 +229,7 @@ impl Barrier {
         Some(PairJet {
             value: scale * phi,
             grad: std::array::from_fn(|i| bq * gq[i]),
-            hess: std::array::from_fn(|i| std::array::from_fn(|j| bqq * gq[i] * gq[j] + bq * hq[i][j])),
+            hess: symmetric(|i, j| bqq * gq[i] * gq[j] + bq * hq[i][j]),
             distance: d,
         })
     }
@@ -375,6 +385,8 @@ mod tests {
                 for j in 0..6 {
                     let (h, r) = (jet.hess[i][j], ad.hess[i][j]);
                     assert!(close(h, r, hmax), "hess[{i}][{j}] {h} vs {r} at {p:?} {a:?} {b:?}");
+                    // Exactly symmetric: the chains' L D Lᵀ needs it.
+                    assert_eq!(h.to_bits(), jet.hess[j][i].to_bits(), "hess[{i}][{j}] at {p:?} {a:?} {b:?}");
                 }
             }
         }

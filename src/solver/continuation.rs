@@ -247,6 +247,19 @@ impl System for Model {
     }
 }
 
+/// The factor of the stage that retries a failed one from `value` towards
+/// `to`: its square root, repeated while a stage of that factor would
+/// still end on `to` as the failed one did (the same solve from the same
+/// start again: seen six times at 600 iterations each at an 8 × 8 sweep's
+/// point), until it falls below the pseudo-arclength switch's 1.1.
+fn shorter_factor(factor: f64, value: f64, to: f64) -> f64 {
+    let mut f = factor.sqrt();
+    while f >= 1.1 && value / f < to * (1.0 + 1e-9) {
+        f = f.sqrt();
+    }
+    f
+}
+
 /// x + α dx with α the contact step limit of `model`: a predictor must not
 /// jump through a contact any more than a Newton step may.
 fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
@@ -1121,7 +1134,8 @@ impl Continuation {
     /// fails, a long gradient flow from the last good state), the
     /// intermediate ones away from contact to [`INTERMEDIATE_TOLERANCE`]
     /// only; a failed stage is retried from the last good state with the
-    /// square root of its factor (a failed big one with tenfold stages; but
+    /// square root of its factor (repeated while the stage would still end
+    /// on `to`, as the failed one did: the same solve again; a failed big one with tenfold stages; but
     /// once per lowering a big one that stalled with contact pairs pressed
     /// after lowering its residual tenfold is first retried to a target
     /// nudged by [`RETRY_NUDGE`]), and
@@ -1252,7 +1266,7 @@ impl Continuation {
                             (max_factor, factor) = (STAGE_FACTOR, STAGE_FACTOR);
                         }
                     } else {
-                        factor = factor.sqrt();
+                        factor = shorter_factor(factor, value, to);
                     }
                     self.restart(model, x);
                     set(model, value);
@@ -1300,5 +1314,26 @@ impl Continuation {
         }
         set(model, to);
         Ok(total)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shorter_factor;
+
+    #[test]
+    fn a_retried_stage_never_repeats_the_failed_one() {
+        // The failed stage from 1.033e-6 ended on 1e-6 (factor 1000): every
+        // factor down to 1.033 would again, so the retry goes to the switch.
+        assert!(shorter_factor(1000.0, 1.033e-6, 1e-6) < 1.1);
+        // From 1e-4 the square root already stops short of 1e-6.
+        let f = shorter_factor(1000.0, 1e-4, 1e-6);
+        assert!((f - 1000f64.sqrt()).abs() < 1e-12 && 1e-4 / f > 1e-6);
+        // From 5e-6, factor 10 (ended on 1e-6): its square root stops short.
+        let f = shorter_factor(10.0, 5e-6, 1e-6);
+        assert!(5e-6 / f > 1e-6 && f >= 1.1);
+        // From 2e-6, factor 10: √10 would end on 1e-6 again, 10^¼ does not.
+        let f = shorter_factor(10.0, 2e-6, 1e-6);
+        assert!((f - 10f64.powf(0.25)).abs() < 1e-12 && 2e-6 / f > 1e-6, "{f}");
     }
 }

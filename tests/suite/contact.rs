@@ -117,17 +117,16 @@ fn contact_states_that_end_on_saddles_leave_them_for_minima() {
     // sweep) every trial from the one-mode saddle reaches another one-mode
     // saddle or none: the exit must pass through the lowest of them. Before
     // both (twelfth session) the two states were reported as saddles. At
-    // (γ2, Bo) = (1.9286, 0.9143), Ṽ = 0.4 (another point of that sweep)
-    // six of the eight trials descend 2.4e-6 … 3.6e-6 below the one-mode
-    // saddle but Newton does not converge from there in 60 iterations, and
-    // the other two return to saddles: the exit needs the long gradient flow
-    // of a rescue from below (twenty-sixth session; which points lower onto
-    // a saddle moves with the iterates' last bits).
-    let cases = [
-        (benchmark(), 0.69),
-        (params(1.85, 1.6, -PI / 25.0, 0.6), 0.4),
-        (params(1.9286, 0.9143, -PI / 25.0, 0.6), 0.4),
-    ];
+    // (γ2, Bo) = (1.8, 1.4818), Ṽ = 0.4 (a point of the 12 × 12 sweep at
+    // N = 200) the lowering ends on a two-mode saddle; of the eight trials
+    // six descend 5.8e-6 … 6.1e-6 below it but Newton does not converge from
+    // there in 60 iterations, two reach saddles, and the second round ends
+    // on a one-mode saddle: the exit needs the long gradient flow of a
+    // rescue from below (its first trial's converges in 40 iterations to a
+    // minimum 5.9e-6 below; twenty-sixth session; which points lower onto
+    // such a saddle moves with the iterates' last bits).
+    let cases =
+        [(benchmark(), 0.69), (params(1.85, 1.6, -PI / 25.0, 0.6), 0.4), (params(1.8, 1.4818, -PI / 25.0, 0.6), 0.4)];
     for (p, v) in cases {
         let states = path(&p, 200, &[v], &with_contact(0.1));
         let modes = state::unstable_modes(&states[0].model, &states[0].x);
@@ -390,19 +389,19 @@ fn a_contact_path_whose_coarse_path_without_contact_crosses_falls_back_to_the_si
 
 #[test]
 fn a_thousandfold_stage_that_stalls_at_a_pressed_fold_is_retried_and_ends_on_the_usual_state() {
-    // Draw k = 2 of the bench's perturbations of the benchmark path (path
-    // η × (1 + 2e-9), N = 200): its thousandfold stage ε = 1e-3 → 1e-6
-    // stalls after 50 iterations, the residual lowered from 0.21 to 4.9e-4
-    // with 37 pairs pressed — the fold's chaotic reconfiguration, not the
-    // round-off stall where no fold forms (the test above, no pair
-    // pressed: not retried). Retried once to a target nudged by 1e-9 it
-    // passes and ends on the state most draws reach, the unperturbed
-    // draw's. Which draws stall moves with the last bits of the iterates:
-    // with the closed-form barrier jets (twenty-sixth session) 9 of the
-    // draws k = 0…80 retried, 4 of them ending on the usual state and 5
-    // within 6e-8…4e-7 above it (draw 27, this test's draw before, among
-    // them). If this draw's big stage passes one day, pick another that
-    // stalls.
+    // Draw k = 20 of the bench's perturbations of the benchmark path (path
+    // η × (1 + 20e-9), N = 200): its thousandfold stage ε = 1e-3 → 1e-6
+    // stalls after 79 iterations and four candidate refreshes, the residual
+    // lowered from ≈ 0.2 to 1.9e-4 with 36 pairs pressed — the fold's
+    // chaotic reconfiguration, not the round-off stall where no fold forms
+    // (the test above, no pair pressed: not retried). Retried once to a
+    // target nudged by 1e-9 it passes and ends on the state most draws
+    // reach, the unperturbed draw's. Which draws stall moves with the last
+    // bits of the iterates: with the closed-form barrier jets (twenty-sixth
+    // session) 7 of the draws k = 0…80 retry, 4 of them ending on the usual
+    // state, one 1.6e-7 below it and two above (this test's draw was 27,
+    // then 2, before). If this draw's big stage passes one day, pick another
+    // that stalls.
     let p = benchmark();
     let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
     let run = |k: f64| {
@@ -419,13 +418,13 @@ fn a_thousandfold_stage_that_stalls_at_a_pressed_fold_is_retried_and_ends_on_the
         (energy.expect("the state at Ṽ = 0.4"), stats)
     };
     let (usual, usual_stats) = run(0.0);
-    let (retried, stats) = run(2.0);
+    let (retried, stats) = run(20.0);
     println!(
-        "unperturbed E = {usual:.10} ({} its), draw 2 E = {retried:.10} ({} its, {} stage retries)",
+        "unperturbed E = {usual:.10} ({} its), draw 20 E = {retried:.10} ({} its, {} stage retries)",
         usual_stats.newton_iterations, stats.newton_iterations, stats.stage_retries
     );
     assert_eq!(usual_stats.stage_retries, 0);
-    assert_eq!(stats.stage_retries, 1, "draw 2's big stage did not stall: the test no longer exercises the retry");
+    assert_eq!(stats.stage_retries, 1, "draw 20's big stage did not stall: the test no longer exercises the retry");
     assert!(retried < usual + 1e-9, "the retried draw ends {:.2e} above the usual state", retried - usual);
 }
 
