@@ -241,13 +241,12 @@ fn perturbed_contact_rows(
     let summary = match (its.first(), its.last()) {
         (Some(lo), Some(hi)) => {
             let (t, p, single) = (median(times), median(plain_times), median(single_times));
-            let single_contact = match single_contact_times.is_empty() {
-                true => "the single-level contact path run after each draw stopped every time".to_string(),
-                false => {
-                    let sc = median(single_contact_times);
-                    let ratio = t.as_secs_f64() / sc.as_secs_f64();
-                    format!("{ratio:.2}× the single-level contact path run after each draw (median {sc:.3?})")
-                }
+            let single_contact = if single_contact_times.is_empty() {
+                "the single-level contact path run after each draw stopped every time".to_string()
+            } else {
+                let sc = median(single_contact_times);
+                let ratio = t.as_secs_f64() / sc.as_secs_f64();
+                format!("{ratio:.2}× the single-level contact path run after each draw (median {sc:.3?})")
             };
             let earlier =
                 plain.map_or(String::new(), |e| format!("; {:.1}× the row above", t.as_secs_f64() / e.as_secs_f64()));

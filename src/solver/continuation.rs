@@ -254,10 +254,16 @@ impl System for Model {
 /// point), until it falls below the pseudo-arclength switch's 1.1.
 fn shorter_factor(factor: f64, value: f64, to: f64) -> f64 {
     let mut f = factor.sqrt();
-    while f >= 1.1 && value / f < to * (1.0 + 1e-9) {
+    while f >= 1.1 && lands_on(value, f, to) {
         f = f.sqrt();
     }
     f
+}
+
+/// Whether a stage of `factor` from `value` ends on `to` itself (landing
+/// there exactly rather than a rounding error above it).
+fn lands_on(value: f64, factor: f64, to: f64) -> bool {
+    value / factor < to * (1.0 + 1e-9)
 }
 
 /// x + α dx with α the contact step limit of `model`: a predictor must not
@@ -1063,18 +1069,19 @@ impl Continuation {
                         Ok(r) => Ok(r),
                         Err(_) => self.solve(model, &mut xt),
                     };
+                    let mut after = potential(model, &xt);
                     // Newton can fail from well below the saddle (a fold
                     // still reconfiguring): the long gradient flow of a
                     // rescue goes on from there.
-                    if r.is_err() && rescues > 0 && potential(model, &xt) < before - slack {
+                    if r.is_err() && rescues > 0 && after < before - slack {
                         rescues -= 1;
                         let rescue = self.rescue_settings(&self.settings.newton);
                         r = self.solve_with(model, &mut xt, &rescue);
                         log(|| format!("  saddle: rescue from below it: {:?}", r.as_ref().map(|r| r.iterations)));
+                        after = potential(model, &xt);
                     }
                     // The count (a factorisation) only for a converged trial.
                     let left = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &xt));
-                    let after = potential(model, &xt);
                     log(|| {
                         format!(
                             "  saddle ({modes} modes, λ = {lambda:.3e}): step {:+.1} h → {:?}, potential {:+.3e}, {left:?} modes",
@@ -1173,8 +1180,7 @@ impl Continuation {
         // next stage's target (1 but for a retry).
         let (mut retried, mut nudge) = (false, 1.0);
         while value > to {
-            // Land on `to` exactly rather than a rounding error above it.
-            let next = if value / factor < to * (1.0 + 1e-9) { to } else { value / factor };
+            let next = if lands_on(value, factor, to) { to } else { value / factor };
             let next = next * std::mem::replace(&mut nudge, 1.0);
             let big = value / next > STAGE_FACTOR * (1.0 + 1e-9);
             // No contact pair near: the stages need no care for folds.
