@@ -139,6 +139,9 @@ pub struct Stats {
     /// Big lowering stages retried after stalling at a pressed fold
     /// ([`Continuation::lower`]).
     pub stage_retries: usize,
+    /// Rescues that converged only with the line-search filter's memory
+    /// ([`NewtonSettings::remember`]).
+    pub memory_rescues: usize,
 }
 
 impl Stats {
@@ -160,6 +163,7 @@ impl Stats {
         self.coarse_newton_iterations += other.coarse_newton_iterations;
         self.fallbacks += other.fallbacks;
         self.stage_retries += other.stage_retries;
+        self.memory_rescues += other.memory_rescues;
     }
 }
 
@@ -619,6 +623,40 @@ impl Continuation {
         }
     }
 
+    /// The rescue of a failed solve: the long H¹ gradient flow of
+    /// [`Self::rescue_settings`] from `start` (into `x`) and, should that
+    /// fail too, once more from `start` with the line-search filter's
+    /// memory ([`NewtonSettings::remember`]), which breaks the cycles
+    /// between the faces of a kink that can keep semismooth Newton at a
+    /// residual of 1e-7 for hundreds of iterations (an element at a
+    /// crumpled–wrinkled transition near the triple line, where ε = 1e-10
+    /// makes the relaxed energy all but a kink). Not on the first try: the
+    /// memory also refuses some of the non-monotone steps by which a
+    /// gradient flow leaves a fold (on a 40 × 40 sweep it lengthened 99
+    /// rescues that converge without it, by 19 % in all).
+    fn rescue(
+        &mut self,
+        model: &mut Model,
+        x: &mut [f64],
+        start: &[f64],
+        base: &NewtonSettings,
+    ) -> Result<Report, NewtonError> {
+        let rescue = self.rescue_settings(base);
+        x.copy_from_slice(start);
+        self.restart(model, x);
+        log(|| format!("  rescue start: {}", model.worst_residual(x)));
+        let first = self.solve_with(model, x, &rescue);
+        // A cycle runs out of iterations; a stalled flow is another failure.
+        let Err(e @ NewtonError::MaximumIterations { .. }) = first else { return first };
+        log(|| format!("  rescue failed ({e}); once more with the filter's memory"));
+        x.copy_from_slice(start);
+        self.restart(model, x);
+        let again = self.solve_with(model, x, &NewtonSettings { remember: true, ..rescue });
+        log(|| format!("  rescue with memory: {:?}", again.as_ref().map(|r| r.iterations)));
+        self.stats.memory_rescues += usize::from(again.is_ok());
+        again
+    }
+
     /// Unit tangent at a converged (x, t), oriented along (tx_prev, tt_prev).
     fn tangent(
         &mut self,
@@ -883,11 +921,7 @@ impl Continuation {
                 if result.is_err() && step <= settings.rescue_step {
                     // Small steps still failing: the robust, slow route of the
                     // source paper, a long H¹ gradient flow from the last state.
-                    let rescue = self.rescue_settings(&settings.newton);
-                    xt.copy_from_slice(x);
-                    self.restart(model, &xt);
-                    log(|| format!("  rescue start: {}", model.worst_residual(&xt)));
-                    result = self.solve_with(model, &mut xt, &rescue);
+                    result = self.rescue(model, &mut xt, x, &settings.newton);
                 }
                 log(|| match &result {
                     Ok(r) => format!(
@@ -1234,10 +1268,7 @@ impl Continuation {
                 log(|| format!("  {name} stage to {next:.1e} failed: {}", r.as_ref().unwrap_err()));
                 // As for a failed small path step: a long H¹ gradient flow
                 // from the last good state before the stage is shortened.
-                let rescue = self.rescue_settings(&settings);
-                x.copy_from_slice(&good);
-                self.restart(model, x);
-                r = self.solve_with(model, x, &rescue);
+                r = self.rescue(model, x, &good, &settings);
                 log(|| format!("  rescue: {:?}; end: {}", r.as_ref().map(|r| r.iterations), model.worst_residual(x)));
             }
             log(|| format!("  {name} lowered to {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));

@@ -30,6 +30,18 @@
 //! gradient flow. Systems without a potential (the pseudo-arclength
 //! corrector) backtrack on ‖F‖₂ only.
 //!
+//! The two criteria are tested against the current iterate only, so a
+//! sequence can cycle: near a kink of the residual (an element at a
+//! crumpled–wrinkled transition at the model's ε) full steps alternate
+//! between faces, one accepted by the merit while ‖F‖ grows, the next by
+//! ‖F‖ while the merit grows back. With [`NewtonSettings::remember`] the
+//! filter keeps the (φ, ‖F‖₂) of every iterate left by a step that only the
+//! residual accepted (Fletcher & Leyffer's filter entries) and refuses a
+//! trial above one of them in both; it is off by default, because it also
+//! refuses non-monotone steps by which a gradient flow leaves a fold, and
+//! used by the continuation's second rescue of a solve that ran out of
+//! iterations.
+//!
 //! The energy of the membrane caps is C¹ and piecewise C² (see
 //! [`crate::energy::membrane`]); J is then the Hessian on the active face,
 //! which makes this a semismooth Newton method.
@@ -117,6 +129,13 @@ pub struct NewtonSettings {
     /// Smallest pseudo-time step before a solve is given up as stalled.
     #[serde(skip)]
     pub min_time_step: f64,
+    /// Give the line-search filter a memory (see the module docs): a trial
+    /// that is above an earlier iterate left by a residual-only step in
+    /// both the merit and the residual is refused, which breaks the cycles
+    /// semismooth Newton can fall into between the faces of a kink. On in
+    /// the continuation's rescues, after a solve without it failed.
+    #[serde(skip)]
+    pub remember: bool,
 }
 
 impl Default for NewtonSettings {
@@ -129,6 +148,7 @@ impl Default for NewtonSettings {
             max_backtracks: 8,
             descent_only: false,
             min_time_step: 1e-10,
+            remember: false,
         }
     }
 }
@@ -293,6 +313,9 @@ impl Newton {
         let mut history = vec![res];
         let mut dt = settings.initial_time_step;
         let mut last_reason = String::new();
+        // The filter's memory (with `remember`): (Π, Σ|c_k|, ‖F‖₂) of the
+        // iterates left by a step that only the residual accepted.
+        let mut past: Vec<[f64; 3]> = Vec::new();
         for it in 1..=settings.max_iterations {
             if res <= settings.tolerance.max(16.0 * floor) {
                 self.solved = Some(x.to_vec());
@@ -328,13 +351,17 @@ impl Newton {
                     last_reason = e.to_string();
                     None
                 }
-                Ok(()) => match self.line_search(sys, x, dt, settings, &mut last_reason) {
+                Ok(()) => match self.line_search(sys, x, dt, &past, settings, &mut last_reason) {
                     Ok(accepted) => accepted,
                     Err(()) => return Err(NewtonError::Blocked { iteration: it, residual: res }),
                 },
             };
             match accepted {
-                Some((res_new, eval, alpha)) => {
+                Some((res_new, eval, alpha, descent)) => {
+                    if let Some(pot) = self.potential.filter(|_| settings.remember && !descent) {
+                        let violation = sys.multipliers().iter().map(|&k| self.f[k].abs()).sum();
+                        past.push([pot, violation, l2(&self.f)]);
+                    }
                     floor = eval.round_off;
                     self.potential = eval.potential;
                     x.copy_from_slice(&self.x_trial);
@@ -385,9 +412,10 @@ impl Newton {
         sys: &impl System,
         x: &[f64],
         dt: f64,
+        past: &[[f64; 3]],
         settings: &NewtonSettings,
         reason: &mut String,
-    ) -> Result<Option<(f64, Eval, f64)>, ()> {
+    ) -> Result<Option<(f64, Eval, f64, bool)>, ()> {
         let cons = sys.multipliers();
         let violation: f64 = cons.iter().map(|&k| self.f[k].abs()).sum();
         let merit = self.potential.filter(|_| !cons.is_empty()).map(|pot| {
@@ -410,16 +438,24 @@ impl Newton {
         if alpha <= 0.0 {
             return Err(());
         }
-        // Whether a trial passes the filter, and whether it raised Σ|c_k|.
-        let accepts = |f_trial: &[f64], eval: &Eval, alpha: f64, reason: &mut String| -> (bool, bool) {
+        // Whether a trial passes the filter, whether it raised Σ|c_k|, and
+        // whether the merit accepted it (not only the residual).
+        let accepts = |f_trial: &[f64], eval: &Eval, alpha: f64, reason: &mut String| -> (bool, bool, bool) {
             let norm_new = l2(f_trial);
             let violation_new: f64 = cons.iter().map(|&k| f_trial[k].abs()).sum();
+            let mut descent = false;
             let ok = match (merit, eval.potential) {
                 (Some((mu, phi, slope)), Some(pot)) => {
                     let phi_new = pot + mu * violation_new;
                     *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
-                    (slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope)
-                        || (!settings.descent_only && norm_new <= 0.99 * norm)
+                    let dominated =
+                        past.iter().any(|&[pot, violation, norm]| phi_new > pot + mu * violation && norm_new > norm);
+                    if dominated {
+                        *reason =
+                            format!("merit {phi_new:.12e} and residual {norm_new:.3e} above an earlier iterate's");
+                    }
+                    descent = slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope;
+                    !dominated && (descent || (!settings.descent_only && norm_new <= 0.99 * norm))
                 }
                 _ => {
                     *reason = format!("residual norm {norm_new:.3e} not below {norm:.3e}");
@@ -428,7 +464,7 @@ impl Newton {
                     if dt.is_finite() { norm_new <= 2.0 * norm } else { norm_new <= (1.0 - 1e-4 * alpha) * norm }
                 }
             };
-            (ok && norm_new.is_finite(), violation_new > violation)
+            (ok && norm_new.is_finite(), violation_new > violation, descent)
         };
         for trial in 0..=settings.max_backtracks {
             for ((t, xi), di) in self.x_trial.iter_mut().zip(x).zip(&self.dx) {
@@ -442,9 +478,9 @@ impl Newton {
             match evaluated {
                 Err(e) => *reason = e.to_string(),
                 Ok(eval) => {
-                    let (ok, violation_grew) = accepts(&self.f_trial, &eval, alpha, reason);
+                    let (ok, violation_grew, descent) = accepts(&self.f_trial, &eval, alpha, reason);
                     if ok {
-                        return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha)));
+                        return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha, descent)));
                     }
                     // Second-order correction (Nocedal & Wright, §15.6):
                     // the constraints' curvature raised their violation
@@ -453,9 +489,9 @@ impl Newton {
                         && violation_grew
                         && merit.is_some()
                         && let Some(eval) = self.corrected_trial(sys, x, alpha, dt)
-                        && accepts(&self.f_trial, &eval, alpha, &mut String::new()).0
+                        && let (true, _, descent) = accepts(&self.f_trial, &eval, alpha, &mut String::new())
                     {
-                        return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha)));
+                        return Ok(Some((sys.residual_norm(&self.f_trial), eval, alpha, descent)));
                     }
                 }
             }

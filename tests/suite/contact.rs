@@ -179,17 +179,18 @@ fn contact_states_reached_along_different_paths_differ_by_less_than_the_mesh_err
 fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     // Whether a contact path passes its stalls depends on the last digits
     // of the iterates, so a failure is retried with the path pinning
-    // η × (1 + 1e-9). This point of the 40 × 40 sweep (γ2 = 1.7, Bo = 1.9,
-    // N = 100) stalls on its first attempt and completes on the first retry
-    // (the twelfth session's second-order correction let the points used
-    // before, (1.75, 1.031) and (1.725, 1.25), pass without, the fifteenth
-    // session's symmetric Schur complement (1.7, 1.9) and the sixteenth's
-    // cost-balanced segment loop (1.7, 1.85), which made this one need a
-    // retry again). Which points
+    // η × (1 + 1e-9). This point (γ2 = 1.7, Bo = 1.85, N = 100) stalls on
+    // its first attempt and completes on the first retry (the twelfth
+    // session's second-order correction let the points used before,
+    // (1.75, 1.031) and (1.725, 1.25), pass without, the fifteenth
+    // session's symmetric Schur complement (1.7, 1.9), the sixteenth's
+    // cost-balanced segment loop (1.7, 1.85, which needs one again now),
+    // the twenty-seventh's rescue with the filter's memory (1.7, 1.9)
+    // once more). Which points
     // need a retry moves with any change of the iterates' last digits: if
     // one lets it pass without, pick another that needs one (the test must
     // exercise the retry; the γ2 ≤ 1.75 rows of that sweep have a few).
-    let p = params(1.7, 1.9, -PI / 25.0, 0.6);
+    let p = params(1.7, 1.85, -PI / 25.0, 0.6);
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let opts = with_contact(0.1);
     let mut last = None;
@@ -204,6 +205,38 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
     assert!(stats.retries <= floatdrop::solver::continuation::PERTURBATIONS);
     let shape = last.expect("the state at Ṽ = 0.4");
     assert_eq!(brute_force_crossings(&shape), 0);
+}
+
+#[test]
+fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
+    // At this point of the 40 × 40 sweep (γ2 = 1.9295, Bo = 0.8462,
+    // N = 100) the last stage of the η lowering at Ṽ = 0.4 (to 1e-6) runs
+    // into a two-cycle: Newton's full steps alternate between two iterates
+    // (residuals 7.84e-8 and 8.64e-8, largest at r of Γ2's node 96, where Γ2
+    // turns from crumpled to meridionally wrinkled and ε = 1e-10 makes the
+    // relaxed energy all but a kink), one step accepted by the merit, the
+    // next by the residual, for the stage's 200 iterations and its rescue's
+    // 400; every retry (shorter stages, pseudo-arclength, perturbed path η)
+    // ran into it and the point stopped at η = 1.1e-6. The second rescue,
+    // with the filter's memory, refuses the return to an iterate that is
+    // better in both merit and residual, and converges.
+    let p = params(1.9294871794871795, 0.8461538461538463, -PI / 25.0, 0.6);
+    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+    let mut last = None;
+    let stats = evaporate(&reference, laws(&p), &[0.4], &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            last = Some((s.model.layout.shape(s.x), state::unstable_modes(s.model, s.x)));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("{} Newton iterations, {} rescues with memory", stats.newton_iterations, stats.memory_rescues);
+    assert!(
+        stats.memory_rescues >= 1,
+        "no rescue needed the memory: the test no longer exercises it (pick a point that stops without it)"
+    );
+    let (shape, modes) = last.expect("the state at Ṽ = 0.4");
+    assert_eq!(brute_force_crossings(&shape), 0);
+    assert_eq!(modes, Some(0), "the state is not a minimum");
 }
 
 #[test]
