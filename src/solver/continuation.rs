@@ -632,8 +632,9 @@ impl Continuation {
     /// crumpled–wrinkled transition near the triple line, where ε = 1e-10
     /// makes the relaxed energy all but a kink). Not on the first try: the
     /// memory also refuses some of the non-monotone steps by which a
-    /// gradient flow leaves a fold (on a 40 × 40 sweep it lengthened 99
-    /// rescues that converge without it, by 19 % in all).
+    /// gradient flow leaves a fold (on in every rescue, it changed 99
+    /// points of a 40 × 40 sweep, +19 % iterations over them), and a
+    /// stalled flow, unlike a cycle, does not run out of iterations.
     fn rescue(
         &mut self,
         model: &mut Model,
@@ -646,7 +647,6 @@ impl Continuation {
         self.restart(model, x);
         log(|| format!("  rescue start: {}", model.worst_residual(x)));
         let first = self.solve_with(model, x, &rescue);
-        // A cycle runs out of iterations; a stalled flow is another failure.
         let Err(e @ NewtonError::MaximumIterations { .. }) = first else { return first };
         log(|| format!("  rescue failed ({e}); once more with the filter's memory"));
         x.copy_from_slice(start);

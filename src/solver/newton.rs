@@ -133,7 +133,8 @@ pub struct NewtonSettings {
     /// that is above an earlier iterate left by a residual-only step in
     /// both the merit and the residual is refused, which breaks the cycles
     /// semismooth Newton can fall into between the faces of a kink. On in
-    /// the continuation's rescues, after a solve without it failed.
+    /// the continuation's second rescue, after the first ran out of
+    /// iterations.
     #[serde(skip)]
     pub remember: bool,
 }
@@ -403,10 +404,12 @@ impl Newton {
     }
 
     /// Backtracking along `dx` (its first trial second-order corrected when
-    /// it raised the constraint violation); returns the accepted residual norm, the
-    /// trial's evaluation and the step fraction, with the trial state, residual and Jacobian left in
-    /// the `*_trial` buffers; `Err` when [`System::step_limit`] allows no
-    /// motion at all.
+    /// it raised the constraint violation), refusing trials the filter's
+    /// memory `past` dominates; returns the accepted residual norm, the
+    /// trial's evaluation, the step fraction and whether the merit (not
+    /// only the residual) accepted it, with the trial state, residual and
+    /// Jacobian left in the `*_trial` buffers; `Err` when
+    /// [`System::step_limit`] allows no motion at all.
     fn line_search(
         &mut self,
         sys: &impl System,
