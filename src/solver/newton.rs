@@ -37,7 +37,7 @@
 //! ‖F‖ while the merit grows back. With [`NewtonSettings::remember`] the
 //! filter keeps the (φ, ‖F‖₂) of every iterate left by a step that only the
 //! residual accepted (Fletcher & Leyffer's filter entries) and refuses a
-//! trial above one of them in both; it is off by default, because it also
+//! trial at or above one of them in both (an exact return too); it is off by default, because it also
 //! refuses non-monotone steps by which a gradient flow leaves a fold, and
 //! used by the continuation's second rescue of a solve that ran out of
 //! iterations.
@@ -130,8 +130,8 @@ pub struct NewtonSettings {
     #[serde(skip)]
     pub min_time_step: f64,
     /// Give the line-search filter a memory (see the module docs): a trial
-    /// that is above an earlier iterate left by a residual-only step in
-    /// both the merit and the residual is refused, which breaks the cycles
+    /// at or above an earlier iterate left by a residual-only step in both
+    /// the merit and the residual is refused, which breaks the cycles
     /// semismooth Newton can fall into between the faces of a kink. On in
     /// the continuation's second rescue, after the first ran out of
     /// iterations.
@@ -452,7 +452,7 @@ impl Newton {
                     let phi_new = pot + mu * violation_new;
                     *reason = format!("merit {phi_new:.12e} not below {phi:.12e}");
                     let dominated =
-                        past.iter().any(|&[pot, violation, norm]| phi_new > pot + mu * violation && norm_new > norm);
+                        past.iter().any(|&[pot, violation, norm]| phi_new >= pot + mu * violation && norm_new >= norm);
                     if dominated {
                         *reason =
                             format!("merit {phi_new:.12e} and residual {norm_new:.3e} above an earlier iterate's");
@@ -878,5 +878,74 @@ mod tests {
         newton.lu.solve(&mut relaxed).unwrap();
         let partial = (exact * nalgebra::Vector3::from_column_slice(&relaxed))[2];
         assert!((partial + f_c).abs() > 1e-3 * f_c.abs(), "{partial} against {}", -f_c);
+    }
+
+    /// A semismooth two-cycle: minimise Π(u) + w²/2 subject to w = 0
+    /// (unknowns u, w and the multiplier λ), with Π′ = F continuous and
+    /// piecewise linear — slope 1 up to u = 0.9, 40 up to 0.95 (the root
+    /// u* = 0.9025 on this steep face, a stiff transition), 2 beyond.
+    /// Newton from u = 0 jumps to 1 (Π drops by 0.35: the merit accepts
+    /// it while |F| doubles) and from 1 back to 0 (|F| halves: the
+    /// residual accepts it while Π rises back).
+    struct Kink(Pattern);
+
+    impl Kink {
+        fn force(u: f64) -> (f64, f64, f64) {
+            // (F, F′, Π) on the three faces.
+            if u <= 0.9 {
+                (u - 1.0, 1.0, u * u / 2.0 - u)
+            } else if u <= 0.95 {
+                let v = u - 0.9;
+                (40.0 * v - 0.1, 40.0, -0.495 - 0.1 * v + 20.0 * v * v)
+            } else {
+                (2.0 * u, 2.0, -0.45 + u * u - 0.9025)
+            }
+        }
+    }
+
+    impl System for Kink {
+        fn pattern(&self) -> &Pattern {
+            &self.0
+        }
+        fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+            let (force, stiffness, potential) = Self::force(x[0]);
+            f.copy_from_slice(&[force, x[1] - x[2], -x[1]]);
+            if let Some(j) = jac {
+                for (r, c, v) in [(0, 0, stiffness), (1, 1, 1.0), (1, 2, -1.0), (2, 1, -1.0)] {
+                    j[self.0.slot(r, c)] = v;
+                }
+            }
+            Ok(Eval { round_off: 0.0, potential: Some(potential + x[1] * x[1] / 2.0) })
+        }
+        fn multipliers(&self) -> &[usize] {
+            &[2]
+        }
+        fn residual_norm(&self, f: &[f64]) -> f64 {
+            f.iter().fold(0.0, |m, v| m.max(v.abs()))
+        }
+        fn add_metric(&self, jac: &mut [f64], scale: f64) {
+            jac[self.0.slot(0, 0)] += scale;
+            jac[self.0.slot(1, 1)] += scale;
+        }
+    }
+
+    #[test]
+    fn the_filters_memory_breaks_a_semismooth_two_cycle() {
+        let sys = Kink(Pattern::new(3, [(0, 0), (1, 1), (1, 2), (2, 1)]));
+        // The faces' potentials join continuously (Π is C¹).
+        for u in [0.9, 0.95] {
+            let (lo, hi) = (Kink::force(u).2, Kink::force(u + 1e-12).2);
+            assert!((lo - hi).abs() < 1e-11, "Π jumps at {u}: {lo} / {hi}");
+        }
+        let settings = NewtonSettings { max_iterations: 100, ..NewtonSettings::default() };
+        let mut x = [0.0; 3];
+        let r = Newton::new(&sys).solve(&sys, &mut x, &settings);
+        assert!(matches!(r, Err(NewtonError::MaximumIterations { .. })), "{r:?}");
+        assert!(x[0] == 0.0 || x[0] == 1.0, "the cycle left its two iterates: u = {}", x[0]);
+        let mut x = [0.0; 3];
+        let r = Newton::new(&sys).solve(&sys, &mut x, &NewtonSettings { remember: true, ..settings });
+        let report = r.expect("with the memory the cycle is refused");
+        println!("converged in {} iterations: u = {}", report.iterations, x[0]);
+        assert!((x[0] - 0.9025).abs() < 1e-12 && x[1] == 0.0 && x[2] == 0.0, "{x:?}");
     }
 }
