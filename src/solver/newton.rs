@@ -37,10 +37,10 @@
 //! ‖F‖ while the merit grows back. With [`NewtonSettings::remember`] the
 //! filter keeps the (φ, ‖F‖₂) of every iterate left by a step that only the
 //! residual accepted (Fletcher & Leyffer's filter entries) and refuses a
-//! trial at or above one of them in both (an exact return too); it is off by default, because it also
-//! refuses non-monotone steps by which a gradient flow leaves a fold, and
-//! used by the continuation's second rescue of a solve that ran out of
-//! iterations.
+//! trial at or above one of them in both (an exact return too); it is off
+//! by default, because it also refuses non-monotone steps by which a
+//! gradient flow leaves a fold, and used by the continuation's second
+//! rescue of a solve that ran out of iterations.
 //!
 //! The energy of the membrane caps is C¹ and piecewise C² (see
 //! [`crate::energy::membrane`]); J is then the Hessian on the active face,
@@ -455,7 +455,7 @@ impl Newton {
                         past.iter().any(|&[pot, violation, norm]| phi_new >= pot + mu * violation && norm_new >= norm);
                     if dominated {
                         *reason =
-                            format!("merit {phi_new:.12e} and residual {norm_new:.3e} above an earlier iterate's");
+                            format!("merit {phi_new:.12e} and residual {norm_new:.3e} not below an earlier iterate's");
                     }
                     descent = slope < 0.0 && phi_new <= phi + 1e-4 * alpha * slope;
                     !dominated && (descent || (!settings.descent_only && norm_new <= 0.99 * norm))

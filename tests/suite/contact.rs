@@ -219,7 +219,7 @@ fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
     // 400; every retry (shorter stages, pseudo-arclength, perturbed path η)
     // ran into it and the point stopped at η = 1.1e-6. The second rescue,
     // with the filter's memory, refuses the return to an iterate that is
-    // better in both merit and residual, and converges.
+    // no worse in both merit and residual, and converges.
     let p = params(1.9294871794871795, 0.8461538461538463, -PI / 25.0, 0.6);
     let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let mut last = None;
