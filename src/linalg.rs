@@ -1586,7 +1586,31 @@ impl KktSolver {
     /// symmetric, or a pivot too small for L D Lᵀ), the block elimination
     /// was given up for the sparse LU, or its solve misses the backward
     /// error (checked on the right-hand side A·1).
+    ///
+    /// Where the contact pairs' chain is the one that L D Lᵀ cannot factor
+    /// in its order (a pivot below [`LDL_PIVOT`] where a pressed pair's
+    /// unknowns couple only through the barrier), its unknowns are counted
+    /// in the dense border instead, whose inertia comes from the Schur
+    /// complement's eigenvalues; the usual structure is factored again
+    /// after it, for the caller's solves.
     pub fn negative_eigenvalues(&mut self, vals: &[f64]) -> Result<Option<usize>, LinearError> {
+        let counted = self.count_negative(vals)?;
+        let contact_chain = self
+            .optional
+            .as_ref()
+            .is_some_and(|(base, _)| self.structure.as_ref().is_some_and(|s| s.chains.len() > base.chains.len()));
+        if counted.is_some() || !contact_chain {
+            return Ok(counted);
+        }
+        self.adapt(vals, true);
+        let counted = self.count_negative(vals);
+        self.adapt(vals, false);
+        self.factor_counting(vals, false)?;
+        counted
+    }
+
+    /// [`KktSolver::negative_eigenvalues`] in the current structure.
+    fn count_negative(&mut self, vals: &[f64]) -> Result<Option<usize>, LinearError> {
         let factored = self.factor_counting(vals, true);
         let negative = self.chain.as_mut().and_then(|c| c.negative.take());
         factored?;
@@ -1608,8 +1632,9 @@ impl KktSolver {
     /// Rebuild the chain solver of an adaptive structure around the
     /// optional couplings that are nonzero in `vals`: their unknowns as a
     /// chain of their own in reverse Cuthill–McKee order (the dense border
-    /// when its band would exceed half its size), the zero ones skipped.
-    fn adapt(&mut self, vals: &[f64]) {
+    /// when its band would exceed half its size, or with `in_border`), the
+    /// zero ones skipped.
+    fn adapt(&mut self, vals: &[f64], in_border: bool) {
         let Some((base, optional)) = &self.optional else { return };
         let mut ignored = vec![false; self.pattern.nnz()];
         let mut dofs = Vec::new();
@@ -1625,7 +1650,9 @@ impl KktSolver {
         let structure = if dofs.is_empty() {
             base.clone()
         } else {
-            base.with_chain_ignoring(&self.pattern, &dofs, dofs.len() / 2, &ignored)
+            Some(base)
+                .filter(|_| !in_border)
+                .and_then(|base| base.with_chain_ignoring(&self.pattern, &dofs, dofs.len() / 2, &ignored))
                 .unwrap_or_else(|| base.with_border(&dofs))
         };
         self.chain = ChainSolver::new(&self.pattern, &structure, &ignored);
@@ -1642,7 +1669,7 @@ impl KktSolver {
     /// block elimination when `inertia` is set.
     fn factor_counting(&mut self, vals: &[f64], inertia: bool) -> Result<(), LinearError> {
         if self.optional.is_some() && !self.chain.as_ref().is_some_and(|c| c.represents(vals)) {
-            self.adapt(vals);
+            self.adapt(vals, false);
         }
         // One pass, beside the chains' factorisation (on the thread with
         // the shorter half): the copy in row order, row sums of |a_ij| for
@@ -2273,6 +2300,57 @@ pub(crate) mod tests {
         assert_eq!(contact, [8].into_iter().chain(14..20).chain(28..34).chain([39]).collect::<Vec<_>>());
         let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
         assert!(err < 1e-10, "block elimination error after the rebuild {err}");
+    }
+
+    #[test]
+    fn a_contact_chain_without_l_d_lt_counts_its_inertia_in_the_border() {
+        // The couplings of the adaptive test above, symmetric, with zero
+        // diagonals on the pairs' unknowns (a pressed pair's unknowns held
+        // only by the barrier's couplings): the contact chain's first pivot
+        // is zero, L D Lᵀ in its order fails and pivoted LU factors it, so
+        // the block elimination cannot tell the inertia; counted with those
+        // unknowns in the dense border it must equal a dense eigenvalue
+        // count, and the solver must still solve with its usual structure.
+        let (na, nb, nborder): (usize, usize, usize) = (20, 20, 2);
+        let n = na + nb + nborder;
+        let pair = |k: usize, kk: usize| (8 + k, na + nb - 1 - kk);
+        let pattern = two_chains_and_border(na, nb, nborder, (0..12).flat_map(|k| (0..12).map(move |kk| pair(k, kk))));
+        let mut structure = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
+        structure.adaptive = true;
+        let pressed = |i: usize| (14..20).contains(&i) || (28..34).contains(&i);
+        let value = |i: usize, j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let optional = a < na && b >= na && b < na + nb;
+            let within = pressed(a) && pressed(b) && (a - 8).abs_diff(na + nb - 1 - b) <= 1;
+            if i == j && pressed(i) {
+                0.0
+            } else if i == j && i < na + nb {
+                8.0
+            } else if i == j || (optional && !within) {
+                0.0
+            } else {
+                ((a * 13 + b * 7) % 11) as f64 / 11.0 - 0.45
+            }
+        };
+        let mut vals = vec![0.0; pattern.nnz()];
+        for (i, j, k) in pattern.entries() {
+            vals[k] = value(i, j);
+        }
+        let mut kkt = KktSolver::new(&pattern, Some(&structure));
+        kkt.factor(&vals).unwrap();
+        let chains = kkt.structure.as_ref().unwrap().chains.len();
+        assert_eq!(chains, 3, "the pairs' unknowns must form a contact chain");
+        assert!(!kkt.chain.as_ref().unwrap().blocks[2].lu.ldl, "the contact chain's L D Lᵀ must fail in its order");
+        let dense = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+            pattern.entries().find(|&(a, b, _)| a == i && b == j).map_or(0.0, |(_, _, k)| vals[k])
+        });
+        let exact = dense.symmetric_eigenvalues().iter().filter(|v| **v < 0.0).count();
+        assert!(exact > 0, "the test matrix must be indefinite");
+        assert_eq!(kkt.negative_eigenvalues(&vals).unwrap(), Some(exact));
+        assert_eq!(kkt.structure.as_ref().unwrap().chains.len(), chains, "the usual structure must be back");
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.43).sin()).collect();
+        let (err, _) = block_solve_error(&kkt, &pattern, &vals, &x);
+        assert!(err < 1e-10, "block elimination error after the count {err}");
     }
 
     #[test]
