@@ -99,6 +99,16 @@ pub struct ContinuationSettings {
     /// 30 of the 40 draws end on one state, the lowest-energy one most of
     /// them reach, where tenfold stages scatter.
     pub contact_stage_factor: f64,
+    /// At a folded contact state (pairs pressed within d̂), one final stage from the last big stage's value
+    /// to the model's ε and η at once: a big stage that would leave less
+    /// than a tenfold one lands on the model's ε (1e-6 → 1e-10, not
+    /// 1e-6 → 1e-9 → 1e-10), and the last stage, unless it is the first
+    /// (where the fold forms), lowers η with ε (not in a solve of its
+    /// own). Each solve restarts its pseudo-time from a step cut at the
+    /// fold. Twenty-eighth session, forty benchmark
+    /// contact draws at N = 200: median 206 → 180 Newton iterations, mean
+    /// 217 → 197; `false` lowers as before (the tests compare).
+    pub joint_final_stage: bool,
 }
 
 impl Default for ContinuationSettings {
@@ -115,6 +125,7 @@ impl Default for ContinuationSettings {
             rescue_step: 1e-3,
             rescue_iterations: 400,
             contact_stage_factor: 1000.0,
+            joint_final_stage: true,
         }
     }
 }
@@ -376,6 +387,21 @@ const SMOOTHING: Regularisation = Regularisation {
 /// The pinning η of the caps.
 const PINNING: Regularisation =
     Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: Parameter::LogPinning };
+
+/// A second regularisation lowered to its target `to` together with the
+/// last stage of a lowering at a contact state ([`Continuation::lower`]).
+#[derive(Clone, Copy)]
+struct Companion {
+    reg: &'static Regularisation,
+    /// Its current value in a model.
+    get: fn(&Model) -> f64,
+    to: f64,
+}
+
+/// The pinning η as the companion of the smoothing's lowering, lowered to `to`.
+fn pinning_companion(to: f64) -> Option<Companion> {
+    Some(Companion { reg: &PINNING, get: |m| m.pinning().unwrap_or(0.0), to })
+}
 
 /// The bordered pattern of a model, built once per continuation.
 struct Bordered {
@@ -994,7 +1020,13 @@ impl Continuation {
                 for (reg, from, to) in
                     [(&SMOOTHING, path_smoothing, final_smoothing), (&PINNING, retries.path_pinning, final_pinning)]
                 {
-                    let mut lowered = self.lower(model, &mut xr, reg, from, to);
+                    // η may have been lowered with ε's last stage already.
+                    let (from, companion) = if reg.name == PINNING.name {
+                        (model.pinning().map_or(from, |v| v.min(from)), None)
+                    } else {
+                        (from, pinning_companion(final_pinning))
+                    };
+                    let mut lowered = self.lower(model, &mut xr, reg, from, to, companion);
                     // Which regularisation a retry's failure is in, and its target.
                     let mut failed = (reg, to);
                     while lowered.is_err() && retries.perturb(model, &mut self.stats) {
@@ -1011,10 +1043,12 @@ impl Continuation {
                             lowered = Err((e, path_smoothing));
                             break;
                         }
-                        lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing);
+                        let companion = pinning_companion(final_pinning);
+                        lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing, companion);
                         if lowered.is_ok() && reg.name == PINNING.name {
                             failed = (&PINNING, final_pinning);
-                            lowered = self.lower(model, &mut xr, &PINNING, retries.path_pinning, final_pinning);
+                            let from = model.pinning().map_or(retries.path_pinning, |v| v.min(retries.path_pinning));
+                            lowered = self.lower(model, &mut xr, &PINNING, from, final_pinning, None);
                         }
                     }
                     if let Err((source, reached)) = lowered {
@@ -1185,9 +1219,12 @@ impl Continuation {
     /// pseudo-arclength in the log of the parameter (folds of the branch,
     /// basins too small for natural steps), and natural stages resume from
     /// its last point if it stops short (at most four such switches).
-    /// Nothing to do when `from <= to`. On success the model holds `to`; on
-    /// failure the smallest value reached, which `x` is the state of, is
-    /// returned with the error and left in the model.
+    /// With a `companion` (η for ε's lowering) the last stage at a contact
+    /// state, but for the first, lowers it to its target as well
+    /// ([`ContinuationSettings::joint_final_stage`]; set back where that
+    /// stage fails). Nothing to do when `from <= to`. On success the model
+    /// holds `to`; on failure the smallest value reached, which `x` is the
+    /// state of, is returned with the error and left in the model.
     fn lower(
         &mut self,
         model: &mut Model,
@@ -1195,6 +1232,7 @@ impl Continuation {
         reg: &Regularisation,
         from: f64,
         to: f64,
+        companion: Option<Companion>,
     ) -> Result<Report, (NewtonError, f64)> {
         let (name, set) = (reg.name, reg.set);
         let mut total = Report::default();
@@ -1213,12 +1251,30 @@ impl Continuation {
         // Whether a failed big stage has been retried, and the factor of the
         // next stage's target (1 but for a retry).
         let (mut retried, mut nudge) = (false, 1.0);
+        // The companion's value while it is not lowered with a stage.
+        let companion_from = companion.map(|c| (c.get)(model));
         while value > to {
-            let next = if lands_on(value, factor, to) { to } else { value / factor };
+            // A big stage that would leave less than a tenfold one lands on
+            // `to` (1e-6 → 1e-10 in one stage, not 1e-6 → 1e-9 → 1e-10).
+            // (The margin takes in a retry's nudged start, 1e-9 above a value.)
+            // Only at a folded state, with pairs pressed within d̂: where
+            // they are only near, the separate stages' states are kept
+            // (the crumpled patch's soft spacing would move by ≈ 2e-7).
+            let joint_final = self.settings.joint_final_stage && model.pressed_pairs(x) > 0;
+            let short_tail = joint_final && factor > STAGE_FACTOR && value / factor < to * STAGE_FACTOR * (1.0 + 1e-6);
+            let last = lands_on(value, factor, to) || short_tail;
+            let next = if last { to } else { value / factor };
             let next = next * std::mem::replace(&mut nudge, 1.0);
             let big = value / next > STAGE_FACTOR * (1.0 + 1e-9);
             // No contact pair near: the stages need no care for folds.
             let smooth = !model.contact_pairs_near();
+            // At a contact state the last stage lowers the companion to its
+            // target as well: one Newton solve instead of two, each of
+            // which restarts its pseudo-time from a step cut at the fold —
+            // but not the first stage, where the fold forms (with η lowered
+            // in it twelve N = 400 draws took 424–5881 Newton iterations
+            // against 259–524).
+            let joint = companion.filter(|_| joint_final && next == to && !smooth && before.is_some());
             // Predictor, linear in the regularisation itself (on the
             // barrier's central path x(ε) = x* + O(ε)): the tangent
             // −J⁻¹ ∂F/∂ε for the first stage, the secant through the last
@@ -1244,6 +1300,9 @@ impl Continuation {
                 None => None,
             };
             set(model, next);
+            if let Some(c) = joint {
+                (c.reg.set)(model, c.to);
+            }
             if let Some(dx) = dx {
                 let xp = contact_limited(model, x, &dx);
                 x.copy_from_slice(&xp);
@@ -1271,7 +1330,10 @@ impl Continuation {
                 r = self.rescue(model, x, &good, &settings);
                 log(|| format!("  rescue: {:?}; end: {}", r.as_ref().map(|r| r.iterations), model.worst_residual(x)));
             }
-            log(|| format!("  {name} lowered to {next:.1e}: {:?}", r.as_ref().map(|r| r.iterations)));
+            log(|| {
+                let also = joint.map(|c| format!(" with {} at {:.1e}", c.reg.name, c.to)).unwrap_or_default();
+                format!("  {name} lowered to {next:.1e}{also}: {:?}", r.as_ref().map(|r| r.iterations))
+            });
             match r {
                 Ok(r) => {
                     total.iterations += r.iterations;
@@ -1307,6 +1369,9 @@ impl Continuation {
                     }
                     self.restart(model, x);
                     set(model, value);
+                    if let (Some(c), Some(v)) = (joint, companion_from) {
+                        (c.reg.set)(model, v);
+                    }
                     if factor < 1.1 {
                         if switches < 4 {
                             // Natural continuation is stuck: follow the

@@ -562,3 +562,46 @@ fn a_two_level_contact_path_ends_on_a_full_mesh_state_as_low_as_the_single_level
         "N = 200: energies {route:.2e} apart, the mesh N = 200 → 400 changes it by {mesh:.2e}"
     );
 }
+
+#[test]
+fn the_joint_final_stage_ends_on_the_state_of_the_separate_stages_in_fewer_iterations() {
+    // The benchmark path, N = 200, to Ṽ = 0.4: after the thousandfold
+    // stage ε = 1e-3 → 1e-6 that forms the fold, one stage lowers ε to the
+    // model's 1e-10 and η to its 1e-6 together
+    // (`ContinuationSettings::joint_final_stage`) where the separate
+    // stages went 1e-6 → 1e-9 → 1e-10 and then η 1e-5 → 1e-6, each solve
+    // restarting its pseudo-time from a step cut at the fold. Both must end
+    // on the same equilibrium (this draw's, the most frequent state of the
+    // bench's draws), intersection-free, the joint one in fewer Newton
+    // iterations; and without contact nothing may change (no stage is
+    // joint away from contact: bitwise the same path).
+    let p = benchmark();
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let run = |joint: bool, contact: bool| {
+        let mut opts = if contact { with_contact(0.1) } else { EvaporationOptions::default() };
+        opts.continuation.joint_final_stage = joint;
+        let mut out = None;
+        let stats = evaporate(&reference, laws(&p), &[0.4], &opts, |s| {
+            if s.index.is_some() {
+                out = Some((s.x.to_vec(), state::summary(s.model, s.x).energy, s.model.layout.shape(s.x)));
+            }
+        })
+        .unwrap();
+        let (x, energy, shape) = out.expect("the state at Ṽ = 0.4");
+        (x, energy, shape, stats.newton_iterations)
+    };
+    let (x_joint, e_joint, shape, its_joint) = run(true, true);
+    let (x_apart, e_apart, _, its_apart) = run(false, true);
+    let dx = x_joint.iter().zip(&x_apart).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!(
+        "with contact: E = {e_joint:.10} / {e_apart:.10} (joint / separate), max |Δx| {dx:.2e}, {its_joint} / {its_apart} Newton iterations"
+    );
+    assert_eq!(brute_force_crossings(&shape), 0, "the joint stage's state crosses");
+    assert!((e_joint - e_apart).abs() < 1e-9, "the joint stage ends on another state: ΔE = {:.2e}", e_joint - e_apart);
+    assert!(dx < 1e-9, "the joint stage's nodes are {dx:.2e} from the separate stages'");
+    assert!(its_joint < its_apart, "the joint stage took {its_joint} against {its_apart} Newton iterations");
+    let (x_joint, _, _, its_joint) = run(true, false);
+    let (x_apart, _, _, its_apart) = run(false, false);
+    println!("without contact: {its_joint} / {its_apart} Newton iterations");
+    assert!(x_joint == x_apart && its_joint == its_apart, "the path without contact changed");
+}
