@@ -2249,18 +2249,27 @@ pub(crate) mod tests {
         assert!(err < 1e-10, "block elimination error {err}");
     }
 
+    /// Two chains of 20 whose ends may couple (node 8 + k of the first to
+    /// node 39 − k' of the second for all k, k' < 12: contact candidates)
+    /// and a border of 2, with an adaptive structure.
+    fn candidate_pairs() -> (Pattern, Structure) {
+        let (na, nb, nborder): (usize, usize, usize) = (20, 20, 2);
+        let pair = |k: usize, kk: usize| (8 + k, na + nb - 1 - kk);
+        let pattern = two_chains_and_border(na, nb, nborder, (0..12).flat_map(|k| (0..12).map(move |kk| pair(k, kk))));
+        let mut structure = Structure::from_ranges(na + nb + nborder, &[0..na, na..na + nb], 3);
+        structure.adaptive = true;
+        (pattern, structure)
+    }
+
     #[test]
     fn an_adaptive_structure_chains_only_the_nonzero_optional_couplings() {
         // Two chains whose ends may couple (node 8 + k of A to node 39 − k'
         // of B for all k, k' < 12: the candidate pairs), of which only those
         // with 6 ≤ k, k' and |k − k'| ≤ 1 are nonzero (the pairs within d̂,
         // nodes 14–19 and 28–33), and a border of 2.
-        let (na, nb, nborder): (usize, usize, usize) = (20, 20, 2);
-        let n = na + nb + nborder;
+        let (pattern, structure) = candidate_pairs();
+        let (na, nb, n) = (20, 20, pattern.dim());
         let pair = |k: usize, kk: usize| (8 + k, na + nb - 1 - kk);
-        let pattern = two_chains_and_border(na, nb, nborder, (0..12).flat_map(|k| (0..12).map(move |kk| pair(k, kk))));
-        let mut structure = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
-        structure.adaptive = true;
         let value = |i: usize, j: usize| {
             let (a, b) = (i.min(j), i.max(j));
             let optional = a < na && b >= na && b < na + nb;
@@ -2311,12 +2320,8 @@ pub(crate) mod tests {
         // the block elimination cannot tell the inertia; counted with those
         // unknowns in the dense border it must equal a dense eigenvalue
         // count, and the solver must still solve with its usual structure.
-        let (na, nb, nborder): (usize, usize, usize) = (20, 20, 2);
-        let n = na + nb + nborder;
-        let pair = |k: usize, kk: usize| (8 + k, na + nb - 1 - kk);
-        let pattern = two_chains_and_border(na, nb, nborder, (0..12).flat_map(|k| (0..12).map(move |kk| pair(k, kk))));
-        let mut structure = Structure::from_ranges(n, &[0..na, na..na + nb], 3);
-        structure.adaptive = true;
+        let (pattern, structure) = candidate_pairs();
+        let (na, nb, n) = (20, 20, pattern.dim());
         let pressed = |i: usize| (14..20).contains(&i) || (28..34).contains(&i);
         let value = |i: usize, j: usize| {
             let (a, b) = (i.min(j), i.max(j));
