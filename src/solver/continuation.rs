@@ -99,13 +99,13 @@ pub struct ContinuationSettings {
     /// 30 of the 40 draws end on one state, the lowest-energy one most of
     /// them reach, where tenfold stages scatter.
     pub contact_stage_factor: f64,
-    /// At a folded contact state (pairs pressed within d̂), one final stage from the last big stage's value
-    /// to the model's ε and η at once: a big stage that would leave less
-    /// than a tenfold one lands on the model's ε (1e-6 → 1e-10, not
-    /// 1e-6 → 1e-9 → 1e-10), and the last stage, unless it is the first
-    /// (where the fold forms), lowers η with ε (not in a solve of its
-    /// own). Each solve restarts its pseudo-time from a step cut at the
-    /// fold. Twenty-eighth session, forty benchmark
+    /// At a folded contact state (pairs pressed within d̂), one final stage
+    /// from the last big stage's value to the model's ε and η at once: a
+    /// big stage that would leave less than a tenfold one lands on the
+    /// model's ε (1e-6 → 1e-10, not 1e-6 → 1e-9 → 1e-10), and the last
+    /// stage, unless it is the first (where the fold forms), lowers η with
+    /// ε (not in a solve of its own). Each solve restarts its pseudo-time
+    /// from a step cut at the fold. Twenty-eighth session, forty benchmark
     /// contact draws at N = 200: median 206 → 180 Newton iterations, mean
     /// 217 → 197; `false` lowers as before (the tests compare).
     pub joint_final_stage: bool,
@@ -389,7 +389,7 @@ const PINNING: Regularisation =
     Regularisation { name: "pinning η", set: |m, v| m.set_pinning(v), arclength: Parameter::LogPinning };
 
 /// A second regularisation lowered to its target `to` together with the
-/// last stage of a lowering at a contact state ([`Continuation::lower`]).
+/// last stage of a lowering at a folded contact state ([`Continuation::lower`]).
 #[derive(Clone, Copy)]
 struct Companion {
     reg: &'static Regularisation,
@@ -401,6 +401,12 @@ struct Companion {
 /// The pinning η as the companion of the smoothing's lowering, lowered to `to`.
 fn pinning_companion(to: f64) -> Option<Companion> {
     Some(Companion { reg: &PINNING, get: |m| m.pinning().unwrap_or(0.0), to })
+}
+
+/// Where η's own lowering starts: the path pinning `path`, or the model's
+/// where ε's joint final stage has lowered η already.
+fn pinning_left(model: &Model, path: f64) -> f64 {
+    model.pinning().map_or(path, |v| v.min(path))
 }
 
 /// The bordered pattern of a model, built once per continuation.
@@ -1022,7 +1028,7 @@ impl Continuation {
                 {
                     // η may have been lowered with ε's last stage already.
                     let (from, companion) = if reg.name == PINNING.name {
-                        (model.pinning().map_or(from, |v| v.min(from)), None)
+                        (pinning_left(model, from), None)
                     } else {
                         (from, pinning_companion(final_pinning))
                     };
@@ -1047,7 +1053,7 @@ impl Continuation {
                         lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing, companion);
                         if lowered.is_ok() && reg.name == PINNING.name {
                             failed = (&PINNING, final_pinning);
-                            let from = model.pinning().map_or(retries.path_pinning, |v| v.min(retries.path_pinning));
+                            let from = pinning_left(model, retries.path_pinning);
                             lowered = self.lower(model, &mut xr, &PINNING, from, final_pinning, None);
                         }
                     }
@@ -1219,8 +1225,8 @@ impl Continuation {
     /// pseudo-arclength in the log of the parameter (folds of the branch,
     /// basins too small for natural steps), and natural stages resume from
     /// its last point if it stops short (at most four such switches).
-    /// With a `companion` (η for ε's lowering) the last stage at a contact
-    /// state, but for the first, lowers it to its target as well
+    /// With a `companion` (η for ε's lowering) the last stage at a folded
+    /// contact state, but for the first, lowers it to its target as well
     /// ([`ContinuationSettings::joint_final_stage`]; set back where that
     /// stage fails). Nothing to do when `from <= to`. On success the model
     /// holds `to`; on failure the smallest value reached, which `x` is the
@@ -1268,7 +1274,7 @@ impl Continuation {
             let big = value / next > STAGE_FACTOR * (1.0 + 1e-9);
             // No contact pair near: the stages need no care for folds.
             let smooth = !model.contact_pairs_near();
-            // At a contact state the last stage lowers the companion to its
+            // At a folded state the last stage lowers the companion to its
             // target as well: one Newton solve instead of two, each of
             // which restarts its pseudo-time from a step cut at the fold —
             // but not the first stage, where the fold forms (with η lowered
