@@ -5,6 +5,8 @@
 // Numerical kernels index several small arrays (gradients, Hessians, band
 // columns) in lockstep; index loops read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
+// Every public item says what it is (STYLE.md); CI denies warnings.
+#![warn(missing_docs)]
 
 pub mod analytic;
 pub mod assembly;

@@ -1588,7 +1588,7 @@ impl KktSolver {
     /// error (checked on the right-hand side A·1).
     ///
     /// Where the contact pairs' chain is the one that L D Lᵀ cannot factor
-    /// in its order (a pivot below [`LDL_PIVOT`] where a pressed pair's
+    /// in its order (a pivot below `LDL_PIVOT` where a pressed pair's
     /// unknowns couple only through the barrier), its unknowns are counted
     /// in the dense border instead, whose inertia comes from the Schur
     /// complement's eigenvalues; the usual structure is factored again

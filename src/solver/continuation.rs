@@ -148,7 +148,7 @@ pub struct Stats {
     /// the single-level path.
     pub fallbacks: usize,
     /// Big lowering stages retried after stalling at a pressed fold
-    /// ([`Continuation::lower`]).
+    /// (`Continuation::lower`).
     pub stage_retries: usize,
     /// Rescues that converged only with the line-search filter's memory
     /// ([`NewtonSettings::remember`]).
