@@ -153,6 +153,8 @@ pub struct CurrentState<'a> {
 /// With [`EvaporationOptions::two_level`] and a fine enough mesh, the path
 /// runs on a coarse mesh; should that fail anywhere, the requested
 /// states not yet handed over are computed by the path on the full mesh.
+/// With contact the reference state must be intersection-free
+/// ([`ContinuationError::CrossingStart`] otherwise).
 pub fn evaporate(
     reference: &ReferenceState,
     laws: [Membrane; 2],
@@ -160,6 +162,13 @@ pub fn evaporate(
     opts: &EvaporationOptions,
     on_state: impl FnMut(CurrentState<'_>),
 ) -> Result<Stats, ContinuationError> {
+    // The barrier keeps pairs apart that start apart; it cannot undo a
+    // crossing it is handed (the reference solve has no contact).
+    if opts.contact.is_some()
+        && let Some(c) = crate::state::crossings(&reference.shape()).first()
+    {
+        return Err(ContinuationError::CrossingStart { curve_a: c.curve_a, curve_b: c.curve_b, r: c.r, z: c.z });
+    }
     evaporate_on(reference, coarse_elements(reference, opts), laws, volume_ratios, opts, on_state)
 }
 
@@ -601,6 +610,31 @@ mod tests {
         // Measured: 1.7e-9 (both are path states, converged to the path
         // steps' tolerance; the mesh N = 200 → 400 moves the nodes by 1e-3).
         assert!(dx < 1e-7, "the handed-over state is {dx:.2e} from the single-level contact path's");
+    }
+
+    #[test]
+    fn a_contact_path_refuses_a_reference_that_crosses_and_the_paper_model_takes_it() {
+        // The benchmark reference (N = 50) with Γ3's last free node (next
+        // to the triple line) moved into the drop, through Γ1 or Γ2: the
+        // barrier could not undo that crossing, so a contact path stops at
+        // once naming it, before any state; without contact (the source
+        // paper's model) it starts.
+        let p = crate::bench::evaporation_case();
+        let mut reference = solve(&p, &ReferenceOptions::new([50; 3])).unwrap();
+        let mut shape = reference.shape();
+        let m = shape.curves[MENISCUS].len();
+        let t = shape.curves[MENISCUS][m - 1];
+        shape.curves[MENISCUS][m - 2] = Point { r: 0.5 * t.r, z: t.z };
+        reference.model.layout.set_shape(&shape, &mut reference.x);
+        assert!(!crate::state::crossings(&reference.shape()).is_empty(), "the moved node must cross");
+        let mut called = false;
+        let opts = EvaporationOptions { contact: Some(ContactOptions::default()), ..Default::default() };
+        let r = evaporate(&reference, laws(&p), &[0.9], &opts, |_| called = true);
+        let Err(e @ ContinuationError::CrossingStart { .. }) = r else { panic!("not refused: {r:?}") };
+        println!("{e}");
+        assert!(e.to_string().contains("gamma3") && !called);
+        let r = evaporate(&reference, laws(&p), &[0.99], &EvaporationOptions::default(), |_| {});
+        assert!(!matches!(r, Err(ContinuationError::CrossingStart { .. })), "the paper's model was refused: {r:?}");
     }
 
     #[test]

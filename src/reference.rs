@@ -7,7 +7,8 @@
 //!
 //! Route (SPEC §4): the exact lens at Bo = 0, θw = 0 ([`crate::analytic::Lens`])
 //! sampled at equal arc length, one Newton solve to the discrete lens, then
-//! pseudo-arclength continuation in θw at Bo = 0 and in Bo at the target θw.
+//! pseudo-arclength continuation in θw at Bo = 0 and in Bo at the target θw
+//! (again with at least 16 steps each where that ends on a saddle).
 //! A turning point of the Bo branch means the drop sinks: no floating state
 //! exists past the critical Bond number, which is reported instead of a
 //! shape. Final states are checked against the floor and the wall.
@@ -135,8 +136,42 @@ impl ReferenceOptions {
     }
 }
 
+/// Pseudo-arclength steps of the careful route (see [`solve`]).
+const CAREFUL_STEPS: usize = 16;
+
 /// Solve the reference state of `params`.
+///
+/// The route's first predictor aims at the target (one Newton solve per
+/// continuation where the branch is mild). A big step can land on another
+/// branch: with γ1 = 1.39, γ2 = 2.14, Bo = 3 the Bo step from 0 jumped at
+/// N = 75…200 onto a saddle whose Γ1 passes through the meniscus, while
+/// N = 50 and 400 followed the minimum. So a route that ends on a state
+/// that is not a minimum is run again with at least [`CAREFUL_STEPS`]
+/// steps per continuation; its result is taken where it is a minimum, or
+/// where it finds the fold the direct route jumped past (the drop sinks).
 pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
+    let direct = route(params, opts, &opts.continuation)?;
+    if crate::solver::stability::unstable_modes(&direct.model, &direct.x) == Some(0) {
+        return Ok(direct);
+    }
+    let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
+    match route(params, opts, &careful) {
+        Ok(state) if crate::solver::stability::unstable_modes(&state.model, &state.x) == Some(0) => {
+            let mut state = state;
+            state.stats.absorb(&direct.stats);
+            Ok(state)
+        }
+        Err(e @ ReferenceError::NoFloatingEquilibrium { .. }) => Err(e),
+        _ => Ok(direct),
+    }
+}
+
+/// The route of [`solve`] with `settings` for its continuations.
+fn route(
+    params: &Parameters,
+    opts: &ReferenceOptions,
+    settings: &ContinuationSettings,
+) -> Result<ReferenceState, ReferenceError> {
     let target = physics(params, opts.drop_volume);
     let lens = Lens::new(params.gamma1, params.gamma2, opts.drop_volume, params.container_radius, params.oil_volume());
     let at_start = " already in the Bo = 0 lens";
@@ -160,7 +195,7 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
     x[model.layout.p_index()] = lens.pressure;
     model.init_means(&mut x);
 
-    let mut cont = Continuation::new(&model, opts.continuation.clone());
+    let mut cont = Continuation::new(&model, settings.clone());
     cont.solve(&mut model, &mut x)
         .map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
     let x = cont

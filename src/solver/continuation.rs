@@ -109,6 +109,12 @@ pub struct ContinuationSettings {
     /// contact draws at N = 200: median 206 → 180 Newton iterations, mean
     /// 217 → 197; `false` lowers as before (the tests compare).
     pub joint_final_stage: bool,
+    /// Fewest pseudo-arclength steps of [`Continuation::arclength_to`]
+    /// between its start and its target: no step changes the parameter
+    /// by more than 1/`arclength_steps` of that range. 1 lets the first
+    /// predictor aim at the target (the cheap route, which a reference
+    /// solve retries with more steps where it ends on a saddle).
+    pub arclength_steps: usize,
 }
 
 impl Default for ContinuationSettings {
@@ -126,6 +132,7 @@ impl Default for ContinuationSettings {
             rescue_iterations: 400,
             contact_stage_factor: 1000.0,
             joint_final_stage: true,
+            arclength_steps: 1,
         }
     }
 }
@@ -219,6 +226,21 @@ pub enum ContinuationError {
         target: f64,
         /// The last stage's failure.
         source: NewtonError,
+    },
+    /// A contact path cannot start: its start state already crosses.
+    #[error(
+        "the reference state is not admissible ({curve_a} crosses {curve_b} at r = {r:.4}, z = {z:.4}): \
+         a contact path needs an intersection-free start (contact = false follows the source paper's model from it)"
+    )]
+    CrossingStart {
+        /// First curve's name.
+        curve_a: &'static str,
+        /// Second curve's name.
+        curve_b: &'static str,
+        /// Radius of the crossing.
+        r: f64,
+        /// Height of the crossing.
+        z: f64,
     },
     /// The linearised system could not be solved for a tangent.
     #[error("no tangent at {parameter:?} = {at:.6}: {source}")]
@@ -748,7 +770,11 @@ impl Continuation {
             .map_err(|source| ContinuationError::Tangent { parameter: param, at: t_start, source })?;
         let mut here = BranchPoint { x, t: t_start, tx, tt };
         self.last_branch_point = None;
-        let mut ds = ((target - t_start) / here.tt).abs();
+        // Arclength per unit of the parameter changes along the branch; the
+        // cap is applied to ds·|ṫ|, the parameter change of the predictor.
+        let max_dt = (target - t_start).abs() / self.settings.arclength_steps.max(1) as f64;
+        let capped = |ds: f64, tt: f64| ds.min(max_dt / tt.abs());
+        let mut ds = capped(((target - t_start) / here.tt).abs(), here.tt);
         let mut last_error = None;
         for _ in 0..self.settings.max_steps {
             if ds * here.tt.abs() < self.settings.min_step {
@@ -793,7 +819,7 @@ impl Continuation {
                     model.physics.set(param, here.t);
                     self.last_branch_point = Some((here.x.clone(), here.t));
                     if iterations <= 3 {
-                        ds *= 2.0;
+                        ds = capped(2.0 * ds, here.tt);
                     } else if iterations > 6 {
                         ds *= 0.5;
                     }

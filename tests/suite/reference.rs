@@ -3,9 +3,10 @@
 
 use crate::common::{orders, params, sci};
 use floatdrop::analytic::{Lens, planar_meniscus_rise};
+use floatdrop::config::Parameters;
 use floatdrop::energy::regularisation::Spacing;
 use floatdrop::reference::{ReferenceOptions, resampled, solve};
-use floatdrop::state::{summary, triple_line_balance, wall_slope};
+use floatdrop::state::{crossings, summary, triple_line_balance, wall_slope};
 use std::f64::consts::PI;
 
 #[test]
@@ -350,4 +351,53 @@ fn a_resampled_reference_is_the_reference_solved_on_its_mesh() {
         assert!(d < 1e-9 && dp < 1e-9, "the resampled reference is another state: nodes {d:.2e}, p {dp:.2e}");
         assert!(coarse.stats.newton_iterations <= 6);
     }
+}
+
+#[test]
+fn a_route_that_lands_on_a_saddle_is_retried_in_smaller_steps_and_ends_on_the_minimum() {
+    // γ1 = 1.39, γ2 = 2.14, Bo = 3 (found by a random scan): the direct
+    // route's Bo step from 0 jumped at N = 75 … 200 onto a saddle (one
+    // unstable mode) whose Γ1 passes through the meniscus, p = 11.3026,
+    // r_T = 0.415, while N = 50 and 400 followed the minimum, p = 11.181,
+    // r_T = 0.677. Every mesh must end on the minimum, free of crossings,
+    // and converge there.
+    use floatdrop::solver::stability::unstable_modes;
+    let p = Parameters { gamma1: 1.39, gamma2: 2.1426, ..params(2.1426, 3.0, -0.1128, 0.996) };
+    let mut ps = Vec::new();
+    for n in [50, 100, 200, 400] {
+        let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap();
+        let (sm, modes, crossings) = (summary(&s.model, &s.x), unstable_modes(&s.model, &s.x), crossings(&s.shape()));
+        println!(
+            "N = {n}: p = {:.6}, r_T = {:.4}, unstable modes {modes:?}, {} crossings",
+            sm.p,
+            sm.triple_line.r,
+            crossings.len()
+        );
+        assert_eq!(modes, Some(0), "N = {n}: the reference must be a minimum");
+        assert!(crossings.is_empty(), "N = {n}: the reference crosses at {crossings:?}");
+        ps.push(sm.p);
+    }
+    let steps: Vec<f64> = ps.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    println!("p changes under refinement {}", sci(&steps));
+    // One branch: the changes shrink (≈ fourfold, second order) under halving h.
+    assert!(steps.windows(2).all(|w| w[1] < 0.5 * w[0]), "p jumps between meshes: {steps:?}");
+}
+
+#[test]
+fn the_careful_route_ends_where_the_direct_one_does_on_a_mild_branch() {
+    // The retry's route (at least 16 pseudo-arclength steps per
+    // continuation) is a route to the same state where the direct one is
+    // right: the benchmark case, N = 100.
+    let p = params(1.8, 1.0, -PI / 25.0, 0.6);
+    let direct = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+    let mut opts = ReferenceOptions::new([100; 3]);
+    opts.continuation.arclength_steps = 16;
+    let careful = solve(&p, &opts).unwrap();
+    let (a, b) = (direct.shape(), careful.shape());
+    let d = (0..3)
+        .flat_map(|c| a.curves[c].iter().zip(&b.curves[c]).map(|(u, v)| u.distance(*v)).collect::<Vec<_>>())
+        .fold(0.0, f64::max);
+    println!("nodes within {d:.1e}; {} against {} continuation steps", careful.stats.steps, direct.stats.steps);
+    assert!(d < 1e-9, "the careful route ends elsewhere: {d:.2e}");
+    assert!(careful.stats.steps >= 32 && direct.stats.steps < careful.stats.steps);
 }
