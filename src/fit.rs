@@ -90,6 +90,22 @@ impl Free {
         }
     }
 
+    /// Largest change of one Levenberg–Marquardt step from `value`: a
+    /// trust region in the parameter's own scale. The scaled damping alone
+    /// (λ diag JᵀJ) does not bound a step along a weakly determined
+    /// parameter: from θw = 0 a Gauss–Newton step in θw, which acts on the
+    /// drop only through the meniscus, ran to the rule's bound ±π/2 and
+    /// stayed there (18 of 56 render → extract → fit trials, rms residuals
+    /// of 2–100 px).
+    fn max_step(self, value: f64) -> f64 {
+        match self {
+            Free::Gamma1 | Free::Gamma2 => 0.05 * value.abs().max(1.0),
+            Free::Bond => 0.2 * value.abs().max(0.5),
+            Free::DensityRatio => 0.1 * value.abs().max(0.1),
+            Free::WallAngle => 0.1,
+        }
+    }
+
     fn set(self, p: &mut Parameters, v: f64) {
         match self {
             Free::Gamma1 => p.gamma1 = v,
@@ -131,6 +147,12 @@ pub struct Fit {
     pub iterations: usize,
     /// Reference solves.
     pub solves: usize,
+    /// Correlation coefficients of the estimates (in their order), from
+    /// (JᵀJ)⁻¹: near ±1 two parameters trade off along a valley of the
+    /// residual and neither is determined alone.
+    pub correlations: Vec<Vec<f64>>,
+    /// Estimates the profile does not determine (see [`fit`]).
+    pub warnings: Vec<String>,
     /// The fitted parameters (the configuration's, with the free ones replaced).
     #[serde(skip)]
     pub parameters: Parameters,
@@ -227,14 +249,68 @@ fn caps(shape: &Shape) -> [Vec<Point>; 2] {
 }
 
 /// Fit the `free` parameters of `problem` (its values are the start) to
-/// `profile`.
+/// `profile`. With θw free beside others, the others are fitted first at
+/// the start's θw, then all from there: θw acts on the drop only through
+/// the meniscus, and from a start off in γ2 the joint fit followed the
+/// γ2–θw valley to θw's bound (render → extract → fit of 25 random
+/// references, γ2 started 0.1 high, θw at 0: rms residual up to 11 px
+/// joint, at most 0.33 px staged). Estimates whose standard error exceeds
+/// their parameter's step scale or that end at a rule's bound are named in
+/// [`Fit::warnings`]: the profile does not determine them.
 pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, FitError> {
+    let first: Vec<Free> = free.iter().copied().filter(|f| *f != Free::WallAngle).collect();
+    let mut result = if first.is_empty() || first.len() == free.len() {
+        fit_once(problem, profile, free)?
+    } else {
+        let staged = fit_once(problem, profile, &first)?;
+        let from = Problem { parameters: staged.parameters.clone(), ..problem.clone() };
+        let mut both = fit_once(&from, profile, free)?;
+        for (e, f) in both.estimates.iter_mut().zip(free) {
+            e.start = f.get(&problem.parameters);
+        }
+        both.iterations += staged.iterations;
+        both.solves += staged.solves;
+        both
+    };
+    for (k, f) in free.iter().enumerate() {
+        let e = &result.estimates[k];
+        let mut probe = result.parameters.clone();
+        f.set(&mut probe, e.value + 1e-3 * f.max_step(e.value));
+        let mut other = result.parameters.clone();
+        f.set(&mut other, e.value - 1e-3 * f.max_step(e.value));
+        if probe.check_lens().is_err() || other.check_lens().is_err() {
+            result.warnings.push(format!(
+                "{} = {:.6} is at the bound of its rule (SPEC §2): the profile does not determine it; fix it in the configuration and fit without it",
+                f.name(),
+                e.value
+            ));
+        } else if e.standard_error > f.max_step(e.value) {
+            result.warnings.push(format!(
+                "{} = {:.6} ± {:.1e}: its standard error exceeds {:.2}, the profile hardly determines it; fix it in the configuration and fit without it",
+                f.name(),
+                e.value,
+                e.standard_error,
+                f.max_step(e.value)
+            ));
+        }
+    }
+    Ok(result)
+}
+
+/// One Levenberg–Marquardt fit of [`fit`] from `problem`'s values.
+fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, FitError> {
     let (points, ell) = scaled_points(profile)?;
     let opts = ReferenceOptions::new(problem.elements);
     let mut solves = 0;
+    // Outside the rules of SPEC §2 (|θw| < π/2, the Neumann triangle, …)
+    // there is no state to compare with: such a trial is refused as a
+    // failed solve is (the energy's sin θw would otherwise let θw wander
+    // by multiples of 2π).
     let mut shape_at = |theta: &[f64]| -> Option<[Vec<Point>; 2]> {
+        let params = with_free(&problem.parameters, free, theta);
+        params.check_lens().ok()?;
         solves += 1;
-        reference::solve(&with_free(&problem.parameters, free, theta), &opts).ok().map(|s| caps(&s.shape()))
+        reference::solve(&params, &opts).ok().map(|s| caps(&s.shape()))
     };
     let residuals = |c: &[Vec<Point>; 2], offset: f64| -> Vec<f64> {
         points
@@ -259,19 +335,28 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
     let mut jac = vec![vec![0.0; np]; e.len()];
     for _ in 0..100 {
         iterations += 1;
-        // Jacobian: central differences in θ (a solve per side), exact
-        // differences in δ on the current caps.
+        // Jacobian: central differences in θ (a solve per side; one-sided
+        // where one side has no state, next to a rule's bound or a fold),
+        // exact differences in δ on the current caps.
         for j in 0..free.len() {
             let h = 1e-5 * theta[j].abs().max(1.0);
             let (mut tp, mut tm) = (theta.clone(), theta.clone());
             tp[j] += h;
             tm[j] -= h;
-            let (Some(cp), Some(cm)) = (shape_at(&tp), shape_at(&tm)) else {
-                return Err(FitError::Solve(format!("no reference state next to {} = {}", free[j].name(), theta[j])));
+            let (ep, em, width) = match (shape_at(&tp), shape_at(&tm)) {
+                (Some(cp), Some(cm)) => (residuals(&cp, offset), residuals(&cm, offset), 2.0 * h),
+                (Some(cp), None) => (residuals(&cp, offset), e.clone(), h),
+                (None, Some(cm)) => (e.clone(), residuals(&cm, offset), h),
+                (None, None) => {
+                    return Err(FitError::Solve(format!(
+                        "no reference state on either side of {} = {}",
+                        free[j].name(),
+                        theta[j]
+                    )));
+                }
             };
-            let (ep, em) = (residuals(&cp, offset), residuals(&cm, offset));
             for i in 0..e.len() {
-                jac[i][j] = (ep[i] - em[i]) / (2.0 * h);
+                jac[i][j] = (ep[i] - em[i]) / width;
             }
         }
         let h = 1e-6;
@@ -295,6 +380,10 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
                 lambda *= 10.0;
                 continue;
             };
+            if step.iter().zip(free).zip(&theta).any(|((s, f), t)| s.abs() > f.max_step(*t)) {
+                lambda *= 4.0;
+                continue;
+            }
             let tiny = step.iter().zip(theta.iter().chain([&offset])).all(|(s, t)| s.abs() <= 1e-9 * t.abs().max(1.0));
             let trial: Vec<f64> = theta.iter().zip(&step).map(|(t, s)| t + s).collect();
             let trial_offset = offset + step[np - 1];
@@ -323,10 +412,18 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
     let n = e.len();
     let s2 = cost(&e) / (n.saturating_sub(np)).max(1) as f64;
     let mut estimates = Vec::with_capacity(np);
+    // (JᵀJ)⁻¹ column by column; NaN where it is singular.
+    let inverse: Vec<Vec<f64>> = (0..np)
+        .map(|k| {
+            let mut unit = vec![0.0; np];
+            unit[k] = 1.0;
+            solve_small(&jtj, &unit).unwrap_or_else(|| vec![f64::NAN; np])
+        })
+        .collect();
+    let correlations: Vec<Vec<f64>> =
+        (0..np).map(|i| (0..np).map(|j| inverse[i][j] / (inverse[i][i] * inverse[j][j]).sqrt()).collect()).collect();
     for k in 0..np {
-        let mut unit = vec![0.0; np];
-        unit[k] = 1.0;
-        let var = solve_small(&jtj, &unit).map(|col| s2 * col[k]).unwrap_or(f64::INFINITY);
+        let var = if inverse[k][k].is_nan() { f64::INFINITY } else { s2 * inverse[k][k] };
         let (name, value, start) = if k < free.len() {
             (free[k].name().to_string(), theta[k], start[k])
         } else {
@@ -343,6 +440,8 @@ pub fn fit(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, F
         points: n,
         iterations,
         solves,
+        correlations,
+        warnings: Vec::new(),
         parameters,
         residuals: e,
         caps: current,

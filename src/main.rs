@@ -276,6 +276,9 @@ fn run(command: Command) -> anyhow::Result<()> {
                 fit.iterations
             );
             sayln!("wrote {} (solve it to predict the deflated shapes)", out.join("fitted.toml").display());
+            for w in &fit.warnings {
+                eprintln!("warning: {pname}: {w}");
+            }
             Ok(())
         }
         Command::Bench { quick, draws } => {

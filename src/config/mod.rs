@@ -430,8 +430,45 @@ fn check_dimensional(d: &Dimensional) -> Result<(), String> {
     Ok(())
 }
 
+impl Parameters {
+    /// The feasibility rules of SPEC §2 for the membrane-free lens
+    /// (tensions, Neumann triangle, Bo, D, container, wall angle), as in a
+    /// configuration; the fit keeps its trial parameters to them.
+    pub fn check_lens(&self) -> Result<(), String> {
+        check_lens(self, None)
+    }
+}
+
 /// The feasibility rules of SPEC §2.
 fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), String> {
+    check_lens(p, dim)?;
+    let (g1, g2) = (p.gamma1, p.gamma2);
+    if let Some(nu) = p.poisson
+        && !(0.0..1.0).contains(&nu)
+    {
+        return Err(format!("poisson = {nu}: must satisfy 0 ≤ ν < 1"));
+    }
+    if let Some(e) = p.young {
+        for (k, (ek, gk)) in e.iter().zip([g1, g2]).enumerate() {
+            if *ek <= 0.0 {
+                return Err(format!("young = {ek} on Γ{}: must be > 0", k + 1));
+            }
+            let nu = p.poisson.unwrap_or(0.0);
+            if ek / (1.0 + nu) <= gk {
+                return Err(format!(
+                    "young = {ek}, poisson = {nu} on Γ{}: membrane convexity violated, E/(1+ν) = {:.4} ≤ γ{} = {gk} (the relaxed energy would have no crumpled state)",
+                    k + 1,
+                    ek / (1.0 + nu),
+                    k + 1
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The lens rules of [`check_parameters`].
+fn check_lens(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), String> {
     let (g1, g2) = (p.gamma1, p.gamma2);
     if g1 <= 0.0 || g2 <= 0.0 {
         return Err(format!("gamma1 = {g1}, gamma2 = {g2}: tensions must be positive"));
@@ -470,27 +507,6 @@ fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), Str
     }
     if p.wall_angle.abs() >= std::f64::consts::FRAC_PI_2 {
         return Err(format!("wall_angle = {}: the meniscus slope must lie in (−π/2, π/2)", p.wall_angle));
-    }
-    if let Some(nu) = p.poisson
-        && !(0.0..1.0).contains(&nu)
-    {
-        return Err(format!("poisson = {nu}: must satisfy 0 ≤ ν < 1"));
-    }
-    if let Some(e) = p.young {
-        for (k, (ek, gk)) in e.iter().zip([g1, g2]).enumerate() {
-            if *ek <= 0.0 {
-                return Err(format!("young = {ek} on Γ{}: must be > 0", k + 1));
-            }
-            let nu = p.poisson.unwrap_or(0.0);
-            if ek / (1.0 + nu) <= gk {
-                return Err(format!(
-                    "young = {ek}, poisson = {nu} on Γ{}: membrane convexity violated, E/(1+ν) = {:.4} ≤ γ{} = {gk} (the relaxed energy would have no crumpled state)",
-                    k + 1,
-                    ek / (1.0 + nu),
-                    k + 1
-                ));
-            }
-        }
     }
     Ok(())
 }

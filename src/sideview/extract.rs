@@ -540,25 +540,42 @@ fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     (svv > 0.0).then(|| (mw - svv.recip() * svw * mv, svw / svv))
 }
 
+/// Least sharpness (px) of a rim corner's bulge peak ([`rim_corner`]).
+const CORNER_SHARPNESS: f64 = 0.3;
+
 /// The rim corner on the side `dir` (−1 left, +1 right) of a floating
-/// lens: the row, among the middle 80 % of the drop's height, where the row
-/// edge bulges most beyond its neighbours 4 rows away (the caps meet at a
-/// corner there; elsewhere the outline is smooth), then the intersection of
-/// lines fitted to the row edges 2–6 rows above and below it, where blur
-/// has not rounded the corner.
+/// lens: the row where the row edge's bulge beyond its neighbours 4 rows
+/// away peaks most sharply above the bulges 8 rows up and down (the caps
+/// meet at a corner there; elsewhere the outline is smooth, and towards an
+/// apex the bulge grows steadily instead of peaking), at least
+/// [`CORNER_SHARPNESS`] px, then the intersection of lines fitted to the
+/// row edges 2–6 rows above and below it, where blur has not rounded the
+/// corner. The whole height is searched: the triple line of a drop sunk
+/// deep lies in its top tenth (a search of the middle 80 % took a noise
+/// bulge 270 px below it for the corner).
 fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64) -> Option<Edge> {
     let edge = |y: usize| rows.get(y).copied().flatten().map(|(l, r)| if dir < 0.0 { -l } else { r });
-    let span = y_bot - y_top;
-    let (lo, hi) = ((y_top + 0.1 * span).ceil() as usize, (y_bot - 0.1 * span).floor() as usize);
+    let bulge = |y: usize| -> Option<f64> {
+        let (a, m, b) = (edge(y.checked_sub(4)?)?, edge(y)?, edge(y + 4)?);
+        Some(m - 0.5 * (a + b))
+    };
+    let (lo, hi) = (y_top.ceil() as usize + 1, (y_bot.floor() as usize).saturating_sub(1));
     let mut best: Option<(f64, usize)> = None;
-    for y in lo.max(4)..hi {
-        let (Some(a), Some(m), Some(b)) = (edge(y - 4), edge(y), edge(y + 4)) else { continue };
-        let bulge = m - 0.5 * (a + b);
-        if best.is_none_or(|(v, _)| bulge > v) {
-            best = Some((bulge, y));
+    for y in lo.max(12)..hi {
+        let (Some(up), Some(m), Some(down)) = (bulge(y - 8), bulge(y), bulge(y + 8)) else { continue };
+        let sharp = m - up.max(down);
+        if best.is_none_or(|(v, _)| sharp > v) {
+            best = Some((sharp, y));
         }
     }
-    let (_, yc) = best?;
+    let (sharp, mut yc) = best?;
+    if sharp < CORNER_SHARPNESS {
+        // A shallow corner (caps meeting at a small angle, γ1 ≈ γ2 ≫ 1):
+        // the largest bulge among the middle 80 % of the height.
+        let span = y_bot - y_top;
+        let (lo, hi) = ((y_top + 0.1 * span).ceil() as usize, (y_bot - 0.1 * span).floor() as usize);
+        yc = (lo.max(4)..hi).filter_map(|y| bulge(y).map(|b| (b, y))).max_by(|a, b| a.0.total_cmp(&b.0))?.1;
+    }
     let side = |range: std::ops::RangeInclusive<i64>| -> Option<(f64, f64)> {
         let pts: Vec<(f64, f64)> = range
             .filter_map(|k| {
@@ -734,7 +751,10 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
         }
         (Geometry::Floating, None) => {
             match (rim_corner(&rows, y_top, y_bot, -1.0), rim_corner(&rows, y_top, y_bot, 1.0)) {
-                (Some(l), Some(r)) => [l, r],
+                // The two corners of one triple line lie on one row (to
+                // the tilt a photo may have); apart, a bulge of noise or
+                // blur was taken for one of them.
+                (Some(l), Some(r)) if (l.y - r.y).abs() <= 3.0 + 0.02 * (y_bot - y_top) => [l, r],
                 _ => oil_surface(n, &mask, &rows).ok_or(ExtractError::NoCutLine { what: "oil surface" })?,
             }
         }

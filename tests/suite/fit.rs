@@ -128,3 +128,71 @@ fn a_start_without_a_floating_state_is_refused_naming_it() {
     let e = fit(&start, &data(), &[Free::Gamma2]).unwrap_err().to_string();
     assert!(e.contains("starting parameters") && e.contains("gamma2 = 1.8"), "{e}");
 }
+
+/// `case` (γ1, γ2, Bo, D, θw, R, h) rendered at N = 100 (300 px per ℓ,
+/// blur 1 px, noise 3) and extracted with "mm" = ℓ.
+fn rendered_profile(case: [f64; 7]) -> (Problem, Profile) {
+    use floatdrop::sideview::extract::{ExtractOptions, Geometry, extract};
+    use floatdrop::sideview::render::RenderOptions;
+    let [g1, g2, bo, d, tw, r, h] = case;
+    let text = format!(
+        "gamma1 = {g1}\ngamma2 = {g2}\nbond = {bo}\ndensity_ratio = {d}\nwall_angle = {tw}\n\
+         container_radius = {r}\noil_depth = {h}\nvolume_ratios = []\nelements = 100\n"
+    );
+    let truth = Problem::from_toml(&text, "test").unwrap();
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&truth, None, &opts).unwrap();
+    let eo = ExtractOptions { scale: 1.0 / t.scale, geometry: Geometry::Floating, threshold: None, cut_line: None };
+    (truth, Profile::of(&extract(&img, &eo).unwrap(), 1.0 / t.scale))
+}
+
+#[test]
+fn with_the_wall_angle_free_gamma2_comes_back_from_a_start_off_by_a_tenth() {
+    // References of a random render → extract → fit scan, fitted with γ2
+    // and θw free from γ2 + 0.1 and θw = 0. Jointly from the start the
+    // first (θw = −0.318) ended at θw = 1.09 with an rms residual of 8 px
+    // and γ2 6 % high, the second left (−π/2, π/2) (θw ≡ 2.8 mod 2π) and
+    // stopped without a state; fitted first without θw, then jointly, all
+    // come back to sub-pixel residuals and γ2 within 0.2 %. θw is another
+    // matter: the first profile does not determine it (it trades off
+    // against γ2, correlation 0.999, standard error 0.35) and the warnings
+    // say so; the second ends 0.66 off with a standard error of 0.075 and
+    // no warning (the standard errors are lower bounds: pixel-scale errors
+    // shared by neighbouring points); the third (Bo = 3.3 in a narrow
+    // container) gives θw to 0.01.
+    for (case, determined) in [
+        ([1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], Some(false)),
+        ([1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], None),
+        ([1.6567, 1.66, 3.324, 0.619, -0.1745, 2.0, 2.0], Some(true)),
+    ] {
+        let (truth, profile) = rendered_profile(case);
+        let mut start = truth.clone();
+        start.parameters.gamma2 += 0.1;
+        start.parameters.wall_angle = 0.0;
+        let f = fit(&start, &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
+        let (g2, tw) = (&f.estimates[0], &f.estimates[1]);
+        let rms_px = f.rms_mm * 300.0;
+        println!(
+            "γ2 = {:.5} ± {:.1e} (true {}), θw = {:.4} ± {:.1e} (true {}), correlation {:.3}, rms {rms_px:.2} px, \
+             {} iterations; warnings {:?}",
+            g2.value,
+            g2.standard_error,
+            case[1],
+            tw.value,
+            tw.standard_error,
+            case[4],
+            f.correlations[0][1],
+            f.iterations,
+            f.warnings
+        );
+        assert!(rms_px < 0.5, "rms residual {rms_px:.2} px");
+        assert!((g2.value / case[1] - 1.0).abs() < 2e-3, "γ2 = {} against {}", g2.value, case[1]);
+        assert!(tw.value.abs() < std::f64::consts::FRAC_PI_2, "θw = {} outside the rule", tw.value);
+        if let Some(determined) = determined {
+            assert_eq!(f.warnings.iter().any(|w| w.starts_with("wall_angle")), !determined, "{:?}", f.warnings);
+        }
+        if determined == Some(true) {
+            assert!((tw.value - case[4]).abs() < 0.01, "θw = {} against {}", tw.value, case[4]);
+        }
+    }
+}

@@ -168,3 +168,24 @@ fn a_sheared_silhouette_has_an_ambiguous_axis() {
     let e = extract(&sheared, &options(truth.scale)).unwrap_err();
     assert!(e.to_string().contains("ambiguous symmetry axis"), "{e}");
 }
+
+#[test]
+fn the_triple_line_of_a_drop_sunk_deep_is_found_in_the_top_tenth_of_its_height() {
+    // γ1 = 1.96 > γ2 = 1.10: the drop hangs in the oil, its triple line
+    // 7 % of its height below its top (a random scan's case). The corner
+    // search used to look at the middle 80 % of the height only and took a
+    // bulge of noise 270 px lower for the corners (triple radius 16 px
+    // off); clean, blurred to σ = 4 px and noisy, the triple line must come
+    // within 1.5 px.
+    let text = "gamma1 = 1.9558\ngamma2 = 1.1026\nbond = 0.336\ndensity_ratio = 0.842\nwall_angle = 0.1248\n\
+                container_radius = 2.0\noil_depth = 3.0\nvolume_ratios = []\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    for (blur, noise) in [(0.0, 0.0), (1.0, 3.0), (4.0, 3.0)] {
+        let opts = RenderOptions { blur, noise, seed: 1, ..RenderOptions::default() };
+        let (img, t) = floatdrop::run::render(&problem, None, &opts).unwrap();
+        let ex = extract(&img, &options(t.scale)).unwrap();
+        let (dr, dy) = ((ex.measures.triple_radius - t.triple_radius) * t.scale, ex.cut_y - t.triple_y);
+        println!("blur {blur}, noise {noise}: triple radius {dr:+.2} px, row {dy:+.2} px");
+        assert!(dr.abs() < 1.5 && dy.abs() < 1.5, "blur {blur}: triple line off by {dr:.2} px in r, {dy:.2} px in z");
+    }
+}
