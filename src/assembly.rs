@@ -256,6 +256,11 @@ pub struct Evaluation {
     /// Estimated round-off level of the nodal residual: max over segments of
     /// ε · |∇ segment Lagrangian| · (|a| + |b|)/L.
     pub round_off: f64,
+    /// Residual change under a one-ulp change of the nodes: max over
+    /// segments of ε · (|a| + |b|) · max row sum of |∇² segment Lagrangian|
+    /// ([`crate::solver::newton::Eval::stall_floor`]; contact pairs left
+    /// out: their stalls are cycles to be broken, not noise).
+    pub stall_floor: f64,
     /// Π = energy + parametrisation terms (penalty, pinning): the function
     /// whose gradient is the residual's primal part at p = q = 0.
     pub potential: f64,
@@ -291,6 +296,7 @@ struct SegmentTotals {
     drop_volume: f64,
     oil_volume: f64,
     round_off: f64,
+    stall_floor: f64,
     /// The equidistribution's ∂/∂m and ∂²/∂m², for the curve's shared
     /// mean-length row.
     mean: [f64; 2],
@@ -1166,6 +1172,7 @@ impl Model {
                 ev.drop_volume += t.drop_volume;
                 ev.oil_volume += t.oil_volume;
                 ev.round_off = ev.round_off.max(t.round_off);
+                ev.stall_floor = ev.stall_floor.max(t.stall_floor);
                 if let Some((mi, diag)) = mean {
                     f[mi] += t.mean[0];
                     if let Some(j) = jac.as_deref_mut() {
@@ -1291,6 +1298,8 @@ impl Model {
             let gmax = lag.grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
             let size = a.r.abs().max(a.z.abs()) + b.r.abs().max(b.z.abs());
             t.round_off = f64::EPSILON * gmax * size / len.value;
+            let hmax = lag.hess.iter().map(|row| row.iter().map(|h| h.abs()).sum::<f64>()).fold(0.0, f64::max);
+            t.stall_floor = f64::EPSILON * size * hmax;
             let mean = self.layout.mean_index(c).map(|mi| {
                 let w = self.spacing[c].weight(e, n);
                 let (value, g, h) = equidistribution_with_length(n as f64, w, x[mi], &len);

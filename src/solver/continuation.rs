@@ -265,10 +265,18 @@ impl System for Model {
         Some(Model::structure(self))
     }
     fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
-        Model::evaluate(self, x, f, jac).map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
+        Model::evaluate(self, x, f, jac).map(|e| Eval {
+            round_off: e.round_off,
+            stall_floor: e.stall_floor,
+            potential: Some(e.potential),
+        })
     }
     fn evaluate_cleared(&self, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> Result<Eval, InvalidState> {
-        Model::evaluate_cleared(self, x, f, jac).map(|e| Eval { round_off: e.round_off, potential: Some(e.potential) })
+        Model::evaluate_cleared(self, x, f, jac).map(|e| Eval {
+            round_off: e.round_off,
+            stall_floor: e.stall_floor,
+            potential: Some(e.potential),
+        })
     }
     fn multipliers(&self) -> &[usize] {
         Model::multipliers(self)
@@ -494,7 +502,8 @@ impl System for ArcLength<'_> {
         let mut s = self.scratch.borrow_mut();
         let (base, ft) = &mut *s;
         let want_jac = jac.is_some();
-        let round_off = self.model.evaluate_with(&ph, x, fx, want_jac.then_some(base.as_mut_slice()))?.round_off;
+        let ev = self.model.evaluate_with(&ph, x, fx, want_jac.then_some(base.as_mut_slice()))?;
+        let (round_off, stall_floor) = (ev.round_off, ev.stall_floor);
         let w = self.weight();
         let geo = self.model.layout.geometric_dim();
         let mut g = self.tt * (t - self.t0) - self.ds;
@@ -515,7 +524,7 @@ impl System for ArcLength<'_> {
             }
             jv[b.last_col[n]] = self.tt;
         }
-        Ok(Eval { round_off, potential: None })
+        Ok(Eval { round_off, stall_floor, potential: None })
     }
 
     fn residual_norm(&self, f: &[f64]) -> f64 {

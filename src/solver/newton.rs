@@ -102,6 +102,13 @@ pub trait System {
 pub struct Eval {
     /// Estimated round-off level of the residual norm (the attainable floor).
     pub round_off: f64,
+    /// Residual level at which an iteration that has stopped making
+    /// progress counts as converged: the residual's change under a one-ulp
+    /// change of the state, ε |x| ‖∂F/∂x‖ per element, which `round_off`
+    /// leaves out (it grows with the membrane's stiffness E/h: at N = 200
+    /// the noise floor is ≈ 6e-13 E, above the 1e-10 tolerance from E ≈ 150
+    /// on). 0: no such rule.
+    pub stall_floor: f64,
     /// Potential Π whose gradient is the residual's primal part at zero
     /// multipliers, when the system is a constrained minimisation.
     pub potential: Option<f64>,
@@ -308,7 +315,7 @@ impl Newton {
             Some((xp, eval)) if xp == x => eval,
             _ => sys.evaluate(x, &mut self.f, Some(&mut self.jac)).map_err(NewtonError::InvalidStart)?,
         };
-        let mut floor = first.round_off;
+        let (mut floor, mut stall) = (first.round_off, first.stall_floor);
         self.potential = first.potential;
         let mut res = sys.residual_norm(&self.f);
         let mut history = vec![res];
@@ -318,7 +325,7 @@ impl Newton {
         // iterates left by a step that only the residual accepted.
         let mut past: Vec<[f64; 3]> = Vec::new();
         for it in 1..=settings.max_iterations {
-            if res <= settings.tolerance.max(16.0 * floor) {
+            if res <= settings.tolerance.max(16.0 * floor) || stalled_at(&history, 16.0 * stall) {
                 self.solved = Some(x.to_vec());
                 return Ok(Report { iterations: it - 1, residual: res, history });
             }
@@ -363,7 +370,7 @@ impl Newton {
                         let violation = sys.multipliers().iter().map(|&k| self.f[k].abs()).sum();
                         past.push([pot, violation, l2(&self.f)]);
                     }
-                    floor = eval.round_off;
+                    (floor, stall) = (eval.round_off, eval.stall_floor);
                     self.potential = eval.potential;
                     x.copy_from_slice(&self.x_trial);
                     std::mem::swap(&mut self.f, &mut self.f_trial);
@@ -396,7 +403,7 @@ impl Newton {
                 }
             }
         }
-        if res <= settings.tolerance.max(16.0 * floor) {
+        if res <= settings.tolerance.max(16.0 * floor) || stalled_at(&history, 16.0 * stall) {
             self.solved = Some(x.to_vec());
             return Ok(Report { iterations: settings.max_iterations, residual: res, history });
         }
@@ -587,6 +594,15 @@ impl Newton {
 
 /// The right-hand side (0, −F_c) of a constraints-only correction: −F at
 /// the constraint rows `cons`, zero elsewhere.
+/// Whether the last five residuals of `history` are all at `level` or
+/// below without the smallest reaching half the largest: Newton at the
+/// residual's noise floor, where further steps only reshuffle round-off.
+fn stalled_at(history: &[f64], level: f64) -> bool {
+    let Some(last) = history.len().checked_sub(5).map(|k| &history[k..]) else { return false };
+    let (lo, hi) = last.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &r| (lo.min(r), hi.max(r)));
+    hi <= level && lo >= 0.5 * hi
+}
+
 fn constraint_rhs(f: &[f64], cons: &[usize], rhs: &mut [f64]) {
     rhs.fill(0.0);
     for &k in cons {
@@ -663,6 +679,61 @@ mod tests {
         fn add_metric(&self, jac: &mut [f64], scale: f64) {
             jac[0] += scale;
         }
+    }
+
+    /// F(x) = 1e6 (x − 1) plus a deterministic noise of ±5e-10 that changes
+    /// with every bit of x: a stiff system whose residual floor lies above
+    /// the tolerance 1e-10, with a stall floor `stall` in its evaluations.
+    struct Noisy {
+        pattern: Pattern,
+        stall: f64,
+    }
+
+    impl System for Noisy {
+        fn pattern(&self) -> &Pattern {
+            &self.pattern
+        }
+        fn evaluate(&self, x: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) -> Result<Eval, InvalidState> {
+            let bits = x[0].to_bits().wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let noise = 5e-10 * ((bits >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0).signum();
+            f[0] = 1e6 * (x[0] - 1.0) + noise;
+            if let Some(j) = jac {
+                j[0] = 1e6;
+            }
+            Ok(Eval { round_off: 0.0, stall_floor: self.stall, potential: None })
+        }
+        fn residual_norm(&self, f: &[f64]) -> f64 {
+            f[0].abs()
+        }
+        fn add_metric(&self, jac: &mut [f64], scale: f64) {
+            jac[0] += scale;
+        }
+    }
+
+    #[test]
+    fn a_solve_stalled_at_its_stall_floor_is_converged_and_not_below_it() {
+        // The residual's floor (5e-10) lies above the tolerance (1e-10):
+        // without a stall floor Newton runs out of iterations there; with
+        // one whose 16-fold covers the noise (ε|x|‖∂F/∂x‖ ≈ 2.2e-10) it
+        // stops after five residuals without progress; with one below the
+        // noise it runs out of iterations again.
+        let settings = NewtonSettings { max_iterations: 40, ..NewtonSettings::default() };
+        for (stall, converges) in [(0.0, false), (f64::EPSILON * 1e6, true), (1e-12, false)] {
+            let sys = Noisy { pattern: Pattern::new(1, [(0, 0)]), stall };
+            let mut x = [0.5];
+            let r = Newton::new(&sys).solve(&sys, &mut x, &settings);
+            match (&r, converges) {
+                (Ok(rep), true) => {
+                    assert!(rep.iterations < 12, "{} iterations", rep.iterations);
+                    assert!((x[0] - 1.0).abs() < 1e-15, "x = {}", x[0]);
+                }
+                (Err(NewtonError::MaximumIterations { .. } | NewtonError::Stalled { .. }), false) => {}
+                _ => panic!("stall floor {stall:e}: {r:?}"),
+            }
+        }
+        assert!(!stalled_at(&[1.0, 1.0, 1.0, 1.0], 2.0), "fewer than five residuals");
+        assert!(!stalled_at(&[4.0, 1.0, 1.0, 1.0, 1.9], 2.0) && stalled_at(&[1.0, 1.0, 1.0, 1.0, 1.9], 2.0));
+        assert!(!stalled_at(&[1.0, 1.0, 0.4, 1.0, 1.0], 2.0), "a residual halved is progress");
     }
 
     #[test]
@@ -794,7 +865,7 @@ mod tests {
                     }
                 }
             }
-            Ok(Eval { round_off: 0.0, potential: Some(Self::potential(x)) })
+            Ok(Eval { round_off: 0.0, stall_floor: 0.0, potential: Some(Self::potential(x)) })
         }
         fn multipliers(&self) -> &[usize] {
             &[2]
@@ -915,7 +986,7 @@ mod tests {
                     j[self.0.slot(r, c)] = v;
                 }
             }
-            Ok(Eval { round_off: 0.0, potential: Some(potential + x[1] * x[1] / 2.0) })
+            Ok(Eval { round_off: 0.0, stall_floor: 0.0, potential: Some(potential + x[1] * x[1] / 2.0) })
         }
         fn multipliers(&self) -> &[usize] {
             &[2]

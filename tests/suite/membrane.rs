@@ -362,3 +362,29 @@ fn the_two_level_path_reaches_the_states_of_the_full_mesh_path() {
         assert!(nodes < 1e-6 && dp < 1e-7 && dp < 1e-3 * mesh, "state {k}: nodes {nodes:.2e}, p {dp:.2e}");
     }
 }
+
+#[test]
+fn a_stiff_membrane_converges_where_its_residual_floor_lies_above_the_tolerance() {
+    // E = 200 (γ1 = 1.81, γ2 = 2.32, Bo = 1.94, D = 1.14, a random scan's
+    // case) at N = 200 on the single-level path: the residual's noise floor
+    // (the change of F under a one-ulp change of the nodes, ≈ 6e-13 E here)
+    // is 1.3e-10, above the tolerance 1e-10, and the state at Ṽ = 1 used to
+    // run out of Newton iterations there (and with it the two-level path's
+    // fallback at Ṽ = 0.1). With the stall floor it converges, and its
+    // state at Ṽ = 0.9 is the two-level path's to the solves' tolerance.
+    let p = floatdrop::config::Parameters {
+        gamma1: 1.8118,
+        gamma2: 2.3204,
+        bond: 1.94,
+        density_ratio: 1.142,
+        wall_angle: -0.0264,
+        young: Some([200.0, 200.0]),
+        poisson: Some(0.6),
+        ..params(2.3204, 1.94, -0.0264, 1.142)
+    };
+    let single = path(&p, 200, &[0.9], &EvaporationOptions { two_level: false, ..Default::default() });
+    let two = path(&p, 200, &[0.9], &EvaporationOptions::default());
+    let d = single[0].x.iter().zip(&two[0].x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("single-level against two-level state at Ṽ = 0.9: {d:.2e}");
+    assert!(d < 1e-6, "the single-level state is {d:.2e} from the two-level one");
+}
