@@ -156,8 +156,7 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
     }
     let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
     match route(params, opts, &careful) {
-        Ok(state) if crate::solver::stability::unstable_modes(&state.model, &state.x) == Some(0) => {
-            let mut state = state;
+        Ok(mut state) if crate::solver::stability::unstable_modes(&state.model, &state.x) == Some(0) => {
             state.stats.absorb(&direct.stats);
             Ok(state)
         }
