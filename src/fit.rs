@@ -93,10 +93,12 @@ impl Free {
     /// Largest change of one Levenberg–Marquardt step from `value`: a
     /// trust region in the parameter's own scale. The scaled damping alone
     /// (λ diag JᵀJ) does not bound a step along a weakly determined
-    /// parameter: from θw = 0 a Gauss–Newton step in θw, which acts on the
-    /// drop only through the meniscus, ran to the rule's bound ±π/2 and
-    /// stayed there (18 of 56 render → extract → fit trials, rms residuals
-    /// of 2–100 px).
+    /// parameter such as θw, which acts on the drop only through the
+    /// meniscus. It does not suffice either: fitted jointly from θw = 0,
+    /// θw still walked along the γ2–θw valley to the rule's bound ±π/2
+    /// (render → extract → fit of 64 random references: rms residuals
+    /// above 1 px in 14 fits with the rules alone, 19 with this bound
+    /// too) — hence the staged fit of [`fit`].
     fn max_step(self, value: f64) -> f64 {
         match self {
             Free::Gamma1 | Free::Gamma2 => 0.05 * value.abs().max(1.0),
@@ -252,8 +254,8 @@ fn caps(shape: &Shape) -> [Vec<Point>; 2] {
 /// `profile`. With θw free beside others, the others are fitted first at
 /// the start's θw, then all from there: θw acts on the drop only through
 /// the meniscus, and from a start off in γ2 the joint fit followed the
-/// γ2–θw valley to θw's bound (render → extract → fit of 25 random
-/// references, γ2 started 0.1 high, θw at 0: rms residual up to 11 px
+/// γ2–θw valley to θw's bound (render → extract → fit of 64 random
+/// references, γ2 started 0.1 high, θw at 0: rms residuals up to 115 px
 /// joint, at most 0.33 px staged). Estimates whose standard error exceeds
 /// their parameter's step scale or that end at a rule's bound are named in
 /// [`Fit::warnings`]: the profile does not determine them.
