@@ -146,7 +146,7 @@ const CAREFUL_STEPS: usize = 16;
 /// branch: with γ1 = 1.39, γ2 = 2.14, Bo = 3 the Bo step from 0 jumped at
 /// N = 75…200 onto a saddle whose Γ1 passes through the meniscus, while
 /// N = 50 and 400 followed the minimum. So a route that ends on a state
-/// that is not a minimum is run again with at least [`CAREFUL_STEPS`]
+/// that is not a minimum is run again with at least 16 (`CAREFUL_STEPS`)
 /// steps per continuation; its result is taken where it is a minimum, or
 /// where it finds the fold the direct route jumped past (the drop sinks).
 pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
