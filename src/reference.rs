@@ -150,13 +150,13 @@ const CAREFUL_STEPS: usize = 16;
 /// steps per continuation; its result is taken where it is a minimum, or
 /// where it finds the fold the direct route jumped past (the drop sinks).
 pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
-    let direct = route(params, opts, &opts.continuation)?;
-    if crate::solver::stability::unstable_modes(&direct.model, &direct.x) == Some(0) {
+    let (direct, modes) = route(params, opts, &opts.continuation)?;
+    if modes == Some(0) {
         return Ok(direct);
     }
     let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
     match route(params, opts, &careful) {
-        Ok(mut state) if crate::solver::stability::unstable_modes(&state.model, &state.x) == Some(0) => {
+        Ok((mut state, Some(0))) => {
             state.stats.absorb(&direct.stats);
             Ok(state)
         }
@@ -165,12 +165,13 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
     }
 }
 
-/// The route of [`solve`] with `settings` for its continuations.
+/// The route of [`solve`] with `settings` for its continuations: the
+/// state and its unstable modes (counted with the route's last factors).
 fn route(
     params: &Parameters,
     opts: &ReferenceOptions,
     settings: &ContinuationSettings,
-) -> Result<ReferenceState, ReferenceError> {
+) -> Result<(ReferenceState, Option<usize>), ReferenceError> {
     let target = physics(params, opts.drop_volume);
     let lens = Lens::new(params.gamma1, params.gamma2, opts.drop_volume, params.container_radius, params.oil_volume());
     let at_start = " already in the Bo = 0 lens";
@@ -204,10 +205,11 @@ fn route(
         ContinuationError::Fold { critical, .. } => ReferenceError::NoFloatingEquilibrium { critical },
         e => ReferenceError::Solver { stage: "continuation in the Bond number", source: e.into() },
     })?;
+    let modes = cont.unstable_modes_at(&model, &x);
     let stats = cont.stats.clone();
     let state = ReferenceState { model, x, stats };
     check_container(&state.shape(), params.container_radius, "")?;
-    Ok(state)
+    Ok((state, modes))
 }
 
 /// The reference state of `reference`'s model on a mesh of `elements` per

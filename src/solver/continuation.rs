@@ -1119,6 +1119,16 @@ impl Continuation {
         Ok(())
     }
 
+    /// Unstable modes of `x` ([`super::stability::unstable_modes`]) with
+    /// the base Newton solver's factors and, where its last solve converged
+    /// to `x`, its Jacobian there: no new evaluation or block structure.
+    /// For models without contact (whose block structure never adapts).
+    pub fn unstable_modes_at(&mut self, model: &Model, x: &[f64]) -> Option<usize> {
+        debug_assert!(model.contact().is_none(), "a contact chain may have adapted the solver's structure");
+        let (kkt, jac) = self.base.solver_at(x);
+        super::stability::modes_with(model, kkt, jac, x).map(|m| m.count)
+    }
+
     /// Move a converged state `x` that is a saddle off it, along its most
     /// unstable mode ([`super::stability::modes`]): steps of ±s along the
     /// mode (s = 1, 3, 0.3, 0.1 mean cap segments of largest node
