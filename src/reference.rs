@@ -205,7 +205,7 @@ fn route(
         ContinuationError::Fold { critical, .. } => ReferenceError::NoFloatingEquilibrium { critical },
         e => ReferenceError::Solver { stage: "continuation in the Bond number", source: e.into() },
     })?;
-    let modes = cont.unstable_modes_at(&model, &x);
+    let modes = cont.modes_at(&model, &x).map(|m| m.count);
     let stats = cont.stats.clone();
     let state = ReferenceState { model, x, stats };
     check_container(&state.shape(), params.container_radius, "")?;

@@ -1119,14 +1119,15 @@ impl Continuation {
         Ok(())
     }
 
-    /// Unstable modes of `x` ([`super::stability::unstable_modes`]) with
-    /// the base Newton solver's factors and, where its last solve converged
-    /// to `x`, its Jacobian there: no new evaluation or block structure.
-    /// For models without contact (whose block structure never adapts).
-    pub fn unstable_modes_at(&mut self, model: &Model, x: &[f64]) -> Option<usize> {
+    /// The modes of `x` ([`super::stability::modes`]) with the base Newton
+    /// solver's factors and, where its last solve converged to `x`, its
+    /// Jacobian there: no new evaluation or block structure. For models
+    /// without contact, whose block structure never adapts (with contact
+    /// the adapted structure would change the mode's last digits).
+    pub fn modes_at(&mut self, model: &Model, x: &[f64]) -> Option<super::stability::Modes> {
         debug_assert!(model.contact().is_none(), "a contact chain may have adapted the solver's structure");
         let (kkt, jac) = self.base.solver_at(x);
-        super::stability::modes_with(model, kkt, jac, x).map(|m| m.count)
+        super::stability::modes_with(model, kkt, jac, x)
     }
 
     /// Move a converged state `x` that is a saddle off it, along its most
@@ -1158,12 +1159,9 @@ impl Continuation {
         let mut rescues = 2;
         for round in 0..3 {
             // The first round, at the lowered state, without contact: the
-            // base solver and its last Jacobian, the same matrix and block
-            // structure as a fresh solver's (with contact the base's block
-            // structure may have adapted, and the mode's last digits with it).
+            // base solver and its last Jacobian ([`Self::modes_at`]).
             let found = if round == 0 && model.contact().is_none() {
-                let (kkt, jac) = self.base.solver_at(x);
-                super::stability::modes_with(model, kkt, jac, x)?
+                self.modes_at(model, x)?
             } else {
                 super::stability::modes(model, x)?
             };
