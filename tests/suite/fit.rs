@@ -83,13 +83,7 @@ fn render_extract_fit_gives_back_gamma2_from_a_noisy_image() {
     // is placed to ~0.1 px; γ2 must come back to 0.1 % (measured 0.02 %)
     // and the rms residual
     // be sub-pixel.
-    use floatdrop::sideview::extract::{ExtractOptions, Geometry, extract};
-    use floatdrop::sideview::render::RenderOptions;
-    let truth = problem(1.9, -0.1, 200);
-    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 5, ..RenderOptions::default() };
-    let (img, t) = floatdrop::run::render(&truth, None, &opts).unwrap();
-    let eo = ExtractOptions { scale: 1.0 / t.scale, geometry: Geometry::Floating, threshold: None, cut_line: None };
-    let profile = Profile::of(&extract(&img, &eo).unwrap(), 1.0 / t.scale);
+    let (profile, scale) = rendered(&problem(1.9, -0.1, 200), 5);
     let f = fit(&problem(1.8, -0.1, 200), &profile, &[Free::Gamma2]).unwrap();
     let both = fit(&problem(1.8, -0.12, 200), &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
     let (bg, bw) = (&both.estimates[0], &both.estimates[1]);
@@ -102,7 +96,7 @@ fn render_extract_fit_gives_back_gamma2_from_a_noisy_image() {
     assert!((bg.value - 1.9).abs() < 2e-3, "γ2 = {}", bg.value);
     assert!((bw.value + 0.1).abs() < 3.0 * bw.standard_error, "θw = {} ± {}", bw.value, bw.standard_error);
     let (g2, off) = (&f.estimates[0], &f.estimates[1]);
-    let px = |mm: f64| mm * t.scale;
+    let px = |mm: f64| mm * scale;
     println!(
         "γ2 = {:.5} ± {:.1e}, offset {:.2} px, ℓ = {:.5}, rms {:.3} px, max {:.2} px, {} points, {} iterations",
         g2.value,
@@ -129,21 +123,26 @@ fn a_start_without_a_floating_state_is_refused_naming_it() {
     assert!(e.contains("starting parameters") && e.contains("gamma2 = 1.8"), "{e}");
 }
 
-/// `case` (γ1, γ2, Bo, D, θw, R, h) rendered at N = 100 (300 px per ℓ,
-/// blur 1 px, noise 3) and extracted with "mm" = ℓ.
-fn rendered_profile(case: [f64; 7]) -> (Problem, Profile) {
+/// The reference state of `truth` rendered (300 px per ℓ, blur 1 px,
+/// noise σ = 3 with `seed`) and extracted with "mm" = ℓ: the profile and
+/// the image's px per ℓ.
+fn rendered(truth: &Problem, seed: u64) -> (Profile, f64) {
     use floatdrop::sideview::extract::{ExtractOptions, Geometry, extract};
     use floatdrop::sideview::render::RenderOptions;
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(truth, None, &opts).unwrap();
+    let eo = ExtractOptions { scale: 1.0 / t.scale, geometry: Geometry::Floating, threshold: None, cut_line: None };
+    (Profile::of(&extract(&img, &eo).unwrap(), 1.0 / t.scale), t.scale)
+}
+
+/// The reference problem of `case` (γ1, γ2, Bo, D, θw, R, h) at N = 100.
+fn case_problem(case: [f64; 7]) -> Problem {
     let [g1, g2, bo, d, tw, r, h] = case;
     let text = format!(
         "gamma1 = {g1}\ngamma2 = {g2}\nbond = {bo}\ndensity_ratio = {d}\nwall_angle = {tw}\n\
          container_radius = {r}\noil_depth = {h}\nvolume_ratios = []\nelements = 100\n"
     );
-    let truth = Problem::from_toml(&text, "test").unwrap();
-    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
-    let (img, t) = floatdrop::run::render(&truth, None, &opts).unwrap();
-    let eo = ExtractOptions { scale: 1.0 / t.scale, geometry: Geometry::Floating, threshold: None, cut_line: None };
-    (truth, Profile::of(&extract(&img, &eo).unwrap(), 1.0 / t.scale))
+    Problem::from_toml(&text, "test").unwrap()
 }
 
 #[test]
@@ -165,13 +164,14 @@ fn with_the_wall_angle_free_gamma2_comes_back_from_a_start_off_by_a_tenth() {
         ([1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], None),
         ([1.6567, 1.66, 3.324, 0.619, -0.1745, 2.0, 2.0], Some(true)),
     ] {
-        let (truth, profile) = rendered_profile(case);
+        let truth = case_problem(case);
+        let (profile, scale) = rendered(&truth, 1);
         let mut start = truth.clone();
         start.parameters.gamma2 += 0.1;
         start.parameters.wall_angle = 0.0;
         let f = fit(&start, &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
         let (g2, tw) = (&f.estimates[0], &f.estimates[1]);
-        let rms_px = f.rms_mm * 300.0;
+        let rms_px = f.rms_mm * scale;
         println!(
             "γ2 = {:.5} ± {:.1e} (true {}), θw = {:.4} ± {:.1e} (true {}), correlation {:.3}, rms {rms_px:.2} px, \
              {} iterations; warnings {:?}",
