@@ -195,6 +195,18 @@ pub enum Parameter {
     LogPinning,
 }
 
+impl std::fmt::Display for Parameter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Parameter::Bond => "the Bond number Bo",
+            Parameter::WallAngle => "the wall angle θw",
+            Parameter::DropVolume => "the drop volume Ṽ",
+            Parameter::LogSmoothing => "log10 ε",
+            Parameter::LogPinning => "log10 η",
+        })
+    }
+}
+
 impl Physics {
     /// Value of a continuation parameter.
     pub fn get(&self, p: Parameter) -> f64 {

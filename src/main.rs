@@ -73,16 +73,16 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Pixels per unit length ℓ = V0^(1/3).
-        #[arg(long, default_value_t = 300.0)]
+        #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
         scale: f64,
         /// Image size WIDTHxHEIGHT in px.
         #[arg(long, default_value = "1280x1024")]
         size: String,
         /// Gaussian blur σ, px.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         blur: f64,
         /// Gaussian noise σ, grey levels.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         noise: f64,
         /// Noise seed.
         #[arg(long, default_value_t = 1)]
@@ -97,7 +97,7 @@ enum Command {
         #[arg(required = true)]
         images: Vec<PathBuf>,
         /// Millimetres per pixel.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         scale: f64,
         /// Output directory.
         #[arg(long)]
@@ -183,10 +183,15 @@ fn run(command: Command) -> anyhow::Result<()> {
             let (width, height) = size
                 .split_once('x')
                 .and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?)))
-                .filter(|(a, b)| *a >= 16 && *b >= 16)
-                .ok_or_else(|| anyhow::anyhow!("--size {size}: must be WIDTHxHEIGHT in px, each at least 16"))?;
-            if !(scale > 0.0 && scale.is_finite()) || blur < 0.0 || noise < 0.0 {
-                anyhow::bail!("--scale must be positive, --blur and --noise non-negative");
+                .filter(|(a, b)| (16..=16384).contains(a) && (16..=16384).contains(b))
+                .ok_or_else(|| anyhow::anyhow!("--size {size}: must be WIDTHxHEIGHT in px, each 16 to 16384"))?;
+            if !(scale > 0.0 && scale.is_finite()) {
+                anyhow::bail!("--scale {scale}: must be a positive number of px per unit length");
+            }
+            for (flag, v) in [("--blur", blur), ("--noise", noise)] {
+                if !(v >= 0.0 && v.is_finite()) {
+                    anyhow::bail!("{flag} {v}: must be a non-negative number");
+                }
             }
             let opts = floatdrop::sideview::render::RenderOptions {
                 scale,

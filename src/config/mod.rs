@@ -13,9 +13,29 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 pub use units::Dimensional;
 
+/// A number echoed in a message: its shortest round-trip form, in
+/// exponent notation when very large or small (`1e300`, not 301 digits).
+#[derive(Clone, Copy, Debug)]
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a == 0.0 || !a.is_finite() || (1e-4..1e7).contains(&a) {
+            write!(f, "{}", self.0)
+        } else {
+            write!(f, "{:e}", self.0)
+        }
+    }
+}
+
+/// Most elements per curve: the memory grows by ≈ 10 kB per element
+/// (measured at N = 1600 and 6400 per curve).
+pub const MAX_ELEMENTS: usize = 100_000;
+
 /// A value given once for both caps or once per cap (Γ1, Γ2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a number, or a pair [Γ1, Γ2] of numbers")]
 pub enum PerCap {
     /// Same on Γ1 and Γ2.
     One(f64),
@@ -43,7 +63,7 @@ impl PerCap {
 
 /// Element counts: one for all curves or (N1, N2, N3).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a whole number of elements, or three [Γ1, Γ2, Γ3]")]
 pub enum Elements {
     /// Same on all three curves.
     One(usize),
@@ -272,7 +292,7 @@ impl Problem {
     /// Parse and validate TOML text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
         let err = |message: String| ConfigError { file: file.to_string(), message };
-        let raw: RawConfig = toml::from_str(text).map_err(|e| err(one_line(&e.to_string())))?;
+        let raw: RawConfig = toml::from_str(text).map_err(|e| err(parse_error(text, &e)))?;
         Self::from_raw(raw, file)
     }
 
@@ -305,7 +325,7 @@ impl Problem {
         let need = |v: Option<f64>, key: &str, meaning: &str| -> Result<f64, ConfigError> {
             let v = v.ok_or_else(|| err(format!("missing key `{prefix}{key}` ({meaning})")))?;
             if !v.is_finite() {
-                return Err(err(format!("{key} = {v}: must be a finite number")));
+                return Err(err(format!("{key} = {}: must be a finite number", Num(v))));
             }
             Ok(v)
         };
@@ -322,7 +342,7 @@ impl Problem {
                 let y = y.pair();
                 for v in y {
                     if !v.is_finite() {
-                        return Err(err(format!("young = {v}: must be a finite number")));
+                        return Err(err(format!("young = {}: must be a finite number", Num(v))));
                     }
                 }
                 Some(y)
@@ -330,7 +350,7 @@ impl Problem {
             None => None,
         };
         let poisson = match physics.poisson {
-            Some(v) if !v.is_finite() => return Err(err(format!("poisson = {v}: must be a finite number"))),
+            Some(v) if !v.is_finite() => return Err(err(format!("poisson = {}: must be a finite number", Num(v)))),
             other => other,
         };
         let parameters =
@@ -341,11 +361,12 @@ impl Problem {
         let mut ratios = Vec::new();
         for &v in &volume_ratios {
             if !v.is_finite() || v <= 0.0 {
-                return Err(err(format!("volume_ratios contains {v}: every Ṽ must be a positive number")));
+                return Err(err(format!("volume_ratios contains {}: every Ṽ must be a positive number", Num(v))));
             }
             if v > 1.0 && !allow_inflation {
                 return Err(err(format!(
-                    "volume_ratios contains {v}: Ṽ > 1 inflates the membrane past its reference state; set allow_inflation = true to ask for it"
+                    "volume_ratios contains {}: Ṽ > 1 inflates the membrane past its reference state; set allow_inflation = true to ask for it",
+                    Num(v)
                 )));
             }
             ratios.push(v);
@@ -367,19 +388,24 @@ impl Problem {
             if *n < 8 {
                 return Err(err(format!("elements[{k}] = {n}: each curve needs at least 8 elements")));
             }
+            if *n > MAX_ELEMENTS {
+                return Err(err(format!(
+                    "elements[{k}] = {n}: at most {MAX_ELEMENTS} per curve (the memory grows by ≈ 10 kB per element)"
+                )));
+            }
         }
         let solver = raw.solver.clone().unwrap_or_default();
         solver.newton().validate().map_err(err)?;
         for (key, v) in [("pinning", solver.pinning), ("path_pinning", solver.path_pinning)] {
             if !(v > 0.0 && v < 1e-2) {
-                return Err(err(format!("solver.{key} = {v}: must lie in (0, 1e-2)")));
+                return Err(err(format!("solver.{key} = {}: must lie in (0, 1e-2)", Num(v))));
             }
         }
         for (key, v) in
             [("initial_volume_step", solver.initial_volume_step), ("max_volume_step", solver.max_volume_step)]
         {
             if !(v > 0.0 && v <= 0.5) {
-                return Err(err(format!("solver.{key} = {v}: must lie in (0, 0.5]")));
+                return Err(err(format!("solver.{key} = {}: must lie in (0, 0.5]", Num(v))));
             }
         }
         Ok(Problem {
@@ -395,14 +421,31 @@ impl Problem {
     }
 }
 
-/// First line of a (possibly multi-line) parser message, with its location.
-fn one_line(msg: &str) -> String {
-    let lines: Vec<&str> = msg.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    // toml errors: "TOML parse error at line L, column C", the source line, a caret, the message.
-    match (lines.first(), lines.last()) {
-        (Some(first), Some(last)) if lines.len() > 1 => format!("{}: {}", first.trim_end_matches(':'), last),
-        (Some(first), _) => first.to_string(),
-        _ => msg.to_string(),
+/// A TOML parse error on one line naming the line, the table and the
+/// source text (so the key and the value) it points at, then the rule:
+/// `line 14, young = "abc": expected a number, or a pair [Γ1, Γ2] of numbers`.
+pub(crate) fn parse_error(text: &str, e: &toml::de::Error) -> String {
+    let rule =
+        e.message().split_whitespace().collect::<Vec<_>>().join(" ").replace("expected f64", "expected a number");
+    // A missing key's span is its whole table: no line to name.
+    let Some(span) = e.span().filter(|_| !rule.starts_with("missing field")) else { return rule };
+    let at = span.start.min(text.len());
+    let line_no = text[..at].matches('\n').count() + 1;
+    let line = text[..at].rfind('\n').map_or(0, |k| k + 1);
+    let source = text[line..].lines().next().unwrap_or("").trim();
+    let source: String = if source.chars().count() > 60 {
+        source.chars().take(57).chain("...".chars()).collect()
+    } else {
+        source.to_string()
+    };
+    // The table the line is in: the last header above it.
+    let header = |l: &&str| {
+        l.starts_with('[') && l.ends_with(']') && l.chars().all(|c| c.is_alphanumeric() || "_-.[]".contains(c))
+    };
+    let table = if header(&source.as_str()) { None } else { text[..line].lines().rev().map(str::trim).find(header) };
+    match table {
+        Some(t) => format!("line {line_no}, {t} {source}: {rule}"),
+        None => format!("line {line_no}, {source}: {rule}"),
     }
 }
 
@@ -418,14 +461,14 @@ fn check_dimensional(d: &Dimensional) -> Result<(), String> {
     ];
     for (key, v) in fields {
         if !(v.is_finite() && v > 0.0) {
-            return Err(format!("[dimensional] {key} = {v}: must be a positive number"));
+            return Err(format!("[dimensional] {key} = {}: must be a positive number", Num(v)));
         }
     }
     if !(d.oil_depth.is_finite() && d.oil_depth >= 0.0) {
-        return Err(format!("[dimensional] oil_depth = {}: must be a non-negative number", d.oil_depth));
+        return Err(format!("[dimensional] oil_depth = {}: must be a non-negative number", Num(d.oil_depth)));
     }
     if !d.wall_angle.is_finite() {
-        return Err(format!("[dimensional] wall_angle = {}: must be a finite number", d.wall_angle));
+        return Err(format!("[dimensional] wall_angle = {}: must be a finite number", Num(d.wall_angle)));
     }
     Ok(())
 }
@@ -446,20 +489,23 @@ fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), Str
     if let Some(nu) = p.poisson
         && !(0.0..1.0).contains(&nu)
     {
-        return Err(format!("poisson = {nu}: must satisfy 0 ≤ ν < 1"));
+        return Err(format!("poisson = {}: must satisfy 0 ≤ ν < 1", Num(nu)));
     }
     if let Some(e) = p.young {
         for (k, (ek, gk)) in e.iter().zip([g1, g2]).enumerate() {
             if *ek <= 0.0 {
-                return Err(format!("young = {ek} on Γ{}: must be > 0", k + 1));
+                return Err(format!("young = {} on Γ{}: must be > 0", Num(*ek), k + 1));
             }
             let nu = p.poisson.unwrap_or(0.0);
             if ek / (1.0 + nu) <= gk {
                 return Err(format!(
-                    "young = {ek}, poisson = {nu} on Γ{}: membrane convexity violated, E/(1+ν) = {:.4} ≤ γ{} = {gk} (the relaxed energy would have no crumpled state)",
+                    "young = {}, poisson = {} on Γ{}: membrane convexity violated, E/(1+ν) = {} ≤ γ{} = {} (the relaxed energy would have no crumpled state)",
+                    Num(*ek),
+                    Num(nu),
                     k + 1,
-                    ek / (1.0 + nu),
-                    k + 1
+                    Num(ek / (1.0 + nu)),
+                    k + 1,
+                    Num(gk)
                 ));
             }
         }
@@ -471,7 +517,7 @@ fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), Str
 fn check_lens(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), String> {
     let (g1, g2) = (p.gamma1, p.gamma2);
     if g1 <= 0.0 || g2 <= 0.0 {
-        return Err(format!("gamma1 = {g1}, gamma2 = {g2}: tensions must be positive"));
+        return Err(format!("gamma1 = {}, gamma2 = {}: tensions must be positive", Num(g1), Num(g2)));
     }
     // Neumann triangle: each of γ1, γ2, γ3 = 1 below the sum of the other two.
     let violated = if g1 >= g2 + 1.0 {
@@ -487,26 +533,28 @@ fn check_lens(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), String> {
         let values = match dim {
             Some(d) => format!(
                 "[dimensional] tension_drop_air = {}, tension_drop_oil = {}, tension_oil_air = {} mN/m",
-                d.tension_drop_air, d.tension_drop_oil, d.tension_oil_air
+                Num(d.tension_drop_air),
+                Num(d.tension_drop_oil),
+                Num(d.tension_oil_air)
             ),
-            None => format!("gamma1 = {g1}, gamma2 = {g2} (γ3 = 1)"),
+            None => format!("gamma1 = {}, gamma2 = {} (γ3 = 1)", Num(g1), Num(g2)),
         };
         return Err(format!("{values}: Neumann triangle violated ({big} ≥ {sum}); no floating lens exists: {why}"));
     }
     if p.bond < 0.0 {
-        return Err(format!("bond = {}: must be ≥ 0", p.bond));
+        return Err(format!("bond = {}: must be ≥ 0", Num(p.bond)));
     }
     if p.density_ratio <= 0.0 {
-        return Err(format!("density_ratio = {}: must be > 0", p.density_ratio));
+        return Err(format!("density_ratio = {}: must be > 0", Num(p.density_ratio)));
     }
     if p.container_radius <= 0.0 {
-        return Err(format!("container_radius = {}: must be > 0", p.container_radius));
+        return Err(format!("container_radius = {}: must be > 0", Num(p.container_radius)));
     }
     if p.oil_depth < 0.0 {
-        return Err(format!("oil_depth = {}: must be ≥ 0", p.oil_depth));
+        return Err(format!("oil_depth = {}: must be ≥ 0", Num(p.oil_depth)));
     }
     if p.wall_angle.abs() >= std::f64::consts::FRAC_PI_2 {
-        return Err(format!("wall_angle = {}: the meniscus slope must lie in (−π/2, π/2)", p.wall_angle));
+        return Err(format!("wall_angle = {}: the meniscus slope must lie in (−π/2, π/2)", Num(p.wall_angle)));
     }
     Ok(())
 }

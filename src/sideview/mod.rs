@@ -81,7 +81,10 @@ impl Profile {
         let mut lines = text.lines().enumerate().filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
         match lines.next() {
             Some((_, "curve,side,r,z")) => {}
-            other => return Err(format!("{name}: expected the header `curve,side,r,z`, found {other:?}")),
+            Some((k, l)) => {
+                return Err(format!("{name}: line {}: expected the header `curve,side,r,z`, found `{l}`", k + 1));
+            }
+            None => return Err(format!("{name}: empty: expected the header `curve,side,r,z` and points")),
         }
         let mut points = Vec::new();
         for (k, line) in lines {
@@ -90,8 +93,14 @@ impl Profile {
             if f.len() != 4 || !matches!(f[0], "exposed" | "submerged") || !matches!(f[1], "left" | "right") {
                 return Err(bad());
             }
-            let (r, z) = (f[2].parse().map_err(|_| bad())?, f[3].parse().map_err(|_| bad())?);
+            let (r, z): (f64, f64) = (f[2].parse().map_err(|_| bad())?, f[3].parse().map_err(|_| bad())?);
+            if !(r.is_finite() && z.is_finite()) {
+                return Err(format!("{name}: line {}: r, z must be finite numbers: `{line}`", k + 1));
+            }
             points.push(ProfilePoint { curve: f[0].into(), side: f[1].into(), r, z });
+        }
+        if points.is_empty() {
+            return Err(format!("{name}: no points after the header"));
         }
         Ok(Self { points })
     }

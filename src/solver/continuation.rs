@@ -45,6 +45,7 @@
 
 use super::newton::{Eval, Newton, NewtonError, NewtonSettings, Report, System};
 use crate::assembly::{Caps, InvalidState, Model, Parameter, Physics};
+use crate::config::Num;
 use crate::linalg::{Pattern, Structure};
 use std::cell::RefCell;
 
@@ -189,7 +190,7 @@ impl Stats {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ContinuationError {
     /// The branch folds back: no state beyond `critical`.
-    #[error("the branch of equilibria folds back at {parameter:?} = {critical:.6}")]
+    #[error("the branch of equilibria folds back at {parameter} = {}", Num(*critical))]
     Fold {
         /// Continuation parameter.
         parameter: Parameter,
@@ -197,7 +198,7 @@ pub enum ContinuationError {
         critical: f64,
     },
     /// The steps became too small.
-    #[error("continuation in {parameter:?} stopped at {reached:.6} (target {target}): {source}")]
+    #[error("continuation in {parameter} stopped at {} (target {}): {source}", Num(*reached), Num(*target))]
     Failed {
         /// Continuation parameter.
         parameter: Parameter,
@@ -208,10 +209,23 @@ pub enum ContinuationError {
         /// The last corrector's failure.
         source: NewtonError,
     },
+    /// Every step converged, but the steps allowed ran out short of the target.
+    #[error("continuation in {parameter} ran out of its {steps} steps at {} (target {})", Num(*reached), Num(*target))]
+    Steps {
+        /// Continuation parameter.
+        parameter: Parameter,
+        /// Last value reached with a converged state.
+        reached: f64,
+        /// Value aimed at.
+        target: f64,
+        /// Steps allowed (`ContinuationSettings::max_steps`).
+        steps: usize,
+    },
     /// A stop was reached with the path's regularisation, but it could not
     /// be lowered there to the model's.
     #[error(
-        "at {parameter:?} = {at:.6} the {regularisation} could be lowered only to {reached:.2e} (wanted {target:.0e}): {source}"
+        "at {parameter} = {} the {regularisation} could be lowered only to {reached:.2e} (wanted {target:.0e}): {source}",
+        Num(*at)
     )]
     Sharpen {
         /// Continuation parameter.
@@ -243,7 +257,7 @@ pub enum ContinuationError {
         z: f64,
     },
     /// The linearised system could not be solved for a tangent.
-    #[error("no tangent at {parameter:?} = {at:.6}: {source}")]
+    #[error("no tangent at {parameter} = {}: {source}", Num(*at))]
     Tangent {
         /// Continuation parameter.
         parameter: Parameter,
@@ -781,16 +795,21 @@ impl Continuation {
         self.last_branch_point = None;
         // Arclength per unit of the parameter changes along the branch; the
         // cap is applied to ds·|ṫ|, the parameter change of the predictor.
-        let max_dt = (target - t_start).abs() / self.settings.arclength_steps.max(1) as f64;
+        // A cap below the smallest step would end the route before it starts.
+        let max_dt =
+            ((target - t_start).abs() / self.settings.arclength_steps.max(1) as f64).max(self.settings.min_step);
         let capped = |ds: f64, tt: f64| ds.min(max_dt / tt.abs());
         let mut ds = capped(((target - t_start) / here.tt).abs(), here.tt);
         let mut last_error = None;
         for _ in 0..self.settings.max_steps {
-            if ds * here.tt.abs() < self.settings.min_step {
+            let t_pred = here.t + ds * here.tt;
+            // Within the smallest step of the target, only the target is tried.
+            let tiny = ds * here.tt.abs() < self.settings.min_step;
+            let near = (target - here.t).abs() <= self.settings.min_step;
+            if tiny && !near {
                 break;
             }
-            let t_pred = here.t + ds * here.tt;
-            if (t_pred - target) * dir >= 0.0 {
+            if (t_pred - target) * dir >= 0.0 || near {
                 // Finish with a plain Newton solve at the target.
                 let h = (target - here.t) / here.tt;
                 let dx: Vec<f64> = here.tx.iter().map(|d| h * d).collect();
@@ -805,6 +824,9 @@ impl Continuation {
                         model.physics.set(param, here.t);
                         last_error = Some(e);
                         self.stats.rejected += 1;
+                        if tiny {
+                            break;
+                        }
                         ds = 0.5 * ds.min(h.abs());
                         continue;
                     }
@@ -836,12 +858,15 @@ impl Continuation {
             }
         }
         model.physics.set(param, t_start);
-        Err(ContinuationError::Failed {
-            parameter: param,
-            reached: here.t,
-            target,
-            source: last_error.unwrap_or(NewtonError::MaximumIterations { iterations: 0, residual: f64::NAN }),
-        })
+        let Some(source) = last_error else {
+            return Err(ContinuationError::Steps {
+                parameter: param,
+                reached: here.t,
+                target,
+                steps: self.settings.max_steps,
+            });
+        };
+        Err(ContinuationError::Failed { parameter: param, reached: here.t, target, source })
     }
 
     /// One pseudo-arclength step of length `ds` from `from`: corrected

@@ -92,7 +92,7 @@ impl Sweep {
     /// resolves `base`.
     pub fn from_toml(text: &str, file: &str, dir: &Path) -> Result<Self, SweepError> {
         let err = |m: String| SweepError::Definition(format!("{file}: {m}"));
-        let raw: RawSweep = toml::from_str(text).map_err(|e| err(one_line(&e.to_string())))?;
+        let raw: RawSweep = toml::from_str(text).map_err(|e| err(crate::config::parse_error(text, &e)))?;
         let mut config = match &raw.base {
             Some(b) => {
                 let path = dir.join(b);
@@ -172,7 +172,19 @@ impl Sweep {
                 .map_err(|e| format!("axes.{}: {}", axis.key, one_line(&e.to_string())))?;
         }
         if !(self.target > 0.0 && self.target.is_finite()) {
-            return Err(format!("target = {}: must be a positive volume ratio", self.target));
+            return Err(format!("target = {}: must be a positive volume ratio", crate::config::Num(self.target)));
+        }
+        if self.rows.as_ref() == Some(&self.columns) {
+            return Err(format!("columns = rows = `{}`: the figure needs two different axes", self.columns));
+        }
+        // A point outside a rule is a point of the diagram (`invalid`), but a
+        // rule no point satisfies is a mistake in the file: say it now.
+        let points = self.points();
+        let first = points.first().map(|p| self.problem(p));
+        if let Some(Err(e)) = first
+            && points.iter().skip(1).all(|p| self.problem(p).is_err())
+        {
+            return Err(format!("every point is invalid, point 0: {}", e.message));
         }
         Ok(())
     }
@@ -294,7 +306,7 @@ fn set_key(t: &mut toml::Table, key: &str, v: toml::Value) {
 }
 
 fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
+    s.split_whitespace().collect::<Vec<_>>().join(" ").replace("expected f64", "expected a number")
 }
 
 /// Preset A of SPEC §6 (also `examples/sweeps/paper_a.toml`).

@@ -73,6 +73,14 @@ fn bad_values_and_keys_are_named() {
             &[("contact = true", "contact = true\n[solver]\npath_pinning = 0.5")],
             "solver.path_pinning",
         ),
+        // A value of the wrong type: the line, the key and what it must be.
+        ("type.toml", &[("gamma1 = 2.5", "gamma1 = \"2.5\"")], "line 7, gamma1 = \"2.5\": invalid type"),
+        ("young_type.toml", &[("young = 18.181818181818183", "young = [18.0]")], "young = [18.0]: a number, or a pair"),
+        ("elements_type.toml", &[("elements = [200, 200, 200]", "elements = [200, 200]")], "elements = [200, 200]"),
+        ("elements_max.toml", &[("elements = [200, 200, 200]", "elements = [200, 200000000, 200]")], "elements[1]"),
+        ("table.toml", &[("contact = true", "contact = true\n[solver]\nsmoothing = 1e-9")], "[solver] smoothing"),
+        // A huge value is echoed as 1e300, not 301 digits.
+        ("huge.toml", &[("poisson = 0.5", "poisson = 1e300")], "poisson = 1e300: must satisfy"),
     ];
     for (name, replace, key) in cases {
         let err = rejected(&config(&dir, name, replace));

@@ -401,3 +401,28 @@ fn the_careful_route_ends_where_the_direct_one_does_on_a_mild_branch() {
     assert!(d < 1e-9, "the careful route ends elsewhere: {d:.2e}");
     assert!(careful.stats.steps >= 32 && direct.stats.steps < careful.stats.steps);
 }
+
+#[test]
+fn a_bond_number_or_wall_angle_below_the_smallest_continuation_step_is_solved() {
+    // Routes to Bo = 1e-9 (below the continuation's 1e-7 smallest step) or
+    // to Bo = 1e-6 in 16 steps (each below it) ended before their first
+    // step. Solved, their p lies on the slope dp/dBo of the branch at Bo = 0.
+    let n = [50; 3];
+    let p_at = |bond: f64, wall_angle: f64, steps: usize| {
+        let mut opts = ReferenceOptions::new(n);
+        opts.continuation.arclength_steps = steps;
+        let s = solve(&params(1.8, bond, wall_angle, 0.6), &opts).unwrap();
+        summary(&s.model, &s.x).p
+    };
+    let p0 = p_at(0.0, 0.0, 1);
+    let slope = (p_at(1e-3, 0.0, 1) - p0) / 1e-3;
+    for (bond, steps) in [(1e-9, 1), (1e-6, 16)] {
+        let s = (p_at(bond, 0.0, steps) - p0) / bond;
+        println!("Bo = {bond:e} in {steps} steps: (p − p0)/Bo = {s:.6}, dp/dBo ≈ {slope:.6}");
+        assert!((s - slope).abs() < 1e-3 * slope.abs(), "Bo = {bond:e}: {s} against {slope}");
+    }
+    let slope = (p_at(0.0, 1e-3, 1) - p0) / 1e-3;
+    let s = (p_at(0.0, 1e-9, 1) - p0) / 1e-9;
+    println!("θw = 1e-9: (p − p0)/θw = {s:.6}, dp/dθw ≈ {slope:.6}");
+    assert!((s - slope).abs() < 1e-3 * slope.abs(), "θw = 1e-9: {s} against {slope}");
+}

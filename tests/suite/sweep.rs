@@ -53,8 +53,11 @@ fn table(out: &Path) -> String {
 #[test]
 fn grid_ranges_presets_and_definition_errors() {
     let dir = Path::new(".");
+    // The physics every point shares (bond and gamma2 come from the axes).
+    let config = "[config]\ngamma1 = 2.5\ngamma2 = 1.8\ndensity_ratio = 0.6\nwall_angle = 0.0\n\
+                  container_radius = 3.0\noil_depth = 2.0\nyoung = 18.0\npoisson = 0.5\n";
     let s = Sweep::from_toml(
-        "target = 0.5\n[axes]\nbond = { from = 0.5, to = 2.0, count = 4 }\ngamma2 = [2.5, 1.8]\n",
+        &format!("target = 0.5\n{config}[axes]\nbond = {{ from = 0.5, to = 2.0, count = 4 }}\ngamma2 = [2.5, 1.8]\n"),
         "s.toml",
         dir,
     )
@@ -72,6 +75,11 @@ fn grid_ranges_presets_and_definition_errors() {
         ("target = 0.5\nrows = \"gamma1\"\n[axes]\nbond = [1.0]\n", "gamma1"),
         ("target = 0.5\n[axes]\nbond = { from = 1.0, to = 2.0, count = 1 }\n", "count"),
         ("target = -1\n[axes]\nbond = [1.0]\n", "target"),
+        ("target = 0.5\ncolumns = \"bond\"\nrows = \"bond\"\n[axes]\nbond = [1.0]\n", "columns = rows"),
+        // A rule no point satisfies is the file's mistake, named before any work.
+        ("target = 0.5\n[axes]\nbond = [1.0, 2.0]\n", "every point is invalid, point 0: missing key `gamma1`"),
+        (format!("target = 1.5\n{config}[axes]\nbond = [1.0, 2.0]\n").as_str(), "allow_inflation"),
+        (format!("target = 0.5\n{config}elements = 5\n[axes]\nbond = [1.0, 2.0]\n").as_str(), "elements[0] = 5"),
     ] {
         let e = Sweep::from_toml(text, "bad.toml", dir).unwrap_err().to_string();
         assert!(e.contains("bad.toml") && e.contains(names), "{e}");
@@ -90,8 +98,12 @@ fn grid_ranges_presets_and_definition_errors() {
     // A range's values survive the JSON round trip exactly: a rerun of a
     // 40-value range claims its own directory again.
     let dir = tempdir("claim");
-    let fine = Sweep::from_toml("target = 0.5\n[axes]\nbond = { from = 0.5, to = 2.0, count = 40 }\n", "f.toml", &dir)
-        .unwrap();
+    let fine = Sweep::from_toml(
+        &format!("target = 0.5\n{config}[axes]\nbond = {{ from = 0.5, to = 2.0, count = 40 }}\n"),
+        "f.toml",
+        &dir,
+    )
+    .unwrap();
     fine.claim(&dir).unwrap();
     fine.claim(&dir).unwrap();
     assert_eq!(Sweep::from_claim(&dir).unwrap().axes, fine.axes);
