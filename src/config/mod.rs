@@ -105,7 +105,8 @@ pub struct SolverSettings {
     /// Tensile pinning η of the membrane caps.
     pub pinning: f64,
     /// Interior-point smoothing ε of the relaxed membrane energy at the
-    /// reported states (0: the exact W*; see `energy::membrane`).
+    /// reported states, in (0, 1e-2) (the exact W* is its limit; see
+    /// `energy::membrane`).
     pub relaxation_smoothing: f64,
     /// Smoothing ε along the evaporation path between reported states.
     pub path_smoothing: f64,
@@ -401,6 +402,43 @@ impl Problem {
                 return Err(err(format!("solver.{key} = {}: must lie in (0, 1e-2)", Num(v))));
             }
         }
+        if solver.tolerance > 1e-4 {
+            return Err(err(format!(
+                "solver.tolerance = {}: must be at most 1e-4 (a looser residual is not an equilibrium to plotting accuracy)",
+                Num(solver.tolerance)
+            )));
+        }
+        if !(solver.relaxation_smoothing > 0.0 && solver.relaxation_smoothing < 1e-2) {
+            return Err(err(format!(
+                "solver.relaxation_smoothing = {}: must lie in (0, 1e-2) (ε is lowered in log ε; the exact W* is its limit)",
+                Num(solver.relaxation_smoothing)
+            )));
+        }
+        // The path's regularisation is lowered to the model's at each stop.
+        for (key, v, model, model_key) in [
+            ("path_smoothing", solver.path_smoothing, solver.relaxation_smoothing, "relaxation_smoothing"),
+            ("path_pinning", solver.path_pinning, solver.pinning, "pinning"),
+        ] {
+            if !(v >= model && v <= 1e-2) {
+                return Err(err(format!(
+                    "solver.{key} = {}: must lie in [solver.{model_key} = {}, 1e-2]",
+                    Num(v),
+                    Num(model)
+                )));
+            }
+        }
+        if !(solver.contact_distance > 0.0 && solver.contact_distance <= 1.0) {
+            return Err(err(format!(
+                "solver.contact_distance = {}: must lie in (0, 1] (d̂ in mean cap segments)",
+                Num(solver.contact_distance)
+            )));
+        }
+        if !(solver.contact_stiffness > 0.0 && solver.contact_stiffness.is_finite()) {
+            return Err(err(format!(
+                "solver.contact_stiffness = {}: must be a positive number",
+                Num(solver.contact_stiffness)
+            )));
+        }
         for (key, v) in
             [("initial_volume_step", solver.initial_volume_step), ("max_volume_step", solver.max_volume_step)]
         {
@@ -425,8 +463,13 @@ impl Problem {
 /// source text (so the key and the value) it points at, then the rule:
 /// `line 14, young = "abc": expected a number, or a pair [Γ1, Γ2] of numbers`.
 pub(crate) fn parse_error(text: &str, e: &toml::de::Error) -> String {
-    let rule =
-        e.message().split_whitespace().collect::<Vec<_>>().join(" ").replace("expected f64", "expected a number");
+    let rule = e
+        .message()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+        .replace("expected f64", "expected a number")
+        .replace("expected usize", "expected a whole number ≥ 0");
     // A missing key's span is its whole table: no line to name.
     let Some(span) = e.span().filter(|_| !rule.starts_with("missing field")) else { return rule };
     let at = span.start.min(text.len());

@@ -79,6 +79,23 @@ fn bad_values_and_keys_are_named() {
         ("elements_type.toml", &[("elements = [200, 200, 200]", "elements = [200, 200]")], "elements = [200, 200]"),
         ("elements_max.toml", &[("elements = [200, 200, 200]", "elements = [200, 200000000, 200]")], "elements[1]"),
         ("table.toml", &[("contact = true", "contact = true\n[solver]\nsmoothing = 1e-9")], "[solver] smoothing"),
+        // The solver table's ranges (these ran, or failed deep in a solve).
+        (
+            "eps.toml",
+            &[("contact = true", "contact = true\n[solver]\nrelaxation_smoothing = 0.0")],
+            "solver.relaxation_smoothing",
+        ),
+        (
+            "dhat.toml",
+            &[("contact = true", "contact = true\n[solver]\ncontact_distance = 100.0")],
+            "solver.contact_distance",
+        ),
+        (
+            "path.toml",
+            &[("contact = true", "contact = true\n[solver]\npath_smoothing = 1e-12")],
+            "solver.path_smoothing",
+        ),
+        ("tol.toml", &[("contact = true", "contact = true\n[solver]\ntolerance = 1.0")], "solver.tolerance"),
         // A huge value is echoed as 1e300, not 301 digits.
         ("huge.toml", &[("poisson = 0.5", "poisson = 1e300")], "poisson = 1e300: must satisfy"),
     ];
