@@ -43,7 +43,7 @@ pub enum ReferenceError {
         at: String,
     },
     /// The drop reaches the container wall.
-    #[error("the drop touches the wall (widest radius {r:.4} ≥ R = {radius}){at}")]
+    #[error("the drop touches the wall (widest radius {r:.4} ≥ R = {}){at}", crate::config::Num(*radius))]
     TouchesWall {
         /// Widest radius of the drop.
         r: f64,

@@ -510,8 +510,22 @@ fn check_dimensional(d: &Dimensional) -> Result<(), String> {
     if !(d.oil_depth.is_finite() && d.oil_depth >= 0.0) {
         return Err(format!("[dimensional] oil_depth = {}: must be a non-negative number", Num(d.oil_depth)));
     }
-    if !d.wall_angle.is_finite() {
-        return Err(format!("[dimensional] wall_angle = {}: must be a finite number", Num(d.wall_angle)));
+    if !(d.wall_angle.is_finite() && d.wall_angle.abs() < std::f64::consts::FRAC_PI_2) {
+        return Err(format!(
+            "[dimensional] wall_angle = {}: the meniscus slope must lie in (−π/2, π/2) rad",
+            Num(d.wall_angle)
+        ));
+    }
+    // The membrane's law in the table's own units (the scaled rules follow).
+    for (k, e) in d.young.as_ref().map(PerCap::pair).into_iter().flatten().enumerate() {
+        if !(e.is_finite() && e > 0.0) {
+            return Err(format!("[dimensional] young = {} mN/m on Γ{}: must be a positive number", Num(e), k + 1));
+        }
+    }
+    if let Some(nu) = d.poisson
+        && !(0.0..1.0).contains(&nu)
+    {
+        return Err(format!("[dimensional] poisson = {}: must satisfy 0 ≤ ν < 1", Num(nu)));
     }
     Ok(())
 }

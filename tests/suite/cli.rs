@@ -56,6 +56,24 @@ fn paper_table_tensions_violate_neumann() {
 }
 
 #[test]
+fn dimensional_values_are_named_in_their_own_units() {
+    let dir = tempdir!();
+    let table = "volume_ratios = [0.84]\n[dimensional]\ntension_drop_air = 55.0\ntension_drop_oil = 39.6\n\
+                 tension_oil_air = 22.0\nyoung = 400.0\npoisson = 0.5\ndensity_drop = 1000.0\ndensity_oil = 1900.0\n\
+                 volume = 5.0\ncontainer_radius = 5.13\noil_depth = 3.42\nwall_angle = -0.1257\n";
+    for (old, new, named) in [
+        ("young = 400.0", "young = -5.0", "[dimensional] young = -5 mN/m"),
+        ("poisson = 0.5", "poisson = 1.5", "[dimensional] poisson = 1.5"),
+        ("wall_angle = -0.1257", "wall_angle = 2.0", "[dimensional] wall_angle = 2"),
+    ] {
+        let path = dir.join("dim.toml");
+        std::fs::write(&path, table.replace(old, new)).unwrap();
+        let err = rejected(&path);
+        assert!(err.contains(named), "{err}");
+    }
+}
+
+#[test]
 fn bad_values_and_keys_are_named() {
     let dir = tempdir!();
     type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], &'a str);
