@@ -73,6 +73,7 @@ pub fn evaporation_options(problem: &Problem) -> EvaporationOptions {
 /// Solve `problem`, writing into `out`; `progress` shows a progress bar on
 /// a terminal. Returns the summary (also in `out/summary.json`).
 pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, RunError> {
+    crate::output::clear_previous_run(out)?;
     let mut summary = Summary::new(problem);
     summary.write(out)?;
     let fail = |summary: &mut Summary, msg: String| -> Result<(), OutputError> {

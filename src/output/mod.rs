@@ -29,6 +29,39 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     })
 }
 
+/// Remove the states of an earlier `solve` from `out` (when its
+/// `summary.json` is floatdrop's): a state the new run does not reach must
+/// not look computed by it. Only floatdrop's own names go — `reference/`,
+/// `last_converged/` and `v<Ṽ>/` holding a `nodes.csv`, and the overview
+/// figures; anything else in `out` stays.
+pub fn clear_previous_run(out: &Path) -> Result<(), OutputError> {
+    let err = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| OutputError { path, source }
+    };
+    let ours = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v["program"] == "floatdrop");
+    if !ours {
+        return Ok(());
+    }
+    for entry in std::fs::read_dir(out).map_err(err(out))? {
+        let path = entry.map_err(err(out))?.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let state = name == "reference"
+            || name == "last_converged"
+            || name.strip_prefix('v').is_some_and(|v| v.parse::<f64>().is_ok());
+        let figure = matches!(name.as_str(), "profiles.png" | "profiles.svg" | "tensions.png" | "tensions.svg");
+        if state && path.join("nodes.csv").is_file() {
+            std::fs::remove_dir_all(&path).map_err(err(&path))?;
+        } else if figure && path.is_file() {
+            std::fs::remove_file(&path).map_err(err(&path))?;
+        }
+    }
+    Ok(())
+}
+
 /// An I/O error with the file it concerns.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {source}")]

@@ -146,6 +146,38 @@ fn heavy_drop_past_its_fold_reports_the_critical_bond_number_and_no_shape() {
 }
 
 #[test]
+fn a_rerun_into_the_same_directory_leaves_only_its_own_states() {
+    let dir = tempdir!();
+    let out = dir.join("out");
+    let run = |name: &str, replace: &[(&str, &str)]| {
+        let path = config(&dir, name, replace);
+        floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]).0
+    };
+    let coarse = ("elements = [200, 200, 200]", "elements = 50");
+    assert_eq!(run("a.toml", &[coarse, ("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.9, 0.8]")]), 0);
+    assert!(out.join("v0.9000/nodes.csv").is_file() && out.join("v0.8000/nodes.csv").is_file());
+    // The user's own files next to ours.
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    std::fs::create_dir_all(out.join("v_mine")).unwrap();
+    assert_eq!(run("b.toml", &[coarse, ("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.85]")]), 0);
+    let listed = |out: &Path| {
+        let mut names: Vec<String> =
+            std::fs::read_dir(out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        names.sort();
+        names
+    };
+    let names = listed(&out);
+    assert!(names.contains(&"v0.8500".to_string()) && names.contains(&"reference".to_string()), "{names:?}");
+    assert!(!names.iter().any(|n| n == "v0.9000" || n == "v0.8000"), "stale states kept: {names:?}");
+    assert!(names.contains(&"notes.txt".to_string()) && names.contains(&"v_mine".to_string()), "{names:?}");
+    // A run that fails before its first state leaves none of the last run's.
+    let heavy = [coarse, ("density_ratio = 0.5263157894736842", "density_ratio = 2.0")];
+    assert_ne!(run("c.toml", &heavy), 0);
+    let names = listed(&out);
+    assert!(!names.iter().any(|n| n == "reference" || n == "v0.8500" || n.starts_with("profiles")), "{names:?}");
+}
+
+#[test]
 fn solve_writes_summary_nodes_elements_and_figures() {
     let dir = tempdir!();
     let path = config(
