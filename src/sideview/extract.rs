@@ -1,5 +1,9 @@
 //! Profile extraction from one side-view image (SPEC §7).
 //!
+//! 0. **Level** (floating drops): the oil surface's slope at columns
+//!    mirrored about the drop, (y_R − y_L)/(2d), is the camera's tilt
+//!    whatever the meniscus shape; above 0.05° the photo is rotated level
+//!    ([`levelled`]) and the steps below run on it.
 //! 1. **Background.** Otsu's threshold splits bright from dark; a quadratic
 //!    surface B(x, y) is fitted (least squares, every 4th pixel, two passes
 //!    dropping pixels below 0.8 B) to the bright pixels, and the image is
@@ -110,6 +114,11 @@ pub struct Extraction {
     pub size: (u32, u32),
     /// Threshold used, as a fraction of the background.
     pub threshold: f64,
+    /// Camera tilt corrected, rad (the oil surface's slope in the photo, y
+    /// down; 0: taken as level). Coordinates are in the levelled image.
+    pub tilt: f64,
+    /// The point the photo was rotated about to level it, px.
+    pub tilt_centre: (f64, f64),
     /// Axis column, px.
     pub axis_x: f64,
     /// Cut line row at the outline, px (triple line for a floating drop).
@@ -630,7 +639,59 @@ fn flat_half_width(points: &[(f64, f64)]) -> f64 {
     best.1
 }
 
-/// Extract the outline and measures of one image.
+/// Least camera tilt corrected, rad (0.05°: 0.9 px across 1000 px).
+const MIN_TILT: f64 = 8.7e-4;
+
+/// The oil surface's slope angle in a photo of a floating drop, rad (y
+/// down; positive: the surface falls to the right): at columns mirrored
+/// about the drop's centre, d to its left and right, the strongest vertical
+/// edge in the drop window's rows lies at y_L(d) and y_R(d); the meniscus
+/// is symmetric about the axis, so (y_R − y_L)/(2d) is the tilt at every
+/// d, whatever the meniscus shape. The median over d (walls, noise and
+/// the container's own edges are outliers); `None` with fewer than 20
+/// columns on each side or no clear edge.
+fn surface_tilt(n: &[f32], w: u32, h: u32, window: (u32, u32, u32, u32)) -> Option<f64> {
+    let (x0, y0, ww, wh) = window;
+    let axis = x0 as f64 + 0.5 * ww as f64;
+    let grad = |x: u32, y: u32| -> f32 {
+        let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
+        (x - 1..=x + 1).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>() / 6.0
+    };
+    let strongest = |x: u32| -> Option<f64> {
+        let (lo, hi) = (y0.max(3), (y0 + wh).min(h.saturating_sub(4)));
+        let (mut best, mut by) = (0.0f32, lo);
+        for y in lo..hi {
+            let g = grad(x, y).abs();
+            if g > best {
+                (best, by) = (g, y);
+            }
+        }
+        (best > 0.02 && by > lo && by + 1 < hi).then(|| {
+            let (gm, g0, gp) = (grad(x, by - 1).abs(), best, grad(x, by + 1).abs());
+            let den = gm - 2.0 * g0 + gp;
+            by as f64 + 0.5 + if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) as f64 } else { 0.0 }
+        })
+    };
+    let mut slopes: Vec<f32> = Vec::new();
+    let mut d = 0.5 * ww as f64 + 2.0;
+    while axis - d >= 2.0 && axis + d + 2.0 < w as f64 {
+        let (xl, xr) = ((axis - d) as u32, (axis + d) as u32);
+        if let (Some(yl), Some(yr)) = (strongest(xl), strongest(xr)) {
+            slopes.push(((yr - yl) / (xr as f64 - xl as f64)) as f32);
+        }
+        d += 2.0;
+    }
+    if slopes.len() < 20 {
+        return None;
+    }
+    median(&mut slopes).map(|m| (m as f64).atan())
+}
+
+/// Extract the outline and measures of one image. A floating drop's photo
+/// with the oil surface tilted by more than [`MIN_TILT`] ([`surface_tilt`],
+/// a camera not level) is first rotated level about the drop (bilinear,
+/// edges replicated); the outline, axis and measures are then those of the
+/// levelled image, and `tilt` says by how much.
 pub fn extract(img: &GrayImage, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
     let (iw, ih) = img.dimensions();
     let bg = Background::fit(img);
@@ -638,11 +699,56 @@ pub fn extract(img: &GrayImage, opts: &ExtractOptions) -> Result<Extraction, Ext
     // A floating drop is processed in a window around it (found at half
     // resolution): the morphology and labelling then cost a fraction of the
     // frame. Sessile and pendant cuts need whole rows.
-    let window = if opts.geometry == Geometry::Floating && opts.cut_line.is_none() {
-        drop_window(&bg, img, t)?
-    } else {
-        (0, 0, iw, ih)
+    if opts.geometry != Geometry::Floating || opts.cut_line.is_some() {
+        return extract_in(img, &bg, t, (0, 0, iw, ih), opts);
+    }
+    let window = drop_window(&bg, img, t)?;
+    // At half resolution, as the window (a slope does not depend on it).
+    let tilt_of = |img: &GrayImage, bg: &Background, (x, y, w, h): (u32, u32, u32, u32)| {
+        let half = (x / 2, y / 2, w.div_ceil(2), h.div_ceil(2));
+        surface_tilt(&bg.normalised(img, (0, 0, iw, ih), 2), iw.div_ceil(2), ih.div_ceil(2), half).unwrap_or(0.0)
     };
+    let tilt = tilt_of(img, &bg, window);
+    if tilt.abs() <= MIN_TILT {
+        return extract_in(img, &bg, t, window, opts);
+    }
+    let centre = (window.0 as f32 + 0.5 * window.2 as f32, window.1 as f32 + 0.5 * window.3 as f32);
+    // Once more on the levelled photo: the first estimate's axis is the
+    // window's centre, and the meniscus slope there biases it (≈ 1.5 %).
+    let level = levelled(img, tilt, centre);
+    let bg = Background::fit(&level);
+    let tilt = tilt + tilt_of(&level, &bg, drop_window(&bg, &level, t)?);
+    let level = levelled(img, tilt, centre);
+    let bg = Background::fit(&level);
+    let mut ex = extract_in(&level, &bg, t, drop_window(&bg, &level, t)?, opts)?;
+    ex.tilt = tilt;
+    ex.tilt_centre = (centre.0 as f64, centre.1 as f64);
+    Ok(ex)
+}
+
+/// `img` rotated by −`tilt` about `centre` (bilinear, edges replicated):
+/// the photo of a camera tilted by `tilt`, levelled.
+pub fn levelled<P>(
+    img: &image::ImageBuffer<P, Vec<u8>>,
+    tilt: f64,
+    centre: (f32, f32),
+) -> image::ImageBuffer<P, Vec<u8>>
+where
+    P: image::Pixel<Subpixel = u8> + Send + Sync,
+{
+    use imageproc::geometric_transformations::{Border, Interpolation, rotate};
+    rotate(img, centre, -tilt as f32, Interpolation::Bilinear, Border::Replicate)
+}
+
+/// [`extract`] of a level photo in `window`, frame coordinates out.
+fn extract_in(
+    img: &GrayImage,
+    bg: &Background,
+    t: f64,
+    window: (u32, u32, u32, u32),
+    opts: &ExtractOptions,
+) -> Result<Extraction, ExtractError> {
+    let (iw, ih) = img.dimensions();
     let n = bg.normalised(img, window, 1);
     let mut ex = extract_window(&n, window.2, window.3, t, opts)?;
     let (dx, dy) = (window.0 as f64, window.1 as f64);
@@ -840,5 +946,16 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
         flat_bottom: flat[0] * s,
         flat_top: flat[1] * s,
     };
-    Ok(Extraction { size: (w, h), threshold: t, axis_x: axis, cut_y, cut_points, outline, measures, flat_segments })
+    Ok(Extraction {
+        size: (w, h),
+        threshold: t,
+        tilt: 0.0,
+        tilt_centre: (0.0, 0.0),
+        axis_x: axis,
+        cut_y,
+        cut_points,
+        outline,
+        measures,
+        flat_segments,
+    })
 }

@@ -13,7 +13,9 @@
 //!   (blue), cut line and triple points (yellow), flat spots (red).
 //! - `DIR/measures.csv`: one row per image (file, time, status, error,
 //!   volume, left/right volumes, asymmetry, height, width, triple radius,
-//!   flat-spot diameters, axis and cut rows in px); a failed image has
+//!   flat-spot diameters, axis and cut rows in px, the camera tilt
+//!   corrected in degrees — coordinates are the levelled photo's, and the
+//!   overlay is drawn on it); a failed image has
 //!   status `failed` and its reason, and the batch goes on.
 //! - `DIR/timeseries.svg/png`: volume and flat-spot diameters against time
 //!   (time = the last number in the file name, else the position in the list).
@@ -136,6 +138,10 @@ pub struct ImageResult {
 pub fn overlay(img: &image::DynamicImage, ex: &Extraction) -> RgbImage {
     use imageproc::drawing::{draw_filled_circle_mut, draw_line_segment_mut};
     let mut out = img.to_rgb8();
+    if ex.tilt != 0.0 {
+        // The outline is the levelled photo's: draw it there.
+        out = extract::levelled(&out, ex.tilt, (ex.tilt_centre.0 as f32, ex.tilt_centre.1 as f32));
+    }
     let (w, h) = out.dimensions();
     let green = Rgb([0, 200, 0]);
     for e in &ex.outline {
@@ -186,8 +192,11 @@ pub fn extract_batch(
             let result = image::open(path).map_err(|e| format!("cannot read the image: {e}")).and_then(|img| {
                 let ex = extract::extract(&img.to_luma8(), opts).map_err(|e| e.to_string())?;
                 let header = format!(
-                    "floatdrop extract: file={name} scale_mm_per_px={} axis_px={:.3} cut_px={:.3}",
-                    opts.scale, ex.axis_x, ex.cut_y
+                    "floatdrop extract: file={name} scale_mm_per_px={} axis_px={:.3} cut_px={:.3} tilt_deg={:.4}",
+                    opts.scale,
+                    ex.axis_x,
+                    ex.cut_y,
+                    ex.tilt.to_degrees()
                 );
                 let csv = Profile::of(&ex, opts.scale).to_csv(&header);
                 write_file(&out.join(format!("{name}.profile.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;
@@ -210,7 +219,7 @@ pub fn extract_batch(
 /// `measures.csv` of a batch.
 pub fn measures_csv(results: &[ImageResult]) -> String {
     let mut out = String::from(
-        "file,time,status,error,volume,volume_left,volume_right,asymmetry,height,width,triple_radius,flat_bottom,flat_top,axis_px,cut_px\n",
+        "file,time,status,error,volume,volume_left,volume_right,asymmetry,height,width,triple_radius,flat_bottom,flat_top,axis_px,cut_px,tilt_deg\n",
     );
     for r in results {
         let name = r.path.display().to_string();
@@ -218,7 +227,7 @@ pub fn measures_csv(results: &[ImageResult]) -> String {
             Ok(ex) => {
                 let m = &ex.measures;
                 out += &format!(
-                    "{name},{},ok,,{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3}\n",
+                    "{name},{},ok,,{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{:.4}\n",
                     r.time,
                     m.volume,
                     m.volume_left,
@@ -230,10 +239,11 @@ pub fn measures_csv(results: &[ImageResult]) -> String {
                     m.flat_bottom,
                     m.flat_top,
                     ex.axis_x,
-                    ex.cut_y
+                    ex.cut_y,
+                    ex.tilt.to_degrees()
                 );
             }
-            Err(e) => out += &format!("{name},{},failed,\"{}\",,,,,,,,,,,\n", r.time, e.replace('"', "'")),
+            Err(e) => out += &format!("{name},{},failed,\"{}\",,,,,,,,,,,,\n", r.time, e.replace('"', "'")),
         }
     }
     out

@@ -155,6 +155,34 @@ fn sessile_and_pendant_geometries_cut_at_the_substrate_and_the_needle() {
 }
 
 #[test]
+fn a_photo_from_a_tilted_camera_is_levelled_and_measured_as_a_level_one() {
+    // The crumpled Ṽ = 0.75 (flat bottom) with blur and noise, photographed
+    // with the camera rolled by θ: the oil surface's slope gives θ, and the
+    // levelled photo the measures of a level one. Uncorrected, 1° put a
+    // 0.2-ℓ flat spot on the top and 3° lost the oil surface.
+    let opts = RenderOptions { blur: 1.5, noise: 4.0, seed: 5, ..RenderOptions::default() };
+    let (img, truth) = rendered(0.75, &opts);
+    for degrees in [0.5f64, 2.0, -4.0] {
+        let theta = degrees.to_radians();
+        let centre = (truth.axis_x as f32 + 37.0, truth.triple_y as f32 - 21.0);
+        let photo = floatdrop::sideview::extract::levelled(&img, -theta, centre);
+        let ex = extract(&photo, &options(truth.scale)).unwrap();
+        let [dv, dh, dr, dfb, dft] = errors(&photo, &truth);
+        println!(
+            "θ = {degrees}°: found {:.4}°, volume {:+.3} %, height {dh:+.2} px, r_T {dr:+.2} px, flat {dfb:+.2} / {dft:+.2} px",
+            ex.tilt.to_degrees(),
+            100.0 * dv
+        );
+        assert!((ex.tilt - theta).abs() < 0.02f64.to_radians(), "tilt {} against {degrees}°", ex.tilt.to_degrees());
+        assert!(dv.abs() < 5e-3, "volume error {dv}");
+        assert!(dh.abs() < 1.0 && dr.abs() < 1.0, "height {dh} px, triple radius {dr} px");
+        assert!(dfb.abs() < 2.0 && dft.abs() < 2.0, "flat spots {dfb}, {dft} px");
+    }
+    // A level photo is taken as it is.
+    assert_eq!(extract(&img, &options(truth.scale)).unwrap().tilt, 0.0);
+}
+
+#[test]
 fn a_sheared_silhouette_has_an_ambiguous_axis() {
     // Shear the rendered drop by 0.1 px per row: the rows' midpoints drift
     // over ~20 px, which is not a body of revolution seen from the side.
