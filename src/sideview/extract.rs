@@ -688,7 +688,7 @@ fn surface_tilt(n: &[f32], w: u32, h: u32, window: (u32, u32, u32, u32)) -> Opti
 }
 
 /// Extract the outline and measures of one image. A floating drop's photo
-/// with the oil surface tilted by more than [`MIN_TILT`] ([`surface_tilt`],
+/// with the oil surface tilted by more than 0.05° (`surface_tilt`,
 /// a camera not level) is first rotated level about the drop (bilinear,
 /// edges replicated); the outline, axis and measures are then those of the
 /// levelled image, and `tilt` says by how much.
