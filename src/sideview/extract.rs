@@ -495,9 +495,7 @@ fn oil_surface(n: &[f32], mask: &GrayImage, rows: &[Option<(f64, f64)>]) -> Opti
                     (best, by) = (g, y);
                 }
             }
-            let (gm, g0, gp) = (grad(x as u32, by as u32 - 1).abs(), best, grad(x as u32, by as u32 + 1).abs());
-            let den = gm - 2.0 * g0 + gp;
-            let off = if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) } else { 0.0 };
+            let off = peak_offset(grad(x as u32, by as u32 - 1).abs(), best, grad(x as u32, by as u32 + 1).abs());
             pts.push((x as f64 + 0.5, by as f64 + 0.5 + off as f64));
             yc = by;
             x -= dir;
@@ -519,6 +517,13 @@ fn oil_surface(n: &[f32], mask: &GrayImage, rows: &[Option<(f64, f64)>]) -> Opti
         out[side] = Edge { x: edge_at(y)?, y };
     }
     Some(out)
+}
+
+/// Sub-pixel offset of a peak g0 between its neighbours gm, gp: the
+/// vertex of the parabola through the three, within ±½.
+fn peak_offset(gm: f32, g0: f32, gp: f32) -> f32 {
+    let den = gm - 2.0 * g0 + gp;
+    if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) } else { 0.0 }
 }
 
 /// Least-squares quadratic v ↦ a + b v + c v² through (v, w) points.
@@ -666,11 +671,8 @@ fn surface_tilt(n: &[f32], w: u32, h: u32, window: (u32, u32, u32, u32)) -> Opti
                 (best, by) = (g, y);
             }
         }
-        (best > 0.02 && by > lo && by + 1 < hi).then(|| {
-            let (gm, g0, gp) = (grad(x, by - 1).abs(), best, grad(x, by + 1).abs());
-            let den = gm - 2.0 * g0 + gp;
-            by as f64 + 0.5 + if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) as f64 } else { 0.0 }
-        })
+        (best > 0.02 && by > lo && by + 1 < hi)
+            .then(|| by as f64 + 0.5 + peak_offset(grad(x, by - 1).abs(), best, grad(x, by + 1).abs()) as f64)
     };
     let mut slopes: Vec<f32> = Vec::new();
     let mut d = 0.5 * ww as f64 + 2.0;
