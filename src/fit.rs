@@ -182,25 +182,13 @@ pub enum FitError {
 
 /// Profile points in units of ℓ, and ℓ in mm.
 fn scaled_points(profile: &Profile) -> Result<(Vec<(usize, Point)>, f64), FitError> {
-    let mut halves = Vec::new();
     for side in ["left", "right"] {
-        let mut pts: Vec<(f64, f64)> =
-            profile.points.iter().filter(|p| p.side == side).map(|p| (p.z, p.r.abs())).collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if pts.len() < 10 {
-            return Err(FitError::Profile(format!("{} points on the {side} side: need at least 10", pts.len())));
+        let n = profile.points.iter().filter(|p| p.side == side).count();
+        if n < 10 {
+            return Err(FitError::Profile(format!("{n} points on the {side} side: need at least 10")));
         }
-        let v: f64 = pts
-            .windows(2)
-            // Frusta: exact for the polyline through the points.
-            .map(|w| {
-                let (a, b) = (w[0].1, w[1].1);
-                std::f64::consts::PI / 3.0 * (a * a + a * b + b * b) * (w[1].0 - w[0].0)
-            })
-            .sum();
-        halves.push(v);
     }
-    let volume = 0.5 * (halves[0] + halves[1]);
+    let volume = profile.volume();
     if volume.is_nan() || volume <= 0.0 {
         return Err(FitError::Profile(format!("volume of revolution {volume} mm³: must be positive")));
     }

@@ -11,6 +11,7 @@
 pub mod analytic;
 pub mod assembly;
 pub mod bench;
+pub mod compare;
 pub mod config;
 pub mod contact;
 pub mod energy;

@@ -129,6 +129,22 @@ enum Command {
         #[arg(long)]
         volumes: Option<PathBuf>,
     },
+    /// Measured profiles against the shapes predicted for their volumes
+    /// (`solve` of a fit's fitted.toml): distances per profile, overlays.
+    Compare {
+        /// Profile CSVs from `extract`.
+        #[arg(required = true)]
+        profiles: Vec<PathBuf>,
+        /// The fit's fit.json (its length unit ℓ).
+        #[arg(long)]
+        fit: PathBuf,
+        /// The `solve` output directory of the prediction.
+        #[arg(long)]
+        predicted: PathBuf,
+        /// Output directory (compare.csv, <name>.compare.svg/png).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Timings of the standard problems.
     Bench {
         /// Fewer repetitions, smaller problems.
@@ -284,6 +300,34 @@ fn run(command: Command) -> anyhow::Result<()> {
             for w in &fit.warnings {
                 eprintln!("warning: {pname}: {w}");
             }
+            Ok(())
+        }
+        Command::Compare { profiles, fit, predicted, out } => {
+            let ell = floatdrop::compare::length_unit_from_fit(&fit).map_err(anyhow::Error::msg)?;
+            let states = floatdrop::compare::predicted_states(&predicted).map_err(anyhow::Error::msg)?;
+            let rows = floatdrop::compare::compare_all(&profiles, ell, &states, &out)?;
+            sayln!("{:<40} {:>8} {:>8} {:>11} {:>8}", "profile", "Ṽ", "state", "rms (mm)", "rms (px)");
+            for row in &rows {
+                match row {
+                    Ok(c) => sayln!(
+                        "{:<40} {:>8.4} {:>8.4} {:>11.3e} {:>8}",
+                        c.profile.file_name().map_or(c.profile.display().to_string(), |n| n.to_string_lossy().into()),
+                        c.volume_ratio,
+                        c.state_volume_ratio,
+                        c.rms_mm,
+                        c.mm_per_px.map_or("–".into(), |s| format!("{:.3}", c.rms_mm / s))
+                    ),
+                    Err(e) => eprintln!("{e}"),
+                }
+            }
+            let ok = rows.iter().filter(|r| r.is_ok()).count();
+            if ok == 0 {
+                anyhow::bail!(
+                    "no profile could be compared (reasons above and in {})",
+                    out.join("compare.csv").display()
+                );
+            }
+            sayln!("{ok} of {} profiles compared; wrote {}", rows.len(), out.join("compare.csv").display());
             Ok(())
         }
         Command::Bench { quick, draws } => {

@@ -267,7 +267,8 @@ fn flat_radius(state: &StateOutput, cap: usize) -> f64 {
 }
 
 /// `floatdrop render`: solve `problem` and draw the state at Ṽ =
-/// `volume_ratio` (default: the last requested, or the reference state).
+/// `volume_ratio` (default: the last requested; 1 or none requested: the
+/// reference state).
 pub fn render(
     problem: &Problem,
     volume_ratio: Option<f64>,
@@ -276,7 +277,8 @@ pub fn render(
     let params = &problem.parameters;
     let reference = reference::solve(params, &reference_options(problem))?;
     let ref_shape = reference.shape();
-    let want = volume_ratio.or_else(|| problem.volume_ratios.last().copied());
+    // Ṽ = 1 is the reference state (the membrane forms stress-free on it).
+    let want = volume_ratio.or_else(|| problem.volume_ratios.last().copied()).filter(|v| *v != 1.0);
     let state = match want {
         None => StateOutput::new(StateKind::Reference, &reference.model, &reference.x, &ref_shape, 0),
         Some(v) => {

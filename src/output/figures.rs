@@ -107,7 +107,14 @@ pub fn render_both(
     register_font();
     let err =
         |path: &Path, e: String| OutputError { path: path.display().to_string(), source: std::io::Error::other(e) };
-    let svg_path = base.with_extension("svg");
+    // Appended, not replaced: a base may hold dots (`frame_0.75.png.compare`).
+    let named = |ext: &str| {
+        let mut name = base.as_os_str().to_owned();
+        name.push(".");
+        name.push(ext);
+        std::path::PathBuf::from(name)
+    };
+    let svg_path = named("svg");
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
@@ -115,7 +122,7 @@ pub fn render_both(
         root.present().map_err(|e| err(&svg_path, e.to_string()))?;
     }
     write_file(&svg_path, svg.as_bytes())?;
-    let png_path = base.with_extension("png");
+    let png_path = named("png");
     let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
@@ -363,16 +370,36 @@ fn draw_tensions<DB: DrawingBackend>(
 /// in mm on equal axes, both halves; the title gives the estimates.
 pub fn fit_overlay(base: &Path, fit: &crate::fit::Fit, profile: &crate::sideview::Profile) -> Result<(), OutputError> {
     let caps = crate::fit::fitted_caps_mm(fit);
-    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_fit(area, fit, profile, &caps);
-    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_fit(area, fit, profile, &caps);
+    let title = fit
+        .estimates
+        .iter()
+        .map(|x| format!("{} = {:.4} ± {:.1e}", x.name, x.value, x.standard_error))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let title = format!("{title}; rms {:.2e} mm", fit.rms_mm);
+    profile_overlay(base, &title, profile, &caps, "fitted reference state")
+}
+
+/// An extracted profile (grey points) under computed caps (`caps`, mm, in
+/// the profile's frame, drawn mirrored and labelled `label`), equal axes.
+pub fn profile_overlay(
+    base: &Path,
+    title: &str,
+    profile: &crate::sideview::Profile,
+    caps: &[Vec<Point>; 2],
+    label: &str,
+) -> Result<(), OutputError> {
+    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_overlay(area, title, profile, caps, label);
+    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_overlay(area, title, profile, caps, label);
     render_both(base, (900, 640), draw, draw_png)
 }
 
-fn draw_fit<DB: DrawingBackend>(
+fn draw_overlay<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    fit: &crate::fit::Fit,
+    title: &str,
     profile: &crate::sideview::Profile,
     caps: &[Vec<Point>; 2],
+    label: &str,
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
@@ -389,14 +416,8 @@ fn draw_fit<DB: DrawingBackend>(
         let extra = 0.5 * (w / aspect - (zhi - zlo));
         (rmax, zlo - extra, zhi + extra)
     };
-    let title = fit
-        .estimates
-        .iter()
-        .map(|x| format!("{} = {:.4} ± {:.1e}", x.name, x.value, x.standard_error))
-        .collect::<Vec<_>>()
-        .join(", ");
     let mut chart = ChartBuilder::on(area)
-        .caption(format!("{title}; rms {:.2e} mm", fit.rms_mm), ("sans-serif", 16))
+        .caption(title, ("sans-serif", 16))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(52)
@@ -425,8 +446,7 @@ fn draw_fit<DB: DrawingBackend>(
                 .draw_series(LineSeries::new(cap.iter().map(|q| (sign * q.r, q.z)), blue.stroke_width(2)))
                 .map_err(|x| e(&x))?;
             if k == 0 && sign > 0.0 {
-                s.label("fitted reference state")
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], blue.stroke_width(2)));
+                s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], blue.stroke_width(2)));
             }
         }
     }

@@ -76,6 +76,23 @@ impl Profile {
         out
     }
 
+    /// Volume of revolution, mm³: frusta through each side's points (exact
+    /// for the polyline through them, in z order), the two sides' mean.
+    pub fn volume(&self) -> f64 {
+        let side = |s: &str| {
+            let mut pts: Vec<(f64, f64)> =
+                self.points.iter().filter(|p| p.side == s).map(|p| (p.z, p.r.abs())).collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            pts.windows(2)
+                .map(|w| {
+                    let (a, b) = (w[0].1, w[1].1);
+                    std::f64::consts::PI / 3.0 * (a * a + a * b + b * b) * (w[1].0 - w[0].0)
+                })
+                .sum::<f64>()
+        };
+        0.5 * (side("left") + side("right"))
+    }
+
     /// Read a profile CSV; the error names the file and the line.
     pub fn load(path: &Path) -> Result<Self, String> {
         let name = path.display();

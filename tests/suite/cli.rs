@@ -366,6 +366,36 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     let (code, _, err) =
         floatdrop(&["solve", out.join("fitted.toml").to_str().unwrap(), "--out", dir.join("pred").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
+    // The prediction against both frames: sub-pixel where the fitted γ2
+    // predicts them, pixels off where the start's γ2 = 1.8 would have.
+    let later_profile = ex.join("later.png.profile.csv");
+    let compare = |predicted: &Path, name: &str| -> Vec<Vec<String>> {
+        let cmp = dir.join(name);
+        let (p0, p1) = (profile.to_str().unwrap(), later_profile.to_str().unwrap());
+        let fit_json = out.join("fit.json");
+        let args = ["compare", p0, p1, "--fit", fit_json.to_str().unwrap(), "--predicted", predicted.to_str().unwrap()];
+        let (code, stdout, err) = floatdrop(&[&args[..], &["--out", cmp.to_str().unwrap()]].concat());
+        assert_eq!(code, 0, "{err}");
+        println!("{stdout}{err}");
+        let csv = std::fs::read_to_string(cmp.join("compare.csv")).unwrap();
+        csv.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect()
+    };
+    let rows = compare(&dir.join("pred"), "cmp");
+    let rms_px = |row: &Vec<String>| row[10].parse::<f64>().unwrap();
+    assert!(rows[0][5] == "reference" && rows[1][5].starts_with("v0.84"), "{rows:?}");
+    assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) < 0.5), "{rows:?}");
+    assert!(dir.join("cmp/later.png.compare.png").is_file());
+    let wrong = config(&dir, "wrong.toml", &[("[0.84, 0.82, 0.75]", &format!("{:?}", fitted.volume_ratios))]);
+    let (code, _, err) = floatdrop(&["solve", wrong.to_str().unwrap(), "--out", dir.join("wrong").to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let rows = compare(&dir.join("wrong"), "cmp_wrong");
+    assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) > 2.0), "{rows:?}");
+    // A prediction without the frame's volume: that row says so, the other is compared.
+    let (code, _, err) = floatdrop(&["solve", start.to_str().unwrap(), "--out", dir.join("other").to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let rows = compare(&dir.join("other"), "cmp_other");
+    assert_eq!(rows[1][1], "failed", "{rows:?}");
+    assert!(rows[1][2].contains("no predicted state within"), "{rows:?}");
     // Bad input: one line naming the problem.
     for (args, needle) in [
         (vec!["--free", "young"], "`young` is not a fittable key"),

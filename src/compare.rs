@@ -1,0 +1,314 @@
+//! Measured against predicted shapes: the validation step after a fit
+//! (SPEC §7, "the fitted parameters then predict the deflated shapes at
+//! the measured volumes with no further tuning").
+//!
+//! Each extracted profile (mm, z up from its cut line) is matched to the
+//! predicted state of the same volume, Ṽ = V/ℓ³ with V the profile's
+//! volume of revolution (frusta through its points, as the fit reads ℓ)
+//! and ℓ the fit's length unit, nearest within [`VOLUME_MATCH`]. The
+//! state's caps are put in the profile's frame, r ↦ ℓ r and z ↦ ℓ (z − z_T)
+//! (z_T the triple line), and the misfit is the signed distance d_i of each
+//! outline point to its cap (Γ1 above the cut, Γ2 below) after the one
+//! vertical offset δ that minimises Σ d_i(δ)², as the fit has one for the
+//! reference: rms and largest |d_i| in mm and in pixels.
+
+use crate::geometry::Point;
+use crate::output::{OutputError, write_file};
+use crate::sideview::Profile;
+use std::path::{Path, PathBuf};
+
+/// Largest |Ṽ_profile − Ṽ_state| of a match (the profile's volume and the
+/// measures' one, from which `fit --volumes` took Ṽ, differ by ≈ 1e-4).
+pub const VOLUME_MATCH: f64 = 2e-3;
+
+/// A predicted state read back from a `solve` directory.
+#[derive(Clone, Debug)]
+pub struct PredictedState {
+    /// Ṽ.
+    pub volume_ratio: f64,
+    /// Its directory, relative to the run's.
+    pub dir: String,
+    /// Γ1 and Γ2, axis → triple line, with the triple line at z = 0.
+    pub caps: [Vec<Point>; 2],
+}
+
+/// The states of a `solve` directory (its `summary.json` and nodes files).
+pub fn predicted_states(dir: &Path) -> Result<Vec<PredictedState>, String> {
+    let path = dir.join("summary.json");
+    let name = path.display();
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+    let summary: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{name}: not JSON: {e}"))?;
+    let states = summary["states"].as_array().ok_or_else(|| format!("{name}: no `states`"))?;
+    let mut out = Vec::new();
+    for s in states {
+        let (Some(v), Some(nodes)) = (s["volume_ratio"].as_f64(), s["files"]["nodes"].as_str()) else {
+            return Err(format!("{name}: a state without volume_ratio or files.nodes"));
+        };
+        let file = dir.join(nodes);
+        let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: cannot read: {e}", file.display()))?;
+        let mut caps = [Vec::new(), Vec::new()];
+        for (k, line) in text.lines().enumerate().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let cap = match f.first() {
+                Some(&"gamma1") => 0,
+                Some(&"gamma2") => 1,
+                _ => continue,
+            };
+            let num = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
+            let (Some(r), Some(z)) = (num(2), num(3)) else {
+                return Err(format!("{}: line {}: r, z are not numbers", file.display(), k + 1));
+            };
+            caps[cap].push(Point::new(r, z));
+        }
+        let Some(triple) = caps[0].last().copied() else {
+            return Err(format!("{}: no gamma1 nodes", file.display()));
+        };
+        if caps[1].len() < 2 {
+            return Err(format!("{}: no gamma2 nodes", file.display()));
+        }
+        let caps = caps.map(|c| c.iter().map(|q| Point::new(q.r, q.z - triple.z)).collect());
+        out.push(PredictedState { volume_ratio: v, dir: nodes.rsplit_once('/').map_or("", |x| x.0).into(), caps });
+    }
+    Ok(out)
+}
+
+/// One profile against its predicted state.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Comparison {
+    /// The profile file.
+    pub profile: PathBuf,
+    /// Ṽ of the profile.
+    pub volume_ratio: f64,
+    /// Ṽ of the matched state.
+    pub state_volume_ratio: f64,
+    /// The matched state's directory.
+    pub state: String,
+    /// Outline points compared.
+    pub points: usize,
+    /// The vertical offset δ, mm (profile z = state z + δ).
+    pub offset_mm: f64,
+    /// Root-mean-square distance, mm.
+    pub rms_mm: f64,
+    /// Largest distance, mm.
+    pub max_mm: f64,
+    /// The profile's scale, mm per px, when its header gives it.
+    pub mm_per_px: Option<f64>,
+}
+
+/// The predicted caps in mm in the profile's frame, lowered by `offset`.
+fn caps_mm(state: &PredictedState, ell: f64, offset: f64) -> [Vec<Point>; 2] {
+    state.caps.clone().map(|c| c.iter().map(|q| Point::new(ell * q.r, ell * q.z + offset)).collect())
+}
+
+/// Signed distances of the profile's points to `caps` (mm).
+fn distances(profile: &Profile, caps: &[Vec<Point>; 2]) -> Vec<f64> {
+    profile
+        .points
+        .iter()
+        .map(|p| {
+            let cap = if p.curve == "exposed" { 0 } else { 1 };
+            crate::fit::signed_distance(&caps[cap], Point::new(p.r.abs(), p.z))
+        })
+        .collect()
+}
+
+/// Compare `profile` with the state of `states` at its volume, ℓ =
+/// `ell_mm`: δ by Gauss–Newton on Σ d_i(δ)² (central differences in δ;
+/// d_i is piecewise smooth in it).
+pub fn compare(profile_path: &Path, ell_mm: f64, states: &[PredictedState]) -> Result<(Comparison, Profile), String> {
+    let profile = Profile::load(profile_path)?;
+    let c = compare_profile(&profile, profile_path, ell_mm, states)?;
+    Ok((c, profile))
+}
+
+/// [`compare`] of a loaded profile (`profile_path` names it).
+pub fn compare_profile(
+    profile: &Profile,
+    profile_path: &Path,
+    ell_mm: f64,
+    states: &[PredictedState],
+) -> Result<Comparison, String> {
+    let v = profile.volume() / ell_mm.powi(3);
+    let state = states
+        .iter()
+        .min_by(|a, b| (a.volume_ratio - v).abs().total_cmp(&(b.volume_ratio - v).abs()))
+        .filter(|s| (s.volume_ratio - v).abs() <= VOLUME_MATCH)
+        .ok_or_else(|| {
+            let have: Vec<String> = states.iter().map(|s| format!("{:.4}", s.volume_ratio)).collect();
+            format!(
+                "{}: Ṽ = {v:.4}: no predicted state within {VOLUME_MATCH} (the run has {})",
+                profile_path.display(),
+                have.join(", ")
+            )
+        })?;
+    let cost = |delta: f64| distances(profile, &caps_mm(state, ell_mm, delta)).iter().map(|d| d * d).sum::<f64>();
+    let mut delta = 0.0;
+    let h = 1e-6 * ell_mm;
+    for _ in 0..20 {
+        let (cm, c0, cp) = (cost(delta - h), cost(delta), cost(delta + h));
+        let (g, curv) = ((cp - cm) / (2.0 * h), (cp - 2.0 * c0 + cm) / (h * h));
+        if curv.is_nan() || curv <= 0.0 {
+            break;
+        }
+        let step = -g / curv;
+        delta += step;
+        if step.abs() < 1e-9 * ell_mm {
+            break;
+        }
+    }
+    let d = distances(profile, &caps_mm(state, ell_mm, delta));
+    let n = d.len();
+    let comparison = Comparison {
+        profile: profile_path.to_path_buf(),
+        volume_ratio: v,
+        state_volume_ratio: state.volume_ratio,
+        state: state.dir.clone(),
+        points: n,
+        offset_mm: delta,
+        rms_mm: (d.iter().map(|x| x * x).sum::<f64>() / n as f64).sqrt(),
+        max_mm: d.iter().fold(0.0, |m: f64, x| m.max(x.abs())),
+        mm_per_px: mm_per_px(profile_path),
+    };
+    Ok(comparison)
+}
+
+/// `scale_mm_per_px=` from an extracted profile's header.
+fn mm_per_px(path: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| l.starts_with('#'))?;
+    line.split_whitespace().find_map(|w| w.strip_prefix("scale_mm_per_px=")?.parse().ok())
+}
+
+/// Compare every profile, writing `DIR/compare.csv` (one row per profile;
+/// a profile without a state at its volume is a row with its reason) and
+/// per profile `DIR/<name>.compare.svg/png` (the profile under the state).
+pub fn compare_all(
+    profiles: &[PathBuf],
+    ell_mm: f64,
+    states: &[PredictedState],
+    out: &Path,
+) -> Result<Vec<Result<Comparison, String>>, OutputError> {
+    let mut rows = Vec::new();
+    let mut csv = String::from(
+        "profile,status,error,volume_ratio,state_volume_ratio,state,points,offset_mm,rms_mm,max_mm,rms_px,max_px\n",
+    );
+    for path in profiles {
+        let name = path.display().to_string();
+        match compare(path, ell_mm, states) {
+            Ok((c, profile)) => {
+                let state = states.iter().find(|s| s.dir == c.state).expect("the matched state");
+                let stem = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                let stem = stem.trim_end_matches(".csv").trim_end_matches(".profile");
+                let title = format!(
+                    "{stem}: V/V0 = {:.4} against the state at {:.4}; rms {:.2e} mm",
+                    c.volume_ratio, c.state_volume_ratio, c.rms_mm
+                );
+                crate::output::figures::profile_overlay(
+                    &out.join(format!("{stem}.compare")),
+                    &title,
+                    &profile,
+                    &caps_mm(state, ell_mm, c.offset_mm),
+                    "predicted state",
+                )?;
+                let px = |mm: f64| c.mm_per_px.map_or(String::new(), |s| format!("{:.3}", mm / s));
+                csv += &format!(
+                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{}\n",
+                    c.volume_ratio,
+                    c.state_volume_ratio,
+                    c.state,
+                    c.points,
+                    c.offset_mm,
+                    c.rms_mm,
+                    c.max_mm,
+                    px(c.rms_mm),
+                    px(c.max_mm)
+                );
+                rows.push(Ok(c));
+            }
+            Err(e) => {
+                csv += &format!("{name},failed,\"{}\",,,,,,,,,\n", e.replace('"', "'"));
+                rows.push(Err(e));
+            }
+        }
+    }
+    write_file(&out.join("compare.csv"), csv.as_bytes())?;
+    Ok(rows)
+}
+
+/// ℓ in mm from a fit's `fit.json`.
+pub fn length_unit_from_fit(path: &Path) -> Result<f64, String> {
+    let name = path.display();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+    let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{name}: not JSON: {e}"))?;
+    json["fit"]["length_unit_mm"]
+        .as_f64()
+        .filter(|l| *l > 0.0)
+        .ok_or_else(|| format!("{name}: no fit.length_unit_mm (not a floatdrop fit.json)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sideview::ProfilePoint;
+
+    /// A lens of two spherical caps (unit triple radius; apex heights 0.4
+    /// above, 0.7 below), axis → triple line, triple line at z = 0.
+    fn lens() -> PredictedState {
+        let cap = |h: f64, sign: f64| -> Vec<Point> {
+            let rho = (1.0 + h * h) / (2.0 * h);
+            (0..=60)
+                .map(|k| {
+                    let r = k as f64 / 60.0;
+                    Point::new(r, sign * (h - rho + (rho * rho - r * r).sqrt()))
+                })
+                .collect()
+        };
+        PredictedState { volume_ratio: 0.0, dir: "v".into(), caps: [cap(0.4, 1.0), cap(0.7, -1.0)] }
+    }
+
+    /// The lens in mm (ℓ = 2) sampled at its segments' midpoints, raised by `lift`.
+    fn photo(state: &PredictedState, lift: f64) -> Profile {
+        let mut points = Vec::new();
+        for (cap, curve) in state.caps.iter().zip(["exposed", "submerged"]) {
+            for w in cap.windows(2) {
+                let q = Point::new(0.5 * (w[0].r + w[1].r), 0.5 * (w[0].z + w[1].z));
+                for side in ["left", "right"] {
+                    points.push(ProfilePoint {
+                        curve: curve.into(),
+                        side: side.into(),
+                        r: 2.0 * q.r,
+                        z: 2.0 * q.z + lift,
+                    });
+                }
+            }
+        }
+        Profile { points }
+    }
+
+    #[test]
+    fn the_offset_of_a_shifted_profile_is_found_and_its_misfit_vanishes() {
+        let mut state = lens();
+        let profile = photo(&state, 0.013);
+        state.volume_ratio = profile.volume() / 8.0;
+        let c = compare_profile(&profile, Path::new("p.csv"), 2.0, &[state.clone()]).unwrap();
+        println!("offset {:.6e} mm (0.013), rms {:.2e} mm", c.offset_mm, c.rms_mm);
+        // The points lie on the state's polylines: no misfit but round-off.
+        assert!((c.offset_mm - 0.013).abs() < 1e-12, "offset {}", c.offset_mm);
+        assert!(c.rms_mm < 1e-12, "rms {}", c.rms_mm);
+        // A profile of another shape is not: a lens 10 % taller below.
+        let mut other = lens();
+        other.caps[1].iter_mut().for_each(|q| q.z *= 1.1);
+        let taller = photo(&other, 0.0);
+        state.volume_ratio = taller.volume() / 8.0;
+        let c = compare_profile(&taller, Path::new("p.csv"), 2.0, &[state]).unwrap();
+        println!("a lens 10 % taller below: rms {:.2e} mm", c.rms_mm);
+        assert!(c.rms_mm > 1e-2, "rms {}", c.rms_mm);
+    }
+
+    #[test]
+    fn a_profile_without_a_state_at_its_volume_is_refused_naming_the_volumes() {
+        let state = PredictedState { volume_ratio: 0.5, ..lens() };
+        let e = compare_profile(&photo(&lens(), 0.0), Path::new("p.csv"), 2.0, &[state]).unwrap_err();
+        assert!(e.contains("p.csv") && e.contains("no predicted state") && e.contains("0.5000"), "{e}");
+    }
+}
