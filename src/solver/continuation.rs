@@ -190,7 +190,7 @@ impl Stats {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ContinuationError {
     /// The branch folds back: no state beyond `critical`.
-    #[error("the branch of equilibria folds back at {parameter} = {}", Num(*critical))]
+    #[error("the branch of equilibria folds back at {parameter} = {critical:.6}")]
     Fold {
         /// Continuation parameter.
         parameter: Parameter,
