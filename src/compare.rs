@@ -180,8 +180,9 @@ fn mm_per_px(path: &Path) -> Option<f64> {
 }
 
 /// Compare every profile, writing `DIR/compare.csv` (one row per profile;
-/// a profile without a state at its volume is a row with its reason) and
-/// per profile `DIR/<name>.compare.svg/png` (the profile under the state).
+/// a profile without a state at its volume is a row with its reason), per
+/// profile `DIR/<name>.compare.svg/png` (the profile under the state) and
+/// `DIR/compare.svg/png` (the distances against V/V0).
 pub fn compare_all(
     profiles: &[PathBuf],
     ell_mm: f64,
@@ -232,7 +233,63 @@ pub fn compare_all(
         }
     }
     write_file(&out.join("compare.csv"), csv.as_bytes())?;
+    let done: Vec<&Comparison> = rows.iter().filter_map(|r| r.as_ref().ok()).collect();
+    if !done.is_empty() {
+        summary_figure(&out.join("compare"), &done)?;
+    }
     Ok(rows)
+}
+
+/// `base.svg/png`: rms and largest distance against V/V0 (px where every
+/// profile gives its scale, else mm).
+fn summary_figure(base: &Path, rows: &[&Comparison]) -> Result<(), OutputError> {
+    let px = rows.iter().all(|c| c.mm_per_px.is_some());
+    let unit = |c: &Comparison, mm: f64| if px { mm / c.mm_per_px.unwrap_or(1.0) } else { mm };
+    let mut pts: Vec<(f64, f64, f64)> =
+        rows.iter().map(|c| (c.volume_ratio, unit(c, c.rms_mm), unit(c, c.max_mm))).collect();
+    pts.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let label = if px { "distance to the prediction (px)" } else { "distance to the prediction (mm)" };
+    crate::output::figures::render_both(
+        base,
+        (900, 520),
+        |a| draw_summary(a, &pts, label),
+        |a| draw_summary(a, &pts, label),
+    )
+}
+
+fn draw_summary<DB: plotters::prelude::DrawingBackend>(
+    area: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    pts: &[(f64, f64, f64)],
+    label: &str,
+) -> Result<(), String> {
+    use plotters::prelude::*;
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    area.fill(&WHITE).map_err(|x| e(&x))?;
+    let (v0, v1) = (pts[pts.len() - 1].0, pts[0].0);
+    let pad = 0.05 * (v1 - v0).max(0.02);
+    let ymax = pts.iter().map(|p| p.2).fold(0.0, f64::max) * 1.15 + 1e-12;
+    let mut chart = ChartBuilder::on(area)
+        .caption(label, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d((v1 + pad)..(v0 - pad), 0.0..ymax)
+        .map_err(|x| e(&x))?;
+    chart.configure_mesh().x_desc("V/V0").label_style(("sans-serif", 13)).draw().map_err(|x| e(&x))?;
+    for (name, colour, pick) in [
+        ("rms", RGBColor(31, 119, 180), (|p: &(f64, f64, f64)| p.1) as fn(&(f64, f64, f64)) -> f64),
+        ("largest", RGBColor(215, 25, 28), |p| p.2),
+    ] {
+        let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, pick(p))).collect();
+        chart
+            .draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))
+            .map_err(|x| e(&x))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+        chart.draw_series(line.iter().map(|p| Circle::new(*p, 3, colour.filled()))).map_err(|x| e(&x))?;
+    }
+    crate::output::figures::draw_legend(&mut chart, 13, None)?;
+    Ok(())
 }
 
 /// ℓ in mm from a fit's `fit.json`.

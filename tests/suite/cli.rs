@@ -384,7 +384,7 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     let rms_px = |row: &Vec<String>| row[10].parse::<f64>().unwrap();
     assert!(rows[0][5] == "reference" && rows[1][5].starts_with("v0.84"), "{rows:?}");
     assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) < 0.5), "{rows:?}");
-    assert!(dir.join("cmp/later.png.compare.png").is_file());
+    assert!(dir.join("cmp/later.png.compare.png").is_file() && dir.join("cmp/compare.png").is_file());
     let wrong = config(&dir, "wrong.toml", &[("[0.84, 0.82, 0.75]", &format!("{:?}", fitted.volume_ratios))]);
     let (code, _, err) = floatdrop(&["solve", wrong.to_str().unwrap(), "--out", dir.join("wrong").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
