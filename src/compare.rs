@@ -91,6 +91,11 @@ pub struct Comparison {
     pub rms_mm: f64,
     /// Largest distance, mm.
     pub max_mm: f64,
+    /// Root-mean-square distance of the points on Γ1 (above the cut) and
+    /// on Γ2 (below), mm: which cap the prediction misses (after the one
+    /// offset fitted to all points, which passes a part of one cap's misfit
+    /// to the other).
+    pub rms_caps_mm: [f64; 2],
     /// The profile's scale, mm per px, when its header gives it.
     pub mm_per_px: Option<f64>,
 }
@@ -167,6 +172,10 @@ pub fn compare_profile(
         offset_mm: delta,
         rms_mm: (d.iter().map(|x| x * x).sum::<f64>() / n as f64).sqrt(),
         max_mm: d.iter().fold(0.0, |m: f64, x| m.max(x.abs())),
+        rms_caps_mm: ["exposed", "submerged"].map(|cap| {
+            let on: Vec<f64> = profile.points.iter().zip(&d).filter(|(p, _)| p.curve == cap).map(|(_, x)| *x).collect();
+            (on.iter().map(|x| x * x).sum::<f64>() / on.len().max(1) as f64).sqrt()
+        }),
         mm_per_px: mm_per_px(profile_path),
     };
     Ok(comparison)
@@ -191,7 +200,7 @@ pub fn compare_all(
 ) -> Result<Vec<Result<Comparison, String>>, OutputError> {
     let mut rows = Vec::new();
     let mut csv = String::from(
-        "profile,status,error,volume_ratio,state_volume_ratio,state,points,offset_mm,rms_mm,max_mm,rms_px,max_px\n",
+        "profile,status,error,volume_ratio,state_volume_ratio,state,points,offset_mm,rms_mm,max_mm,rms_px,max_px,rms_exposed_mm,rms_submerged_mm\n",
     );
     for path in profiles {
         let name = path.display().to_string();
@@ -213,7 +222,7 @@ pub fn compare_all(
                 )?;
                 let px = |mm: f64| c.mm_per_px.map_or(String::new(), |s| format!("{:.3}", mm / s));
                 csv += &format!(
-                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{}\n",
+                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{},{:.6e},{:.6e}\n",
                     c.volume_ratio,
                     c.state_volume_ratio,
                     c.state,
@@ -222,12 +231,14 @@ pub fn compare_all(
                     c.rms_mm,
                     c.max_mm,
                     px(c.rms_mm),
-                    px(c.max_mm)
+                    px(c.max_mm),
+                    c.rms_caps_mm[0],
+                    c.rms_caps_mm[1]
                 );
                 rows.push(Ok(c));
             }
             Err(e) => {
-                csv += &format!("{name},failed,\"{}\",,,,,,,,,\n", e.replace('"', "'"));
+                csv += &format!("{name},failed,\"{}\",,,,,,,,,,,\n", e.replace('"', "'"));
                 rows.push(Err(e));
             }
         }
@@ -357,9 +368,28 @@ mod tests {
         other.caps[1].iter_mut().for_each(|q| q.z *= 1.1);
         let taller = photo(&other, 0.0);
         state.volume_ratio = taller.volume() / 8.0;
-        let c = compare_profile(&taller, Path::new("p.csv"), 2.0, &[state]).unwrap();
-        println!("a lens 10 % taller below: rms {:.2e} mm", c.rms_mm);
+        let c = compare_profile(&taller, Path::new("p.csv"), 2.0, &[state.clone()]).unwrap();
+        println!(
+            "a lens 10 % taller below: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
+            c.rms_mm, c.rms_caps_mm[0], c.rms_caps_mm[1]
+        );
         assert!(c.rms_mm > 1e-2, "rms {}", c.rms_mm);
+        // A bulge of Γ2's flank (moved out by up to 0.05): the misfit is
+        // mostly Γ2's (the shared offset, fitted to all points, passes a
+        // part of it to Γ1).
+        let mut bulged = lens();
+        bulged.caps[1]
+            .iter_mut()
+            .filter(|q| q.r > 0.3)
+            .for_each(|q| q.r += 0.05 * (std::f64::consts::PI * (q.r - 0.3) / 0.7).sin());
+        let flank = photo(&bulged, 0.0);
+        state.volume_ratio = flank.volume() / 8.0;
+        let c = compare_profile(&flank, Path::new("p.csv"), 2.0, &[state]).unwrap();
+        println!(
+            "Γ2's flank bulged: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
+            c.rms_mm, c.rms_caps_mm[0], c.rms_caps_mm[1]
+        );
+        assert!(c.rms_caps_mm[1] > 2.0 * c.rms_caps_mm[0], "{:?}", c.rms_caps_mm);
     }
 
     #[test]
