@@ -443,31 +443,8 @@ fn column_edges(c: &[f32], inner: &[bool], w: u32, h: u32) -> Vec<Option<(f64, f
 fn oil_surface(n: &[f32], mask: &GrayImage, rows: &[Option<(f64, f64)>]) -> Option<[Edge; 2]> {
     let (w, h) = mask.dimensions();
     let far = imageproc::morphology::dilate(mask, Norm::LInf, 6);
-    // Vertical edge strength, smoothed over 5 rows and 9 columns (noise;
-    // the meniscus moves by less than a pixel per column).
-    let grad = |x: u32, y: u32| -> f32 {
-        if y < 2 || y + 2 >= h || x < 4 || x + 4 >= w {
-            return 0.0;
-        }
-        let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
-        (x - 4..=x + 4).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>() / 18.0
-    };
-    // Global estimate: the row of the strongest mean vertical edge beside the drop.
-    let mut profile = vec![0.0f64; h as usize];
-    for (y, p) in profile.iter_mut().enumerate().skip(1).take(h as usize - 2) {
-        let (mut s, mut k) = (0.0, 0);
-        for x in (0..w).step_by(2) {
-            if far.get_pixel(x, y as u32).0[0] == 0 {
-                s += grad(x, y as u32).abs() as f64;
-                k += 1;
-            }
-        }
-        *p = if k > 0 { s / k as f64 } else { 0.0 };
-    }
-    let (y_est, peak) = profile.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
-    if *peak < 0.02 {
-        return None;
-    }
+    let grad = |x: u32, y: u32| vertical_edge(n, w, h, x, y);
+    let y_est = surface_row(n, &far)?;
     let mut out = [Edge { x: 0.0, y: 0.0 }; 2];
     for (side, dir) in [(0usize, -1i64), (1, 1)] {
         // Start 60 px beside the drop at the estimated row; walk towards it.
@@ -526,6 +503,37 @@ fn peak_offset(gm: f32, g0: f32, gp: f32) -> f32 {
     if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) } else { 0.0 }
 }
 
+/// Vertical edge strength at (x, y) of the normalised window `n` (w × h),
+/// smoothed over 5 rows and 9 columns (noise; the meniscus moves by less
+/// than a pixel per column); 0 at the border.
+fn vertical_edge(n: &[f32], w: u32, h: u32, x: u32, y: u32) -> f32 {
+    if y < 2 || y + 2 >= h || x < 4 || x + 4 >= w {
+        return 0.0;
+    }
+    let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
+    (x - 4..=x + 4).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>() / 18.0
+}
+
+/// The row of the strongest mean vertical edge beside the drop (outside
+/// `far`, the drop's mask grown by 6 px): the oil surface's level near the
+/// drop; `None` without a clear edge.
+fn surface_row(n: &[f32], far: &GrayImage) -> Option<usize> {
+    let (w, h) = far.dimensions();
+    let mut profile = vec![0.0f64; h as usize];
+    for (y, p) in profile.iter_mut().enumerate().skip(1).take(h as usize - 2) {
+        let (mut s, mut k) = (0.0, 0);
+        for x in (0..w).step_by(2) {
+            if far.get_pixel(x, y as u32).0[0] == 0 {
+                s += vertical_edge(n, w, h, x, y as u32).abs() as f64;
+                k += 1;
+            }
+        }
+        *p = if k > 0 { s / k as f64 } else { 0.0 };
+    }
+    let (y_est, peak) = profile.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+    (*peak >= 0.02).then_some(y_est)
+}
+
 /// Least-squares quadratic v ↦ a + b v + c v² through (v, w) points.
 fn quadratic_fit(pts: &[(f64, f64)]) -> Option<[f64; 3]> {
     if pts.len() < 4 {
@@ -567,13 +575,27 @@ const CORNER_SHARPNESS: f64 = 0.3;
 /// corner. The whole height is searched: the triple line of a drop sunk
 /// deep lies in its top tenth (a search of the middle 80 % took a noise
 /// bulge 270 px below it for the corner).
-fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64) -> Option<Edge> {
+/// With `near = Some((y, tol))` only rows within `tol` of `y` are searched
+/// (the other side's corner, when the two sides' searches disagree), any
+/// peak counts and there is no shallow-corner fallback. Returns the corner
+/// and its sharpness.
+fn rim_corner(
+    rows: &[Option<(f64, f64)>],
+    y_top: f64,
+    y_bot: f64,
+    dir: f64,
+    near: Option<(f64, f64)>,
+) -> Option<(Edge, f64)> {
     let edge = |y: usize| rows.get(y).copied().flatten().map(|(l, r)| if dir < 0.0 { -l } else { r });
     let bulge = |y: usize| -> Option<f64> {
         let (a, m, b) = (edge(y.checked_sub(4)?)?, edge(y)?, edge(y + 4)?);
         Some(m - 0.5 * (a + b))
     };
-    let (lo, hi) = (y_top.ceil() as usize + 1, (y_bot.floor() as usize).saturating_sub(1));
+    let (mut lo, mut hi) = (y_top.ceil() as usize + 1, (y_bot.floor() as usize).saturating_sub(1));
+    if let Some((y, tol)) = near {
+        lo = lo.max((y - tol).max(0.0).floor() as usize);
+        hi = hi.min((y + tol).ceil() as usize + 1);
+    }
     let mut best: Option<(f64, usize)> = None;
     for y in lo.max(12)..hi {
         let (Some(up), Some(m), Some(down)) = (bulge(y - 8), bulge(y), bulge(y + 8)) else { continue };
@@ -583,7 +605,10 @@ fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64) -> 
         }
     }
     let (sharp, mut yc) = best?;
-    if sharp < CORNER_SHARPNESS {
+    if near.is_some() && sharp <= 0.0 {
+        return None;
+    }
+    if sharp < CORNER_SHARPNESS && near.is_none() {
         // A shallow corner (caps meeting at a small angle, γ1 ≈ γ2 ≫ 1):
         // the largest bulge among the middle 80 % of the height.
         let span = y_bot - y_top;
@@ -606,7 +631,7 @@ fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64) -> 
     }
     let y = (a2 - a1) / (b1 - b2);
     let x = a1 + b1 * y;
-    ((y - (yc as f64 + 0.5)).abs() < 4.0).then_some(Edge { x: dir * x, y })
+    ((y - (yc as f64 + 0.5)).abs() < 4.0).then_some((Edge { x: dir * x, y }, sharp))
 }
 
 /// Flat-spot half-width a (px) of points (ρ, height above the extreme):
@@ -858,12 +883,36 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
             [Edge { x: l, y: cy }, Edge { x: r, y: cy }]
         }
         (Geometry::Floating, None) => {
-            match (rim_corner(&rows, y_top, y_bot, -1.0), rim_corner(&rows, y_top, y_bot, 1.0)) {
-                // The two corners of one triple line lie on one row (to
-                // the tilt a photo may have); apart, a bulge of noise or
-                // blur was taken for one of them.
-                (Some(l), Some(r)) if (l.y - r.y).abs() <= 3.0 + 0.02 * (y_bot - y_top) => [l, r],
-                _ => oil_surface(n, &mask, &rows).ok_or(ExtractError::NoCutLine { what: "oil surface" })?,
+            // The two corners of one triple line lie on one row (to the
+            // tilt a photo may have); apart, a bulge of noise or blur was
+            // taken for one of them (or one side found none): then the oil
+            // surface is traced to the outline, and where that fails each
+            // side is searched again near the other's corner and the
+            // pairing on the surface's row beside the drop kept (within
+            // the same tolerance).
+            let tol = 3.0 + 0.02 * (y_bot - y_top);
+            let corner = |dir: f64, near| rim_corner(&rows, y_top, y_bot, dir, near);
+            let (l, r) = (corner(-1.0, None), corner(1.0, None));
+            match (l, r) {
+                (Some((l, _)), Some((r, _))) if (l.y - r.y).abs() <= tol => [l, r],
+                _ => match oil_surface(n, &mask, &rows) {
+                    Some(cut) => cut,
+                    None => {
+                        let far = imageproc::morphology::dilate(&mask, Norm::LInf, 6);
+                        let Some(y) = surface_row(n, &far).map(|y| y as f64 + 0.5) else {
+                            return Err(ExtractError::NoCutLine { what: "oil surface" });
+                        };
+                        let left_led = l.and_then(|(l, _)| corner(1.0, Some((l.y, tol))).map(|(r2, _)| [l, r2]));
+                        let right_led = r.and_then(|(r, _)| corner(-1.0, Some((r.y, tol))).map(|(l2, _)| [l2, r]));
+                        let off = |p: &[Edge; 2]| (0.5 * (p[0].y + p[1].y) - y).abs();
+                        [left_led, right_led]
+                            .into_iter()
+                            .flatten()
+                            .filter(|p| off(p) <= tol)
+                            .min_by(|a, b| off(a).total_cmp(&off(b)))
+                            .ok_or(ExtractError::NoCutLine { what: "oil surface" })?
+                    }
+                },
             }
         }
         (Geometry::Sessile | Geometry::Pendant, None) => {

@@ -183,6 +183,27 @@ fn a_photo_from_a_tilted_camera_is_levelled_and_measured_as_a_level_one() {
 }
 
 #[test]
+fn a_hair_taken_for_one_corner_is_outvoted_by_the_other_sides_corner() {
+    // A hair on the right outline 60 px below the triple line (a fibre, a
+    // scratch on the cell) is a sharper bulge than the rim corner,
+    // so the right side's search takes it; the two sides disagree and the
+    // oil surface cannot be traced from the window. The right side is then
+    // searched near the left corner's row, on the oil surface's level.
+    // Before, "no oil surface found".
+    let (img, truth) = rendered(0.84, &RenderOptions { blur: 1.0, noise: 2.0, ..RenderOptions::default() });
+    let mut photo = img.clone();
+    let y = (truth.triple_y + 60.0) as u32;
+    let edge = (0..photo.width()).rev().find(|&x| photo.get_pixel(x, y).0[0] < 120).unwrap();
+    let hair = imageproc::rect::Rect::at(edge as i32 - 2, y as i32 - 1).of_size(14, 3);
+    imageproc::drawing::draw_filled_rect_mut(&mut photo, hair, image::Luma([40u8]));
+    let ex = extract(&photo, &options(truth.scale)).unwrap();
+    let dr = (ex.measures.triple_radius - truth.triple_radius) * truth.scale;
+    let dy = ex.cut_y - truth.triple_y;
+    println!("with the hair: r_T {dr:+.2} px, cut line {dy:+.2} px");
+    assert!(dr.abs() < 1.5 && dy.abs() < 1.5, "r_T {dr} px, cut line {dy} px");
+}
+
+#[test]
 fn a_sheared_silhouette_has_an_ambiguous_axis() {
     // Shear the rendered drop by 0.1 px per row: the rows' midpoints drift
     // over ~20 px, which is not a body of revolution seen from the side.
