@@ -440,11 +440,9 @@ fn column_edges(c: &[f32], inner: &[bool], w: u32, h: u32) -> Vec<Option<(f64, f
 
 /// Oil-surface row at each side of the drop, followed to the outline:
 /// returns the two cut points (left, right).
-fn oil_surface(n: &[f32], mask: &GrayImage, rows: &[Option<(f64, f64)>]) -> Option<[Edge; 2]> {
-    let (w, h) = mask.dimensions();
-    let far = imageproc::morphology::dilate(mask, Norm::LInf, 6);
-    let grad = |x: u32, y: u32| vertical_edge(n, w, h, x, y);
-    let y_est = surface_row(n, &far)?;
+fn oil_surface(n: &[f32], far: &GrayImage, y_est: usize, rows: &[Option<(f64, f64)>]) -> Option<[Edge; 2]> {
+    let (w, h) = far.dimensions();
+    let grad = |x: u32, y: u32| vertical_edge(n, w, h, x, y, 4);
     let mut out = [Edge { x: 0.0, y: 0.0 }; 2];
     for (side, dir) in [(0usize, -1i64), (1, 1)] {
         // Start 60 px beside the drop at the estimated row; walk towards it.
@@ -503,15 +501,17 @@ fn peak_offset(gm: f32, g0: f32, gp: f32) -> f32 {
     if den.abs() > 1e-9 { (0.5 * (gm - gp) / den).clamp(-0.5, 0.5) } else { 0.0 }
 }
 
-/// Vertical edge strength at (x, y) of the normalised window `n` (w × h),
-/// smoothed over 5 rows and 9 columns (noise; the meniscus moves by less
-/// than a pixel per column); 0 at the border.
-fn vertical_edge(n: &[f32], w: u32, h: u32, x: u32, y: u32) -> f32 {
-    if y < 2 || y + 2 >= h || x < 4 || x + 4 >= w {
+/// Vertical edge strength at (x, y) of the normalised image `n` (w × h):
+/// the two rows below minus the two above, averaged over the 2k + 1
+/// columns x − k … x + k (noise; the meniscus moves by less than a pixel
+/// per column); 0 at the border.
+fn vertical_edge(n: &[f32], w: u32, h: u32, x: u32, y: u32, k: u32) -> f32 {
+    if y < 2 || y + 2 >= h || x < k || x + k >= w {
         return 0.0;
     }
     let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
-    (x - 4..=x + 4).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>() / 18.0
+    (x - k..=x + k).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>()
+        / (2 * (2 * k + 1)) as f32
 }
 
 /// The row of the strongest mean vertical edge beside the drop (outside
@@ -524,7 +524,7 @@ fn surface_row(n: &[f32], far: &GrayImage) -> Option<usize> {
         let (mut s, mut k) = (0.0, 0);
         for x in (0..w).step_by(2) {
             if far.get_pixel(x, y as u32).0[0] == 0 {
-                s += vertical_edge(n, w, h, x, y as u32).abs() as f64;
+                s += vertical_edge(n, w, h, x, y as u32, 4).abs() as f64;
                 k += 1;
             }
         }
@@ -577,15 +577,8 @@ const CORNER_SHARPNESS: f64 = 0.3;
 /// bulge 270 px below it for the corner).
 /// With `near = Some((y, tol))` only rows within `tol` of `y` are searched
 /// (the other side's corner, when the two sides' searches disagree), any
-/// peak counts and there is no shallow-corner fallback. Returns the corner
-/// and its sharpness.
-fn rim_corner(
-    rows: &[Option<(f64, f64)>],
-    y_top: f64,
-    y_bot: f64,
-    dir: f64,
-    near: Option<(f64, f64)>,
-) -> Option<(Edge, f64)> {
+/// peak counts and there is no shallow-corner fallback.
+fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64, near: Option<(f64, f64)>) -> Option<Edge> {
     let edge = |y: usize| rows.get(y).copied().flatten().map(|(l, r)| if dir < 0.0 { -l } else { r });
     let bulge = |y: usize| -> Option<f64> {
         let (a, m, b) = (edge(y.checked_sub(4)?)?, edge(y)?, edge(y + 4)?);
@@ -631,7 +624,7 @@ fn rim_corner(
     }
     let y = (a2 - a1) / (b1 - b2);
     let x = a1 + b1 * y;
-    ((y - (yc as f64 + 0.5)).abs() < 4.0).then_some((Edge { x: dir * x, y }, sharp))
+    ((y - (yc as f64 + 0.5)).abs() < 4.0).then_some(Edge { x: dir * x, y })
 }
 
 /// Flat-spot half-width a (px) of points (ρ, height above the extreme):
@@ -683,10 +676,7 @@ const MIN_TILT: f64 = 8.7e-4;
 fn surface_tilt(n: &[f32], w: u32, h: u32, window: (u32, u32, u32, u32)) -> Option<f64> {
     let (x0, y0, ww, wh) = window;
     let axis = x0 as f64 + 0.5 * ww as f64;
-    let grad = |x: u32, y: u32| -> f32 {
-        let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
-        (x - 1..=x + 1).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>() / 6.0
-    };
+    let grad = |x: u32, y: u32| vertical_edge(n, w, h, x, y, 1);
     let strongest = |x: u32| -> Option<f64> {
         let (lo, hi) = (y0.max(3), (y0 + wh).min(h.saturating_sub(4)));
         let (mut best, mut by) = (0.0f32, lo);
@@ -721,21 +711,24 @@ fn surface_tilt(n: &[f32], w: u32, h: u32, window: (u32, u32, u32, u32)) -> Opti
 /// levelled image, and `tilt` says by how much.
 pub fn extract(img: &GrayImage, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
     let (iw, ih) = img.dimensions();
+    let full = (0, 0, iw, ih);
     let bg = Background::fit(img);
-    let t = opts.threshold.unwrap_or_else(|| otsu(&bg.normalised(img, (0, 0, iw, ih), 2)));
     // A floating drop is processed in a window around it (found at half
     // resolution): the morphology and labelling then cost a fraction of the
     // frame. Sessile and pendant cuts need whole rows.
     if opts.geometry != Geometry::Floating || opts.cut_line.is_some() {
-        return extract_in(img, &bg, t, (0, 0, iw, ih), opts);
+        let t = opts.threshold.unwrap_or_else(|| otsu(&bg.normalised(img, full, 2)));
+        return extract_in(img, &bg, t, full, opts);
     }
-    let window = drop_window(&bg, img, t)?;
-    // At half resolution, as the window (a slope does not depend on it).
-    let tilt_of = |img: &GrayImage, bg: &Background, (x, y, w, h): (u32, u32, u32, u32)| {
-        let half = (x / 2, y / 2, w.div_ceil(2), h.div_ceil(2));
-        surface_tilt(&bg.normalised(img, (0, 0, iw, ih), 2), iw.div_ceil(2), ih.div_ceil(2), half).unwrap_or(0.0)
+    // One half-resolution normalisation gives Otsu's level, the window and
+    // the tilt (a slope does not depend on the resolution).
+    let half = bg.normalised(img, full, 2);
+    let t = opts.threshold.unwrap_or_else(|| otsu(&half));
+    let tilt_in = |half: &[f32], (x, y, w, h): (u32, u32, u32, u32)| {
+        surface_tilt(half, iw.div_ceil(2), ih.div_ceil(2), (x / 2, y / 2, w.div_ceil(2), h.div_ceil(2))).unwrap_or(0.0)
     };
-    let tilt = tilt_of(img, &bg, window);
+    let window = drop_window(&half, iw, ih, t)?;
+    let tilt = tilt_in(&half, window);
     if tilt.abs() <= MIN_TILT {
         return extract_in(img, &bg, t, window, opts);
     }
@@ -743,11 +736,12 @@ pub fn extract(img: &GrayImage, opts: &ExtractOptions) -> Result<Extraction, Ext
     // Once more on the levelled photo: the first estimate's axis is the
     // window's centre, and the meniscus slope there biases it (≈ 1.5 %).
     let level = levelled(img, tilt, centre);
-    let bg = Background::fit(&level);
-    let tilt = tilt + tilt_of(&level, &bg, drop_window(&bg, &level, t)?);
+    let half = Background::fit(&level).normalised(&level, full, 2);
+    let tilt = tilt + tilt_in(&half, drop_window(&half, iw, ih, t)?);
     let level = levelled(img, tilt, centre);
     let bg = Background::fit(&level);
-    let mut ex = extract_in(&level, &bg, t, drop_window(&bg, &level, t)?, opts)?;
+    let half = bg.normalised(&level, full, 2);
+    let mut ex = extract_in(&level, &bg, t, drop_window(&half, iw, ih, t)?, opts)?;
     ex.tilt = tilt;
     ex.tilt_centre = (centre.0 as f64, centre.1 as f64);
     Ok(ex)
@@ -794,12 +788,11 @@ fn extract_in(
     Ok(ex)
 }
 
-/// The window (x0, y0, w, h) of the largest dark region at half resolution,
-/// grown by 40 px; a region touching the frame is an error.
-fn drop_window(bg: &Background, img: &GrayImage, t: f64) -> Result<(u32, u32, u32, u32), ExtractError> {
-    let (iw, ih) = img.dimensions();
+/// The window (x0, y0, w, h) of the largest dark region of `half` (the
+/// iw × ih frame normalised at half resolution), grown by 40 px; a region
+/// touching the frame is an error.
+fn drop_window(half: &[f32], iw: u32, ih: u32, t: f64) -> Result<(u32, u32, u32, u32), ExtractError> {
     let (hw, hh) = (iw.div_ceil(2), ih.div_ceil(2));
-    let half = bg.normalised(img, (0, 0, iw, ih), 2);
     let mask = GrayImage::from_fn(hw, hh, |x, y| {
         image::Luma([if (half[(y * hw + x) as usize] as f64) < t { 255 } else { 0 }])
     });
@@ -894,25 +887,28 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
             let corner = |dir: f64, near| rim_corner(&rows, y_top, y_bot, dir, near);
             let (l, r) = (corner(-1.0, None), corner(1.0, None));
             match (l, r) {
-                (Some((l, _)), Some((r, _))) if (l.y - r.y).abs() <= tol => [l, r],
-                _ => match oil_surface(n, &mask, &rows) {
-                    Some(cut) => cut,
-                    None => {
-                        let far = imageproc::morphology::dilate(&mask, Norm::LInf, 6);
-                        let Some(y) = surface_row(n, &far).map(|y| y as f64 + 0.5) else {
-                            return Err(ExtractError::NoCutLine { what: "oil surface" });
-                        };
-                        let left_led = l.and_then(|(l, _)| corner(1.0, Some((l.y, tol))).map(|(r2, _)| [l, r2]));
-                        let right_led = r.and_then(|(r, _)| corner(-1.0, Some((r.y, tol))).map(|(l2, _)| [l2, r]));
-                        let off = |p: &[Edge; 2]| (0.5 * (p[0].y + p[1].y) - y).abs();
-                        [left_led, right_led]
-                            .into_iter()
-                            .flatten()
-                            .filter(|p| off(p) <= tol)
-                            .min_by(|a, b| off(a).total_cmp(&off(b)))
-                            .ok_or(ExtractError::NoCutLine { what: "oil surface" })?
+                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol => [l, r],
+                _ => {
+                    let no_cut = ExtractError::NoCutLine { what: "oil surface" };
+                    // The mask grown by 6 px: what lies beside the drop.
+                    let far = imageproc::morphology::dilate(&mask, Norm::LInf, 6);
+                    let y_surface = surface_row(n, &far).ok_or(no_cut.clone())?;
+                    match oil_surface(n, &far, y_surface, &rows) {
+                        Some(cut) => cut,
+                        None => {
+                            let y = y_surface as f64 + 0.5;
+                            let left_led = l.and_then(|l| corner(1.0, Some((l.y, tol))).map(|r2| [l, r2]));
+                            let right_led = r.and_then(|r| corner(-1.0, Some((r.y, tol))).map(|l2| [l2, r]));
+                            let off = |p: &[Edge; 2]| (0.5 * (p[0].y + p[1].y) - y).abs();
+                            [left_led, right_led]
+                                .into_iter()
+                                .flatten()
+                                .filter(|p| off(p) <= tol)
+                                .min_by(|a, b| off(a).total_cmp(&off(b)))
+                                .ok_or(no_cut)?
+                        }
                     }
-                },
+                }
             }
         }
         (Geometry::Sessile | Geometry::Pendant, None) => {
