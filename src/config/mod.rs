@@ -459,17 +459,20 @@ impl Problem {
     }
 }
 
+/// A serde/TOML message on one line, its Rust type names said in words.
+pub(crate) fn plain(msg: &str) -> String {
+    msg.split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+        .replace("expected f64", "expected a number")
+        .replace("expected usize", "expected a whole number ≥ 0")
+}
+
 /// A TOML parse error on one line naming the line, the table and the
 /// source text (so the key and the value) it points at, then the rule:
 /// `line 14, young = "abc": expected a number, or a pair [Γ1, Γ2] of numbers`.
 pub(crate) fn parse_error(text: &str, e: &toml::de::Error) -> String {
-    let rule = e
-        .message()
-        .split_whitespace()
-        .collect::<Vec<_>>()
-        .join(" ")
-        .replace("expected f64", "expected a number")
-        .replace("expected usize", "expected a whole number ≥ 0");
+    let rule = plain(e.message());
     // A missing key's span is its whole table: no line to name.
     let Some(span) = e.span().filter(|_| !rule.starts_with("missing field")) else { return rule };
     let at = span.start.min(text.len());
@@ -510,22 +513,15 @@ fn check_dimensional(d: &Dimensional) -> Result<(), String> {
     if !(d.oil_depth.is_finite() && d.oil_depth >= 0.0) {
         return Err(format!("[dimensional] oil_depth = {}: must be a non-negative number", Num(d.oil_depth)));
     }
-    if !(d.wall_angle.is_finite() && d.wall_angle.abs() < std::f64::consts::FRAC_PI_2) {
-        return Err(format!(
-            "[dimensional] wall_angle = {}: the meniscus slope must lie in (−π/2, π/2) rad",
-            Num(d.wall_angle)
-        ));
+    if !d.wall_angle.is_finite() {
+        return Err(format!("[dimensional] wall_angle = {}: must be a finite number", Num(d.wall_angle)));
     }
-    // The membrane's law in the table's own units (the scaled rules follow).
+    // The modulus in the table's own units (the scaled rules follow; ν and
+    // θw, the same in both tables, are checked there).
     for (k, e) in d.young.as_ref().map(PerCap::pair).into_iter().flatten().enumerate() {
         if !(e.is_finite() && e > 0.0) {
             return Err(format!("[dimensional] young = {} mN/m on Γ{}: must be a positive number", Num(e), k + 1));
         }
-    }
-    if let Some(nu) = d.poisson
-        && !(0.0..1.0).contains(&nu)
-    {
-        return Err(format!("[dimensional] poisson = {}: must satisfy 0 ≤ ν < 1", Num(nu)));
     }
     Ok(())
 }
@@ -546,7 +542,7 @@ fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), Str
     if let Some(nu) = p.poisson
         && !(0.0..1.0).contains(&nu)
     {
-        return Err(format!("poisson = {}: must satisfy 0 ≤ ν < 1", Num(nu)));
+        return Err(format!("{}poisson = {}: must satisfy 0 ≤ ν < 1", table(dim), Num(nu)));
     }
     if let Some(e) = p.young {
         for (k, (ek, gk)) in e.iter().zip([g1, g2]).enumerate() {
@@ -568,6 +564,12 @@ fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), Str
         }
     }
     Ok(())
+}
+
+/// How a key that both tables share is named: `[dimensional] ` when the
+/// values came from that table.
+fn table(dim: Option<&Dimensional>) -> &'static str {
+    if dim.is_some() { "[dimensional] " } else { "" }
 }
 
 /// The lens rules of [`check_parameters`].
@@ -611,7 +613,11 @@ fn check_lens(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), String> {
         return Err(format!("oil_depth = {}: must be ≥ 0", Num(p.oil_depth)));
     }
     if p.wall_angle.abs() >= std::f64::consts::FRAC_PI_2 {
-        return Err(format!("wall_angle = {}: the meniscus slope must lie in (−π/2, π/2)", Num(p.wall_angle)));
+        return Err(format!(
+            "{}wall_angle = {}: the meniscus slope must lie in (−π/2, π/2)",
+            table(dim),
+            Num(p.wall_angle)
+        ));
     }
     Ok(())
 }

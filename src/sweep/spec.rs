@@ -98,7 +98,8 @@ impl Sweep {
                 let path = dir.join(b);
                 let t = std::fs::read_to_string(&path)
                     .map_err(|e| err(format!("base = \"{b}\": cannot read {}: {e}", path.display())))?;
-                t.parse::<toml::Table>().map_err(|e| err(format!("base = \"{b}\": {}", one_line(&e.to_string()))))?
+                t.parse::<toml::Table>()
+                    .map_err(|e| err(format!("base = \"{b}\": {}", crate::config::plain(&e.to_string()))))?
             }
             None => toml::Table::new(),
         };
@@ -116,7 +117,10 @@ impl Sweep {
                 toml::Value::Array(a) => a,
                 toml::Value::Table(t) => {
                     let r: Range = toml::Value::Table(t).try_into().map_err(|e| {
-                        err(format!("axes.{key}: a range is {{ from, to, count }}: {}", one_line(&e.to_string())))
+                        err(format!(
+                            "axes.{key}: a range is {{ from, to, count }}: {}",
+                            crate::config::plain(&e.to_string())
+                        ))
                     })?;
                     if r.count < 2 || !r.from.is_finite() || !r.to.is_finite() {
                         return Err(err(format!("axes.{key}: a range needs finite ends and count ≥ 2")));
@@ -169,7 +173,7 @@ impl Sweep {
             set_key(&mut t, &axis.key, axis.values[0].clone());
             toml::Value::Table(t)
                 .try_into::<RawConfig>()
-                .map_err(|e| format!("axes.{}: {}", axis.key, one_line(&e.to_string())))?;
+                .map_err(|e| format!("axes.{}: {}", axis.key, crate::config::plain(&e.to_string())))?;
         }
         if !(self.target > 0.0 && self.target.is_finite()) {
             return Err(format!("target = {}: must be a positive volume ratio", crate::config::Num(self.target)));
@@ -229,7 +233,7 @@ impl Sweep {
         let file = format!("{} point {} ({})", self.source, point.index, label.join(", "));
         let raw: RawConfig = toml::Value::Table(t)
             .try_into()
-            .map_err(|e| ConfigError { file: file.clone(), message: one_line(&e.to_string()) })?;
+            .map_err(|e| ConfigError { file: file.clone(), message: crate::config::plain(&e.to_string()) })?;
         Problem::from_raw(raw, &file)
     }
 
@@ -303,10 +307,6 @@ fn set_key(t: &mut toml::Table, key: &str, v: toml::Value) {
             t.insert(key.to_string(), v);
         }
     }
-}
-
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ").replace("expected f64", "expected a number")
 }
 
 /// Preset A of SPEC §6 (also `examples/sweeps/paper_a.toml`).
