@@ -117,22 +117,30 @@ fn distances(profile: &Profile, caps: &[Vec<Point>; 2]) -> Vec<f64> {
         .collect()
 }
 
-/// Compare `profile` with the state of `states` at its volume, ℓ =
-/// `ell_mm`: δ by Gauss–Newton on Σ d_i(δ)² (central differences in δ;
-/// d_i is piecewise smooth in it).
-pub fn compare(profile_path: &Path, ell_mm: f64, states: &[PredictedState]) -> Result<(Comparison, Profile), String> {
-    let profile = Profile::load(profile_path)?;
-    let c = compare_profile(&profile, profile_path, ell_mm, states)?;
-    Ok((c, profile))
-}
-
-/// [`compare`] of a loaded profile (`profile_path` names it).
-pub fn compare_profile(
-    profile: &Profile,
+/// Compare the profile CSV at `profile_path` with the state of `states`
+/// at its volume, ℓ = `ell_mm`; also the profile and the matched state.
+pub fn compare<'a>(
     profile_path: &Path,
     ell_mm: f64,
-    states: &[PredictedState],
-) -> Result<Comparison, String> {
+    states: &'a [PredictedState],
+) -> Result<(Comparison, Profile, &'a PredictedState), String> {
+    let name = profile_path.display();
+    let text = std::fs::read_to_string(profile_path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+    let profile = Profile::parse(&text, &name.to_string())?;
+    let (c, state) = compare_profile(&profile, profile_path, mm_per_px(&text), ell_mm, states)?;
+    Ok((c, profile, state))
+}
+
+/// [`compare`] of a parsed profile (`profile_path` names it; its scale
+/// `mm_per_px` when known): δ by Newton's method on Σ d_i(δ)² (central
+/// differences in δ; d_i is piecewise smooth in it).
+pub fn compare_profile<'a>(
+    profile: &Profile,
+    profile_path: &Path,
+    mm_per_px: Option<f64>,
+    ell_mm: f64,
+    states: &'a [PredictedState],
+) -> Result<(Comparison, &'a PredictedState), String> {
     let v = profile.volume() / ell_mm.powi(3);
     let state = states
         .iter()
@@ -176,14 +184,13 @@ pub fn compare_profile(
             let on: Vec<f64> = profile.points.iter().zip(&d).filter(|(p, _)| p.curve == cap).map(|(_, x)| *x).collect();
             (on.iter().map(|x| x * x).sum::<f64>() / on.len().max(1) as f64).sqrt()
         }),
-        mm_per_px: mm_per_px(profile_path),
+        mm_per_px,
     };
-    Ok(comparison)
+    Ok((comparison, state))
 }
 
 /// `scale_mm_per_px=` from an extracted profile's header.
-fn mm_per_px(path: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(path).ok()?;
+fn mm_per_px(text: &str) -> Option<f64> {
     let line = text.lines().find(|l| l.starts_with('#'))?;
     line.split_whitespace().find_map(|w| w.strip_prefix("scale_mm_per_px=")?.parse().ok())
 }
@@ -205,8 +212,7 @@ pub fn compare_all(
     for path in profiles {
         let name = path.display().to_string();
         match compare(path, ell_mm, states) {
-            Ok((c, profile)) => {
-                let state = states.iter().find(|s| s.dir == c.state).expect("the matched state");
+            Ok((c, profile, state)) => {
                 let stem = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
                 let stem = stem.trim_end_matches(".csv").trim_end_matches(".profile");
                 let title = format!(
@@ -358,7 +364,7 @@ mod tests {
         let mut state = lens();
         let profile = photo(&state, 0.013);
         state.volume_ratio = profile.volume() / 8.0;
-        let c = compare_profile(&profile, Path::new("p.csv"), 2.0, &[state.clone()]).unwrap();
+        let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
         println!("offset {:.6e} mm (0.013), rms {:.2e} mm", c.offset_mm, c.rms_mm);
         // The points lie on the state's polylines: no misfit but round-off.
         assert!((c.offset_mm - 0.013).abs() < 1e-12, "offset {}", c.offset_mm);
@@ -368,7 +374,7 @@ mod tests {
         other.caps[1].iter_mut().for_each(|q| q.z *= 1.1);
         let taller = photo(&other, 0.0);
         state.volume_ratio = taller.volume() / 8.0;
-        let c = compare_profile(&taller, Path::new("p.csv"), 2.0, &[state.clone()]).unwrap();
+        let c = compare_profile(&taller, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
         println!(
             "a lens 10 % taller below: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
             c.rms_mm, c.rms_caps_mm[0], c.rms_caps_mm[1]
@@ -384,7 +390,7 @@ mod tests {
             .for_each(|q| q.r += 0.05 * (std::f64::consts::PI * (q.r - 0.3) / 0.7).sin());
         let flank = photo(&bulged, 0.0);
         state.volume_ratio = flank.volume() / 8.0;
-        let c = compare_profile(&flank, Path::new("p.csv"), 2.0, &[state]).unwrap();
+        let c = compare_profile(&flank, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
         println!(
             "Γ2's flank bulged: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
             c.rms_mm, c.rms_caps_mm[0], c.rms_caps_mm[1]
@@ -395,7 +401,7 @@ mod tests {
     #[test]
     fn a_profile_without_a_state_at_its_volume_is_refused_naming_the_volumes() {
         let state = PredictedState { volume_ratio: 0.5, ..lens() };
-        let e = compare_profile(&photo(&lens(), 0.0), Path::new("p.csv"), 2.0, &[state]).unwrap_err();
+        let e = compare_profile(&photo(&lens(), 0.0), Path::new("p.csv"), None, 2.0, &[state]).unwrap_err();
         assert!(e.contains("p.csv") && e.contains("no predicted state") && e.contains("0.5000"), "{e}");
     }
 }

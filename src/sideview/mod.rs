@@ -97,6 +97,11 @@ impl Profile {
     pub fn load(path: &Path) -> Result<Self, String> {
         let name = path.display();
         let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+        Self::parse(&text, &name.to_string())
+    }
+
+    /// [`Profile::load`] of the text of a profile CSV; `name` names it in errors.
+    pub fn parse(text: &str, name: &str) -> Result<Self, String> {
         let mut lines = text.lines().enumerate().filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
         match lines.next() {
             Some((_, "curve,side,r,z")) => {}
