@@ -31,8 +31,10 @@
 //! where the stages stall. Reported states are those of the model's ε and η; the
 //! path's are starting points only. A path step that still cannot pass, or
 //! a lowering that stops, is retried (at most [`PERTURBATIONS`] times per
-//! path) with the path η perturbed at 1e-9 relative: at folded contact
-//! states the outcome depends on the iterates' last digits.
+//! path) with the path η perturbed: twice at 1e-9 relative (at folded
+//! contact states the outcome depends on the iterates' last digits), then
+//! tripled (another path to the same stops, where a fold's Newton basin
+//! along the path has shrunk below the smallest step).
 //!
 //! **Contact candidates** are fixed inside one Newton solve. When the step
 //! limit of the fixed set (not a collision) blocks a step
@@ -333,13 +335,19 @@ fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
 }
 
 /// How often a membrane path retries a failure (a stalled path step, a
-/// lowering that stops) with its path pinning η multiplied by
-/// 1 + `PERTURBATION` (1e-9). With contact, whether the lowering at a folded
+/// lowering that stops) with its path pinning η multiplied by the next of
+/// [`PERTURBATION_FACTORS`]. With contact, whether the lowering at a folded
 /// state succeeds depends on the last digits of the iterates (five such
 /// perturbations of the N = 200 benchmark path: 819–1676 Newton
-/// iterations, and a sixth stopped at ε = 7.3e-6); a retry draws again. The
+/// iterations, and a sixth stopped at ε = 7.3e-6); a retry draws again.
+/// The last retry takes another path: where a hairpin of a pressed fold
+/// makes the path's Newton basin smaller than the smallest volume step
+/// (docs/method.md §4, "A third retry"), last digits change nothing. The
 /// path η only shapes the starting points: reported states are at the model's η.
-pub const PERTURBATIONS: usize = 2;
+pub const PERTURBATIONS: usize = PERTURBATION_FACTORS.len();
+
+/// Factors of the path pinning η at the successive retries of a path.
+pub const PERTURBATION_FACTORS: [f64; 3] = [1.0 + 1e-9, 1.0 + 1e-9, 3.0];
 
 /// Newton iterations a natural-continuation step aims at (the step length
 /// adapts by √(target / iterations)).
@@ -383,9 +391,6 @@ fn stage_progressed(model: &Model, good: &[f64], e: &NewtonError) -> bool {
     model.evaluate(good, &mut f, None).is_ok_and(|_| reached < 0.1 * model.residual_norm(&f))
 }
 
-/// Relative perturbation of the path pinning per retry.
-const PERTURBATION: f64 = 1e-9;
-
 /// The retries of one membrane path ([`PERTURBATIONS`]).
 struct Retries {
     used: usize,
@@ -396,16 +401,18 @@ struct Retries {
 
 impl Retries {
     /// Perturb the path pinning of `model` for one more retry, counted in
-    /// `stats`; false when none is left (or the path has no pinning above the model's).
-    fn perturb(&mut self, model: &mut Model, stats: &mut Stats) -> bool {
+    /// `stats`: the factor applied, `None` when none is left (or the path
+    /// has no pinning above the model's).
+    fn perturb(&mut self, model: &mut Model, stats: &mut Stats) -> Option<f64> {
         if self.path_pinning <= self.final_pinning || self.used >= PERTURBATIONS {
-            return false;
+            return None;
         }
+        let factor = PERTURBATION_FACTORS[self.used];
         self.used += 1;
         stats.retries += 1;
-        self.path_pinning *= 1.0 + PERTURBATION;
+        self.path_pinning *= factor;
         model.set_pinning(self.path_pinning);
-        true
+        Some(factor)
     }
 }
 
@@ -1066,8 +1073,8 @@ impl Continuation {
                             }
                         }
                         if step < settings.min_step {
-                            if retries.perturb(model, &mut self.stats) {
-                                log(|| format!("  path stalled at {t}: retried with path η × (1 + {PERTURBATION:e})"));
+                            if let Some(factor) = retries.perturb(model, &mut self.stats) {
+                                log(|| format!("  path stalled at {t}: retried with path η × {factor}"));
                                 (step, arc_tried, previous) = (settings.initial_step, false, None);
                                 continue;
                             }
@@ -1095,10 +1102,11 @@ impl Continuation {
                     let mut lowered = self.lower(model, &mut xr, reg, from, to, companion);
                     // Which regularisation a retry's failure is in, and its target.
                     let mut failed = (reg, to);
-                    while lowered.is_err() && retries.perturb(model, &mut self.stats) {
+                    while let Some(factor) = lowered.is_err().then(|| retries.perturb(model, &mut self.stats)).flatten()
+                    {
                         // Re-solve the stop with the path pinning perturbed
                         // and lower again from there (ε first, then η).
-                        log(|| format!("  lowering failed: retried with path η × (1 + {PERTURBATION:e})"));
+                        log(|| format!("  lowering failed: retried with path η × {factor}"));
                         model.physics.smoothing = path_smoothing;
                         xr.copy_from_slice(x);
                         self.restart(model, &xr);

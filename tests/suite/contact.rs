@@ -421,6 +421,57 @@ fn a_contact_path_whose_coarse_path_without_contact_crosses_falls_back_to_the_si
 }
 
 #[test]
+fn a_path_whose_basin_shrinks_below_the_smallest_step_passes_on_the_last_retry() {
+    // A random scan's set (twenty-ninth session): a stiff film (E = 200) at
+    // N = 200, whose contact path to Ṽ = 0.5 stalls at Ṽ = 0.6064: Γ2's
+    // pressed fold has a hairpin at the triple line (its node 196 within d̂
+    // of the segment after next), whose soft, strongly nonlinear mode
+    // leaves Newton a basin smaller than the smallest volume step (1e-7),
+    // and pseudo-arclength fails there too. Perturbing the path η in its
+    // last digits (the first two retries) repeats the stall; the last retry
+    // triples the path η — another path to the same stop — and passes.
+    // The stop's state must not cross, and must be the state of a path run
+    // at the tripled η from the start (the path η only shapes starting
+    // points; nearby folded minima differ by a few 1e-6 in p; that path
+    // passes after two retries of its own).
+    let mut p = params(1.7465, 1.948, -0.1958, 0.693);
+    p.gamma1 = 2.5129;
+    p.young = Some([200.0; 2]);
+    p.poisson = Some(0.303);
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let run = |factor: f64| {
+        let mut opts = with_contact(0.1);
+        opts.continuation.path_pinning *= factor;
+        let mut end = None;
+        let stats = evaporate(&reference, laws(&p), &[0.5], &opts, |s| {
+            if s.index.is_some() {
+                assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0, "the state crosses");
+                end = Some(state::summary(s.model, s.x));
+            }
+        })
+        .unwrap();
+        (end.expect("the state at Ṽ = 0.5"), stats)
+    };
+    let (retried, stats) = run(1.0);
+    let (tripled, tripled_stats) = run(3.0);
+    println!(
+        "p = {:.9} after {} retries ({} Newton iterations); from a tripled path η p = {:.9} ({} retries, {} iterations)",
+        retried.p,
+        stats.retries,
+        stats.newton_iterations,
+        tripled.p,
+        tripled_stats.retries,
+        tripled_stats.newton_iterations
+    );
+    assert_eq!(
+        stats.retries,
+        floatdrop::solver::continuation::PERTURBATIONS,
+        "the path no longer needs the last retry: the test no longer exercises it"
+    );
+    assert!((retried.p - tripled.p).abs() < 1e-5);
+}
+
+#[test]
 fn a_thousandfold_stage_that_stalls_at_a_pressed_fold_is_retried_and_ends_on_the_usual_state() {
     // Draw k = 20 of the bench's perturbations of the benchmark path (path
     // η × (1 + 20e-9), N = 200): its thousandfold stage ε = 1e-3 → 1e-6
