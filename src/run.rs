@@ -176,11 +176,12 @@ fn overview(
         // The reference is drawn under every current state; skip its own panel.
         panels.remove(0);
     }
-    figures::profile(&out.join("profiles"), &panels, problem.parameters.container_radius, "profiles")?;
+    let [profiles, tension_figure] = crate::output::OVERVIEW_FIGURES;
+    figures::profile(&out.join(profiles), &panels, problem.parameters.container_radius, "profiles")?;
     let tensions: Vec<(f64, &[Vec<crate::state::ElementState>; 2])> =
         currents.iter().filter_map(|s| s.elements.as_ref().map(|e| (s.record.volume_ratio, e))).collect();
     if !tensions.is_empty() {
-        figures::tensions(&out.join("tensions"), &tensions)?;
+        figures::tensions(&out.join(tension_figure), &tensions)?;
     }
     Ok(())
 }

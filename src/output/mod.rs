@@ -29,6 +29,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     })
 }
 
+/// Base names of a run's overview figures in its output directory (each
+/// as `.svg` and `.png`): all states' profiles, and their tensions.
+pub const OVERVIEW_FIGURES: [&str; 2] = ["profiles", "tensions"];
+
 /// Remove the states of an earlier `solve` from `out` (when its
 /// `summary.json` is floatdrop's): a state the new run does not reach must
 /// not look computed by it. Only floatdrop's own names go — `reference/`,
@@ -52,7 +56,9 @@ pub fn clear_previous_run(out: &Path) -> Result<(), OutputError> {
         let state = name == "reference"
             || name == "last_converged"
             || name.strip_prefix('v').is_some_and(|v| v.parse::<f64>().is_ok());
-        let figure = matches!(name.as_str(), "profiles.png" | "profiles.svg" | "tensions.png" | "tensions.svg");
+        let figure = name
+            .rsplit_once('.')
+            .is_some_and(|(base, ext)| OVERVIEW_FIGURES.contains(&base) && matches!(ext, "png" | "svg"));
         if state && path.join("nodes.csv").is_file() {
             std::fs::remove_dir_all(&path).map_err(err(&path))?;
         } else if figure && path.is_file() {

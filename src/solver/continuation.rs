@@ -1170,8 +1170,7 @@ impl Continuation {
     /// and from each a descent (Newton steps accepted only where they lower
     /// the merit), then Newton to convergence (where Newton fails below the
     /// saddle's potential, a rescue's long gradient flow from its last
-    /// iterate, [`ContinuationSettings::rescue_iterations`], at most twice
-    /// per exit); the first equilibrium
+    /// iterate, [`ContinuationSettings::rescue_iterations`]); the first equilibrium
     /// reached with no unstable mode whose potential is not above the
     /// saddle's beyond round-off is kept (else the one with fewest modes,
     /// no more than the saddle's, then lowest potential, strictly below),
@@ -1187,9 +1186,6 @@ impl Continuation {
         // Newton from its end is cheaper (paper-c 4375 → 3491 iterations
         // against 60, the same minima on the sweeps).
         let descent = NewtonSettings { descent_only: true, max_iterations: 20, ..self.settings.newton.clone() };
-        // Rescues of trials from below the saddle, at most two per exit
-        // (each may take `rescue_iterations`).
-        let mut rescues = 2;
         for round in 0..3 {
             // The first round, at the lowered state, without contact: the
             // base solver and its last Jacobian ([`Self::modes_at`]).
@@ -1223,8 +1219,7 @@ impl Continuation {
                     // Newton can fail from well below the saddle (a fold
                     // still reconfiguring): the long gradient flow of a
                     // rescue goes on from there.
-                    if r.is_err() && rescues > 0 && after < before - slack {
-                        rescues -= 1;
+                    if r.is_err() && after < before - slack {
                         let rescue = self.rescue_settings(&self.settings.newton);
                         r = self.solve_with(model, &mut xt, &rescue);
                         log(|| format!("  saddle: rescue from below it: {:?}", r.as_ref().map(|r| r.iterations)));

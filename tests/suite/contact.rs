@@ -240,6 +240,39 @@ fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
 }
 
 #[test]
+fn a_saddle_whose_exits_end_below_it_unconverged_is_left_by_their_rescues() {
+    // A random scan's set (thirty-first session, N = 200, a soft film
+    // E = 8, ν = 0.058, Γ1 taut throughout): its path to Ṽ = 0.15 (stops
+    // 0.7, 0.5, 0.3) lands on a saddle, one unstable mode. Of the exit's
+    // trials along the mode, several end below the saddle without
+    // converging (a fold still reconfiguring); only the first two were
+    // rescued by a long gradient flow, and the saddle was reported. Every
+    // trial that ends below it is rescued now, and one of them reaches a
+    // minimum: the reported state must be one, and intersection-free.
+    let mut p = params(2.2615, 2.384, 0.0672, 0.766);
+    p.gamma1 = 1.4843;
+    p.oil_depth = 3.0;
+    p.young = Some([8.0; 2]);
+    p.poisson = Some(0.058);
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let ratios = [0.7, 0.5, 0.3, 0.15];
+    let mut states = Vec::new();
+    evaporate(&reference, laws(&p), &ratios, &with_contact(0.1), |s| {
+        if let Some(k) = s.index {
+            let shape = s.model.layout.shape(s.x);
+            states.push((ratios[k], brute_force_crossings(&shape), state::unstable_modes(s.model, s.x)));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("(Ṽ, crossings, unstable modes): {states:?}");
+    assert_eq!(states.len(), 4);
+    for (v, crossings, modes) in states {
+        assert_eq!(crossings, 0, "the state at Ṽ = {v} crosses");
+        assert_eq!(modes, Some(0), "the state at Ṽ = {v} is not a minimum");
+    }
+}
+
+#[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     // Deep in contact, with a tight budget of 4 Newton iterations per
     // solve and path steps of at least 0.005, the path stops (at Ṽ = 0.0925
