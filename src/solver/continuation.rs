@@ -369,6 +369,11 @@ const STAGE_FACTOR: f64 = 10.0;
 /// N = 100: 425.0k against 419.9k iterations, 155 against 130 CPU-s).
 const BIG_STAGE_MIN_TIME_STEP: f64 = 1.0;
 
+/// Rounds of a saddle exit ([`Continuation::leave_saddle`]): each starts
+/// from the previous round's best trial, which has fewer unstable modes
+/// or lower potential, so the exit ends where no trial improves.
+const SADDLE_ROUNDS: usize = 8;
+
 /// Relative nudge of the target of a retried big lowering stage: it
 /// changes the iterates in their last digits and nothing physical (the
 /// next stage starts from the state at the nudged value).
@@ -1174,7 +1179,7 @@ impl Continuation {
     /// reached with no unstable mode whose potential is not above the
     /// saddle's beyond round-off is kept (else the one with fewest modes,
     /// no more than the saddle's, then lowest potential, strictly below),
-    /// at most three rounds. Returns the unstable
+    /// at most [`SADDLE_ROUNDS`] rounds. Returns the unstable
     /// modes left (`None`: unknown); `x` changes only to such a state.
     pub fn leave_saddle(&mut self, model: &mut Model, x: &mut Vec<f64>) -> Option<usize> {
         let potential = |m: &Model, x: &[f64]| {
@@ -1186,7 +1191,7 @@ impl Continuation {
         // Newton from its end is cheaper (paper-c 4375 → 3491 iterations
         // against 60, the same minima on the sweeps).
         let descent = NewtonSettings { descent_only: true, max_iterations: 20, ..self.settings.newton.clone() };
-        for round in 0..3 {
+        for round in 0..SADDLE_ROUNDS {
             // The first round, at the lowered state, without contact: the
             // base solver and its last Jacobian ([`Self::modes_at`]).
             let found = if round == 0 && model.contact().is_none() {

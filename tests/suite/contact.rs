@@ -239,6 +239,26 @@ fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
     assert_eq!(modes, Some(0), "the state is not a minimum");
 }
 
+/// The contact path of `p` at N = 200 through `ratios` completes, and
+/// every state it reports is intersection-free and a minimum.
+fn every_state_is_an_intersection_free_minimum(p: &floatdrop::config::Parameters, ratios: &[f64]) {
+    let reference = solve(p, &ReferenceOptions::new([200; 3])).unwrap();
+    let mut states = Vec::new();
+    evaporate(&reference, laws(p), ratios, &with_contact(0.1), |s| {
+        if let Some(k) = s.index {
+            let shape = s.model.layout.shape(s.x);
+            states.push((ratios[k], brute_force_crossings(&shape), state::unstable_modes(s.model, s.x)));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("(Ṽ, crossings, unstable modes): {states:?}");
+    assert_eq!(states.len(), ratios.len());
+    for (v, crossings, modes) in states {
+        assert_eq!(crossings, 0, "the state at Ṽ = {v} crosses");
+        assert_eq!(modes, Some(0), "the state at Ṽ = {v} is not a minimum");
+    }
+}
+
 #[test]
 fn a_saddle_whose_exits_end_below_it_unconverged_is_left_by_their_rescues() {
     // A random scan's set (thirty-first session, N = 200, a soft film
@@ -254,22 +274,22 @@ fn a_saddle_whose_exits_end_below_it_unconverged_is_left_by_their_rescues() {
     p.oil_depth = 3.0;
     p.young = Some([8.0; 2]);
     p.poisson = Some(0.058);
-    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
-    let ratios = [0.7, 0.5, 0.3, 0.15];
-    let mut states = Vec::new();
-    evaporate(&reference, laws(&p), &ratios, &with_contact(0.1), |s| {
-        if let Some(k) = s.index {
-            let shape = s.model.layout.shape(s.x);
-            states.push((ratios[k], brute_force_crossings(&shape), state::unstable_modes(s.model, s.x)));
-        }
-    })
-    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
-    println!("(Ṽ, crossings, unstable modes): {states:?}");
-    assert_eq!(states.len(), 4);
-    for (v, crossings, modes) in states {
-        assert_eq!(crossings, 0, "the state at Ṽ = {v} crosses");
-        assert_eq!(modes, Some(0), "the state at Ṽ = {v} is not a minimum");
-    }
+    every_state_is_an_intersection_free_minimum(&p, &[0.7, 0.5, 0.3, 0.15]);
+}
+
+#[test]
+fn a_saddle_exit_goes_on_while_its_rounds_make_progress() {
+    // A random scan's set (twenty-ninth session's seed, N = 200, E = 18):
+    // at Ṽ = 0.2 its lowering ends on a saddle with five unstable modes;
+    // the exit's rounds leave it for a lower two-mode saddle, a lower
+    // two-mode one again, then a one-mode one — each round's best trial
+    // has fewer modes or lower potential — and with three rounds the exit
+    // stopped there and the one-mode saddle was reported. A fourth round
+    // reaches a minimum: the reported state must be one.
+    let mut p = params(1.6023, 0.282, 0.0974, 0.656);
+    p.gamma1 = 2.4438;
+    p.poisson = Some(0.486);
+    every_state_is_an_intersection_free_minimum(&p, &[0.5, 0.3, 0.2]);
 }
 
 #[test]
