@@ -342,7 +342,7 @@ fn contact_limited(model: &Model, x: &[f64], dx: &[f64]) -> Vec<f64> {
 /// iterations, and a sixth stopped at ε = 7.3e-6); a retry draws again.
 /// The last retry takes another path: where a hairpin of a pressed fold
 /// makes the path's Newton basin smaller than the smallest volume step
-/// (docs/method.md §4, "A third retry"), last digits change nothing. The
+/// (docs/method.md §5, "A third retry"), last digits change nothing. The
 /// path η only shapes the starting points: reported states are at the model's η.
 pub const PERTURBATIONS: usize = PERTURBATION_FACTORS.len();
 
@@ -1107,8 +1107,8 @@ impl Continuation {
                     let mut lowered = self.lower(model, &mut xr, reg, from, to, companion);
                     // Which regularisation a retry's failure is in, and its target.
                     let mut failed = (reg, to);
-                    while let Some(factor) = lowered.is_err().then(|| retries.perturb(model, &mut self.stats)).flatten()
-                    {
+                    while lowered.is_err() {
+                        let Some(factor) = retries.perturb(model, &mut self.stats) else { break };
                         // Re-solve the stop with the path pinning perturbed
                         // and lower again from there (ε first, then η).
                         log(|| format!("  lowering failed: retried with path η × {factor}"));
