@@ -356,7 +356,7 @@ mod tests {
                 }
             }
         }
-        Profile { points }
+        Profile { points, meniscus: Vec::new() }
     }
 
     #[test]

@@ -14,7 +14,16 @@
 //! e_i(θ, δ) = ℓ · d_c(i)(|r_i|/ℓ, z_i/ℓ + δ),
 //!
 //! d_c the signed distance to the polyline of cap c (exposed points to Γ1,
-//! submerged ones to Γ2). Levenberg–Marquardt on Σ e_i² with a
+//! submerged ones to Γ2); and for the oil-surface points beside the drop
+//! (the profile's `meniscus` curve, when it has one)
+//!
+//! e_j(θ, δ) = ℓ · (z_j/ℓ + δ − ẑ3(|r_j|/ℓ)),
+//!
+//! ẑ3(r) = max over r' ∈ [r, R] of z3(r') − z_T, the height at which a level
+//! line of sight at distance r from the axis sees the surface
+//! ([`visible_meniscus_height`]). θw acts on the drop only through the
+//! meniscus, so the drop's outline alone determines it poorly; the surface
+//! points determine it (and Bo, through the capillary length). Levenberg–Marquardt on Σ e_i² with a
 //! central-difference Jacobian (one reference solve per column and side;
 //! δ moves no solve), stopped when the step and the relative change of the
 //! cost fall below 1e-9. Standard errors from s²(JᵀJ)⁻¹, s² = Σe²/(n − p):
@@ -27,9 +36,10 @@
 //! Sci. 196, 136 (1997) for profile fitting of drops (ADSA).
 
 use crate::config::{Parameters, Problem};
-use crate::geometry::{EXPOSED, Point, SUBMERGED, Shape};
+use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape};
 use crate::reference::{self, ReferenceOptions};
 use crate::sideview::Profile;
+use crate::sideview::render::visible_meniscus_height;
 
 /// A parameter that can be fitted (a key of the configuration).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -145,6 +155,8 @@ pub struct Fit {
     pub max_mm: f64,
     /// Outline points used.
     pub points: usize,
+    /// Oil-surface points used (the profile's `meniscus` curve; 0 without).
+    pub meniscus_points: usize,
     /// Levenberg–Marquardt iterations.
     pub iterations: usize,
     /// Reference solves.
@@ -158,7 +170,8 @@ pub struct Fit {
     /// The fitted parameters (the configuration's, with the free ones replaced).
     #[serde(skip)]
     pub parameters: Parameters,
-    /// Residual per point, mm, in profile order (for the figure).
+    /// Residual per point, mm, in profile order (for the figure): the
+    /// outline's, then the oil surface's.
     #[serde(skip)]
     pub residuals: Vec<f64>,
     /// The fitted caps Γ1, Γ2 (units of ℓ, triple line at z = 0).
@@ -193,11 +206,12 @@ fn scaled_points(profile: &Profile) -> Result<(Vec<(usize, Point)>, f64), FitErr
         return Err(FitError::Profile(format!("volume of revolution {volume} mm³: must be positive")));
     }
     let ell = volume.cbrt();
-    let mut out = Vec::with_capacity(profile.points.len());
+    let mut out = Vec::with_capacity(profile.points.len() + profile.meniscus.len());
     for p in &profile.points {
         let cap = if p.curve == "exposed" { EXPOSED } else { SUBMERGED };
         out.push((cap, Point::new(p.r.abs() / ell, p.z / ell)));
     }
+    out.extend(profile.meniscus.iter().map(|p| (MENISCUS, Point::new(p.r.abs() / ell, p.z / ell))));
     if !out.iter().any(|(c, _)| *c == EXPOSED) || !out.iter().any(|(c, _)| *c == SUBMERGED) {
         return Err(FitError::Profile("needs points on both the exposed and the submerged cap".into()));
     }
@@ -232,10 +246,10 @@ fn with_free(base: &Parameters, free: &[Free], theta: &[f64]) -> Parameters {
     p
 }
 
-/// The caps of a reference state with the triple line at z = 0.
-fn caps(shape: &Shape) -> [Vec<Point>; 2] {
+/// The caps and the meniscus of a reference state with the triple line at z = 0.
+fn curves(shape: &Shape) -> [Vec<Point>; 3] {
     let zt = shape.triple().z;
-    [EXPOSED, SUBMERGED].map(|c| shape.curves[c].iter().map(|q| Point::new(q.r, q.z - zt)).collect())
+    [EXPOSED, SUBMERGED, MENISCUS].map(|c| shape.curves[c].iter().map(|q| Point::new(q.r, q.z - zt)).collect())
 }
 
 /// Fit the `free` parameters of `problem` (its values are the start) to
@@ -296,17 +310,24 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
     // there is no state to compare with: such a trial is refused as a
     // failed solve is (the energy's sin θw would otherwise let θw wander
     // by multiples of 2π).
-    let mut shape_at = |theta: &[f64]| -> Option<[Vec<Point>; 2]> {
+    let mut shape_at = |theta: &[f64]| -> Option<[Vec<Point>; 3]> {
         let params = with_free(&problem.parameters, free, theta);
         params.check_lens().ok()?;
         solves += 1;
-        reference::solve(&params, &opts).ok().map(|s| caps(&s.shape()))
+        reference::solve(&params, &opts).ok().map(|s| curves(&s.shape()))
     };
-    let residuals = |c: &[Vec<Point>; 2], offset: f64| -> Vec<f64> {
+    // Outline points: signed distances to their cap; surface points: the
+    // height above the surface a line of sight at their r sees.
+    let residuals = |c: &[Vec<Point>; 3], offset: f64| -> Vec<f64> {
         points
             .iter()
-            .map(|(cap, q)| {
-                ell * signed_distance(&c[if *cap == EXPOSED { 0 } else { 1 }], Point::new(q.r, q.z + offset))
+            .map(|&(curve, q)| {
+                let q = Point::new(q.r, q.z + offset);
+                ell * match curve {
+                    MENISCUS => q.z - visible_meniscus_height(&c[2], q.r),
+                    EXPOSED => signed_distance(&c[0], q),
+                    _ => signed_distance(&c[1], q),
+                }
             })
             .collect()
     };
@@ -427,14 +448,15 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
         length_unit_mm: ell,
         rms_mm: (cost(&e) / n as f64).sqrt(),
         max_mm: e.iter().fold(0.0, |m: f64, v| m.max(v.abs())),
-        points: n,
+        points: n - profile.meniscus.len(),
         iterations,
         solves,
         correlations,
         warnings: Vec::new(),
         parameters,
         residuals: e,
-        caps: current,
+        meniscus_points: profile.meniscus.len(),
+        caps: [current[0].clone(), current[1].clone()],
     })
 }
 

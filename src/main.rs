@@ -128,6 +128,11 @@ enum Command {
         /// measures.csv of the sequence: fitted.toml's volume_ratios become its frames' V/V0.
         #[arg(long)]
         volumes: Option<PathBuf>,
+        /// Fit the drop's outline only, not the oil surface beside it (the
+        /// profile's meniscus points): where walls, the container's edge or
+        /// a curved glass distort the surface line.
+        #[arg(long)]
+        outline_only: bool,
     },
     /// Measured profiles against the shapes predicted for their volumes
     /// (`solve` of a fit's fitted.toml): distances per profile, overlays.
@@ -261,7 +266,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Fit { profile, config, free, out, volumes } => {
+        Command::Fit { profile, config, free, out, volumes, outline_only } => {
             let free = floatdrop::fit::Free::parse_list(&free).map_err(anyhow::Error::msg)?;
             let file = config.display().to_string();
             let text = std::fs::read_to_string(&config).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
@@ -271,7 +276,10 @@ fn run(command: Command) -> anyhow::Result<()> {
                     "{file}: [dimensional]: fit needs the non-dimensional keys (gamma1 … oil_depth), the ones it estimates"
                 );
             }
-            let data = floatdrop::sideview::Profile::load(&profile).map_err(anyhow::Error::msg)?;
+            let mut data = floatdrop::sideview::Profile::load(&profile).map_err(anyhow::Error::msg)?;
+            if outline_only {
+                data.meniscus.clear();
+            }
             let pname = profile.display().to_string();
             let fit = floatdrop::fit::fit(&problem, &data, &free).map_err(|e| anyhow::anyhow!("{pname}: {e}"))?;
             let ratios = match &volumes {
@@ -289,11 +297,12 @@ fn run(command: Command) -> anyhow::Result<()> {
                 sayln!("{:>14} = {:>12.6} ± {:.1e}   (start {})", est.name, est.value, est.standard_error, est.start);
             }
             sayln!(
-                "ℓ = {:.5} mm from the profile's volume; rms residual {:.2e} mm (max {:.2e}) over {} points; {} iterations",
+                "ℓ = {:.5} mm from the profile's volume; rms residual {:.2e} mm (max {:.2e}) over {} outline and {} oil-surface points; {} iterations",
                 fit.length_unit_mm,
                 fit.rms_mm,
                 fit.max_mm,
                 fit.points,
+                fit.meniscus_points,
                 fit.iterations
             );
             sayln!("wrote {} (solve it to predict the deflated shapes)", out.join("fitted.toml").display());

@@ -131,6 +131,10 @@ pub struct Extraction {
     pub measures: Measures,
     /// Flat spots: (row, left x, right x) of the bottom and top flat segments, px.
     pub flat_segments: [Option<(f64, f64, f64)>; 2],
+    /// The oil surface beside a floating drop, one point per column from
+    /// beside the drop outwards ([`meniscus_line`]); empty for other
+    /// geometries.
+    pub meniscus: Vec<Edge>,
 }
 
 /// Measures of one image (lengths in mm, volumes in mm³ = µL).
@@ -668,7 +672,7 @@ const MIN_TILT: f64 = 8.7e-4;
 /// The oil surface's slope angle in a photo of a floating drop, rad (y
 /// down; positive: the surface falls to the right): at columns mirrored
 /// about the drop's centre, d to its left and right, the strongest vertical
-/// edge in the drop window's rows lies at y_L(d) and y_R(d); the meniscus
+/// edge above the drop window's bottom lies at y_L(d) and y_R(d); the meniscus
 /// is symmetric about the axis, so (y_R − y_L)/(2d) is the tilt at every
 /// d, whatever the meniscus shape. The median over d (walls, noise and
 /// the container's own edges are outliers); `None` with fewer than 20
@@ -677,8 +681,11 @@ fn surface_tilt(n: &[f32], w: u32, h: u32, window: (u32, u32, u32, u32)) -> Opti
     let (x0, y0, ww, wh) = window;
     let axis = x0 as f64 + 0.5 * ww as f64;
     let grad = |x: u32, y: u32| vertical_edge(n, w, h, x, y, 1);
+    // From the frame's top down to the drop's bottom: where the surface
+    // rises to the wall a line of sight sees it at the wall's height, above
+    // the drop's window (its dip next to the drop hidden).
     let strongest = |x: u32| -> Option<f64> {
-        let (lo, hi) = (y0.max(3), (y0 + wh).min(h.saturating_sub(4)));
+        let (lo, hi) = (3, (y0 + wh).min(h.saturating_sub(4)));
         let (mut best, mut by) = (0.0f32, lo);
         for y in lo..hi {
             let g = grad(x, y).abs();
@@ -785,7 +792,71 @@ fn extract_in(
         *x0 += dx;
         *x1 += dx;
     }
+    if opts.geometry == Geometry::Floating {
+        ex.meniscus = meniscus_line(img, &ex);
+    }
     Ok(ex)
+}
+
+/// Columns beside the silhouette where the oil-surface trace starts, px:
+/// past the blur of the drop's edge.
+const MENISCUS_CLEARANCE: f64 = 12.0;
+
+/// The oil surface of a floating drop's photo, traced across the frame:
+/// from [`MENISCUS_CLEARANCE`] beside the silhouette's widest point
+/// outwards on each side, per column the sub-pixel row of the strongest
+/// air-over-oil edge (bright above, darker below; the mean of 5 columns)
+/// within 3 px of the previous column's (the first anywhere in its
+/// column: where the surface rises to the wall, the line of sight sees it
+/// at the wall's height, above the triple line); a side ends at the frame or where the edge fades below a
+/// quarter of its median over the first 20 columns (a wall, the
+/// container's rim). What the camera sees is the highest surface point
+/// along each line of sight, which [`crate::sideview::render::visible_meniscus_height`]
+/// models.
+pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
+    let (w, h) = img.dimensions();
+    let at = |x: u32, y: u32| img.get_pixel(x, y).0[0] as f32;
+    // Air above oil: the two rows above minus the two below, 5 columns.
+    let strength = |x: u32, y: i64| -> f32 {
+        if y < 2 || y + 2 >= h as i64 || x < 2 || x + 2 >= w {
+            return 0.0;
+        }
+        let y = y as u32;
+        (x - 2..=x + 2).map(|xx| at(xx, y - 1) + at(xx, y - 2) - at(xx, y + 1) - at(xx, y + 2)).sum::<f32>() / 10.0
+    };
+    let half = ex.outline.iter().map(|e| (e.x - ex.axis_x).abs()).fold(0.0, f64::max);
+    let mut out = Vec::new();
+    for dir in [-1.0f64, 1.0] {
+        let start = ex.axis_x + dir * (half + MENISCUS_CLEARANCE);
+        let (mut y, mut reach) = (ex.cut_y.round() as i64, h as i64);
+        let mut strengths: Vec<f32> = Vec::new();
+        let mut x = start.round() as i64;
+        while x >= 2 && x + 2 < w as i64 {
+            let xu = x as u32;
+            let (mut best, mut by) = (f32::NEG_INFINITY, y);
+            for yy in (y - reach).max(3)..=(y + reach).min(h as i64 - 4) {
+                let g = strength(xu, yy);
+                if g > best {
+                    (best, by) = (g, yy);
+                }
+            }
+            if strengths.len() >= 20 {
+                let mut first = strengths[..20].to_vec();
+                if best < 0.25 * median(&mut first).unwrap_or(0.0) {
+                    break;
+                }
+            }
+            if best <= 0.0 {
+                break;
+            }
+            strengths.push(best);
+            let off = peak_offset(strength(xu, by - 1), best, strength(xu, by + 1));
+            out.push(Edge { x: x as f64 + 0.5, y: by as f64 + 0.5 + off as f64 });
+            (y, reach) = (by, 3);
+            x += dir as i64;
+        }
+    }
+    out
 }
 
 /// The window (x0, y0, w, h) of the largest dark region of `half` (the
@@ -1004,5 +1075,6 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
         outline,
         measures,
         flat_segments,
+        meniscus: Vec::new(),
     })
 }

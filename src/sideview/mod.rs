@@ -6,11 +6,15 @@
 //! - `DIR/<name>.profile.csv`: the outline in mm about the symmetry axis,
 //!   z up from the cut line (the triple line of a floating drop): columns
 //!   `curve,side,r,z` with curve `exposed` (above the cut) or `submerged`
-//!   (below), side `left`/`right`; comment lines start with `#` and record
+//!   (below), side `left`/`right`, then for a floating drop the oil
+//!   surface beside it as curve `meniscus` (the surface a line of sight
+//!   at distance r from the axis sees, [`extract::meniscus_line`]);
+//!   comment lines start with `#` and record
 //!   the file, scale, axis and cut line. [`Profile::load`] reads it back
 //!   (the input of fitting).
-//! - `DIR/<name>.overlay.png`: the photo with the outline (green), axis
-//!   (blue), cut line and triple points (yellow), flat spots (red).
+//! - `DIR/<name>.overlay.png`: the photo with the outline (green), the oil
+//!   surface traced beside it (cyan), axis (blue), cut line and triple
+//!   points (yellow), flat spots (red).
 //! - `DIR/measures.csv`: one row per image (file, time, status, error,
 //!   volume, left/right volumes, asymmetry, height, width, triple radius,
 //!   flat-spot diameters, axis and cut rows in px, the camera tilt
@@ -31,8 +35,11 @@ use std::path::{Path, PathBuf};
 /// An extracted profile read back from its CSV.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Profile {
-    /// (curve, side, r, z) in mm, z up from the cut line.
+    /// The drop's outline: (curve, side, r, z) in mm, z up from the cut line.
     pub points: Vec<ProfilePoint>,
+    /// The oil surface beside the drop (curve `meniscus`), same frame;
+    /// empty where the photo had none or the CSV predates it.
+    pub meniscus: Vec<ProfilePoint>,
 }
 
 /// One point of a [`Profile`].
@@ -64,13 +71,23 @@ impl Profile {
                 }
             })
             .collect();
-        Self { points }
+        let meniscus = ex
+            .meniscus
+            .iter()
+            .map(|e| ProfilePoint {
+                curve: "meniscus".into(),
+                side: if e.x < ex.axis_x { "left" } else { "right" }.into(),
+                r: (e.x - ex.axis_x).abs() * scale,
+                z: (ex.cut_y - e.y) * scale,
+            })
+            .collect();
+        Self { points, meniscus }
     }
 
     /// CSV text (see the module docs).
     pub fn to_csv(&self, header: &str) -> String {
         let mut out = format!("# {header}\ncurve,side,r,z\n");
-        for p in &self.points {
+        for p in self.points.iter().chain(&self.meniscus) {
             out += &format!("{},{},{:.6},{:.6}\n", p.curve, p.side, p.r, p.z);
         }
         out
@@ -110,23 +127,32 @@ impl Profile {
             }
             None => return Err(format!("{name}: empty: expected the header `curve,side,r,z` and points")),
         }
-        let mut points = Vec::new();
+        let (mut points, mut meniscus) = (Vec::new(), Vec::new());
         for (k, line) in lines {
             let f: Vec<&str> = line.split(',').collect();
-            let bad = || format!("{name}: line {}: expected curve,side,r,z with numbers r, z: `{line}`", k + 1);
-            if f.len() != 4 || !matches!(f[0], "exposed" | "submerged") || !matches!(f[1], "left" | "right") {
+            let bad = || {
+                format!(
+                    "{name}: line {}: expected curve,side,r,z (curve exposed, submerged or meniscus; side left or right; numbers r, z): `{line}`",
+                    k + 1
+                )
+            };
+            if f.len() != 4
+                || !matches!(f[0], "exposed" | "submerged" | "meniscus")
+                || !matches!(f[1], "left" | "right")
+            {
                 return Err(bad());
             }
             let (r, z): (f64, f64) = (f[2].parse().map_err(|_| bad())?, f[3].parse().map_err(|_| bad())?);
             if !(r.is_finite() && z.is_finite()) {
                 return Err(format!("{name}: line {}: r, z must be finite numbers: `{line}`", k + 1));
             }
-            points.push(ProfilePoint { curve: f[0].into(), side: f[1].into(), r, z });
+            let point = ProfilePoint { curve: f[0].into(), side: f[1].into(), r, z };
+            if f[0] == "meniscus" { meniscus.push(point) } else { points.push(point) }
         }
         if points.is_empty() {
-            return Err(format!("{name}: no points after the header"));
+            return Err(format!("{name}: no outline points after the header"));
         }
-        Ok(Self { points })
+        Ok(Self { points, meniscus })
     }
 }
 
@@ -165,11 +191,13 @@ pub fn overlay(img: &image::DynamicImage, ex: &Extraction) -> RgbImage {
         out = extract::levelled(&out, ex.tilt, (ex.tilt_centre.0 as f32, ex.tilt_centre.1 as f32));
     }
     let (w, h) = out.dimensions();
-    let green = Rgb([0, 200, 0]);
-    for e in &ex.outline {
-        let (x, y) = (e.x.floor() as i64, e.y.floor() as i64);
-        if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
-            out.put_pixel(x as u32, y as u32, green);
+    let (green, cyan) = (Rgb([0, 200, 0]), Rgb([0, 190, 220]));
+    for (points, colour) in [(&ex.outline, green), (&ex.meniscus, cyan)] {
+        for e in points {
+            let (x, y) = (e.x.floor() as i64, e.y.floor() as i64);
+            if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+                out.put_pixel(x as u32, y as u32, colour);
+            }
         }
     }
     let blue = Rgb([40, 80, 255]);

@@ -4,8 +4,10 @@
 //! The camera looks horizontally at the axisymmetric scene, orthographic.
 //! The drop's silhouette at height z is |x| ≤ w(z), w the largest radius at
 //! which the meridian polygon Γ1 ∪ Γ2 meets the height z (an annular section
-//! still hides the whole chord). The oil surface is drawn at the meniscus
-//! height z3(max(|x|, r_T)), an edge between the air and oil grey levels;
+//! still hides the whole chord). The oil surface is drawn where a line of
+//! sight at lateral offset x sees it: at the highest meniscus point it
+//! passes, max over r ∈ [max(|x|, r_T), R] of z3(r)
+//! ([`visible_meniscus_height`]), an edge between the air and oil grey levels;
 //! the drop is dark in front of both. Pixel values are exact area coverages
 //! along x and 8-fold supersampled along z, then optionally blurred
 //! (Gaussian, σ in px) and corrupted by seeded Gaussian noise (σ in grey
@@ -101,18 +103,25 @@ pub fn drop_polygon(shape: &Shape) -> Vec<Point> {
     p
 }
 
-/// Height of the meniscus Γ3 at radius r (r ≥ r_T; clamped to its ends).
-fn meniscus_height(shape: &Shape, r: f64) -> f64 {
-    let m = &shape.curves[MENISCUS];
-    // Γ3 runs from the wall (large r) to the triple line.
-    for w in m.windows(2) {
+/// Height at which a horizontal line of sight at distance r from the axis
+/// (r ≥ r_T) sees the oil surface: the highest point of the meniscus
+/// polyline `meniscus` (Γ3, from the wall to the triple line) at radii
+/// from r out to the wall — the line passes them all, in front of the axis
+/// and behind it. Where z3 falls from the triple line to the wall this is
+/// z3(r); where it rises towards the wall, the wall's height hides the
+/// dip nearer the drop. Clamped to the triple line's radius below it.
+pub fn visible_meniscus_height(meniscus: &[Point], r: f64) -> f64 {
+    // Running maximum from the wall inwards, then the segment holding r.
+    let mut highest = f64::NEG_INFINITY;
+    for w in meniscus.windows(2) {
         let (a, b) = (w[0], w[1]);
+        highest = highest.max(a.z);
         let (lo, hi) = (a.r.min(b.r), a.r.max(b.r));
         if r >= lo && r <= hi && hi > lo {
-            return a.z + (r - a.r) / (b.r - a.r) * (b.z - a.z);
+            return highest.max(a.z + (r - a.r) / (b.r - a.r) * (b.z - a.z));
         }
     }
-    if r >= m[0].r { m[0].z } else { m[m.len() - 1].z }
+    if r >= meniscus[0].r { meniscus[0].z } else { meniscus.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max) }
 }
 
 /// Render `shape` (the truth's flat-spot diameters given by the caller, from
@@ -151,7 +160,7 @@ pub fn render(shape: &Shape, flat: (f64, f64), opts: &RenderOptions) -> (GrayIma
         for k in 0..SUB {
             let x = i as f64 + (k as f64 + 0.5) / SUB as f64;
             let r = ((x - axis_x).abs() / s).max(triple.r);
-            let y = y_of(meniscus_height(shape, r));
+            let y = y_of(visible_meniscus_height(&shape.curves[MENISCUS], r));
             // Oil below the surface (larger y).
             for j in (y.floor().max(0.0) as usize)..h {
                 let f = ((j as f64 + 1.0) - y.max(j as f64)).clamp(0.0, 1.0);
@@ -204,6 +213,26 @@ pub fn render(shape: &Shape, flat: (f64, f64), opts: &RenderOptions) -> (GrayIma
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_oil_surface_is_seen_at_the_highest_meniscus_point_of_each_line_of_sight() {
+        // Falling from the triple line (r = 1) to the wall (r = 3): z3 itself.
+        let falling = [Point::new(3.0, 1.8), Point::new(2.0, 1.9), Point::new(1.0, 2.0)];
+        for (r, z) in [(1.0, 2.0), (1.5, 1.95), (2.5, 1.85), (3.0, 1.8), (4.0, 1.8)] {
+            assert!((visible_meniscus_height(&falling, r) - z).abs() < 1e-14, "r = {r}");
+        }
+        // A dip between the drop and a higher wall: the wall's height hides
+        // it from every line of sight that passes the wall higher up.
+        let dip = [Point::new(3.0, 2.1), Point::new(2.0, 1.9), Point::new(1.0, 2.0)];
+        for (r, z) in [(1.0, 2.1), (1.5, 2.1), (2.5, 2.1), (3.0, 2.1)] {
+            assert!((visible_meniscus_height(&dip, r) - z).abs() < 1e-14, "r = {r}");
+        }
+        // Rising above the wall towards the drop, with a bump beyond it.
+        let bump = [Point::new(3.0, 1.8), Point::new(2.0, 2.2), Point::new(1.5, 1.9), Point::new(1.0, 2.0)];
+        for (r, z) in [(2.5, 2.0), (2.0, 2.2), (1.2, 2.2)] {
+            assert!((visible_meniscus_height(&bump, r) - z).abs() < 1e-14, "r = {r}");
+        }
+    }
 
     #[test]
     fn coverage_integrates_to_the_silhouette_area() {

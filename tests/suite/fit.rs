@@ -35,7 +35,7 @@ fn data() -> Profile {
             }
         }
     }
-    Profile { points }
+    Profile { points, meniscus: Vec::new() }
 }
 
 #[test]
@@ -153,22 +153,48 @@ fn with_the_wall_angle_free_gamma2_comes_back_from_a_start_off_by_a_tenth() {
     // and γ2 6 % high, the second left (−π/2, π/2) (θw ≡ 2.8 mod 2π) and
     // stopped without a state; fitted first without θw, then jointly, all
     // come back to sub-pixel residuals and γ2 within 0.2 %. θw is another
-    // matter: the first profile does not determine it (it trades off
-    // against γ2, correlation 0.999, standard error 0.35) and the warnings
-    // say so; the second ends 0.66 off with a standard error of 0.075 and
-    // no warning (the standard errors are lower bounds: pixel-scale errors
-    // shared by neighbouring points); the third (Bo = 3.3 in a narrow
-    // container) gives θw to 0.01.
+    // matter for the drop's outline alone: the first profile does not
+    // determine it (it trades off against γ2, correlation 0.998, standard
+    // error 0.22, 0.17 off) and the warnings say so; the second ends 0.036
+    // off with a standard error of 0.029 and no warning (the standard
+    // errors are lower bounds: pixel-scale errors shared by neighbouring
+    // points); the third (Bo = 3.3 in a narrow container) gives θw to 1e-4.
+    // With the oil surface beside the drop (the profile's meniscus points,
+    // ≈ 850 columns) all three give θw within 0.006, standard errors
+    // 5e-5 … 1.7e-3, without a warning.
     for (case, determined) in [
         ([1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], Some(false)),
         ([1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], None),
         ([1.6567, 1.66, 3.324, 0.619, -0.1745, 2.0, 2.0], Some(true)),
     ] {
         let truth = case_problem(case);
-        let (profile, scale) = rendered(&truth, 1);
+        let (mut profile, scale) = rendered(&truth, 1);
         let mut start = truth.clone();
         start.parameters.gamma2 += 0.1;
         start.parameters.wall_angle = 0.0;
+        // With the oil surface beside the drop θw is determined in all three.
+        let with = fit(&start, &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
+        println!(
+            "with the meniscus ({} points): γ2 = {:.5} ± {:.1e}, θw = {:.5} ± {:.1e}, rms {:.2} px, warnings {:?}",
+            with.meniscus_points,
+            with.estimates[0].value,
+            with.estimates[0].standard_error,
+            with.estimates[1].value,
+            with.estimates[1].standard_error,
+            with.rms_mm * scale,
+            with.warnings
+        );
+        assert!(with.meniscus_points > 500, "{} surface points", with.meniscus_points);
+        assert!(with.warnings.is_empty(), "{:?}", with.warnings);
+        assert!(with.rms_mm * scale < 0.5, "rms residual {:.2} px", with.rms_mm * scale);
+        assert!(
+            (with.estimates[1].value - case[4]).abs() < 0.01,
+            "θw = {} against {}",
+            with.estimates[1].value,
+            case[4]
+        );
+        assert!((with.estimates[0].value / case[1] - 1.0).abs() < 2e-3);
+        profile.meniscus.clear();
         let f = fit(&start, &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
         let (g2, tw) = (&f.estimates[0], &f.estimates[1]);
         let rms_px = f.rms_mm * scale;
@@ -194,5 +220,51 @@ fn with_the_wall_angle_free_gamma2_comes_back_from_a_start_off_by_a_tenth() {
         if determined == Some(true) {
             assert!((tw.value - case[4]).abs() < 0.01, "θw = {} against {}", tw.value, case[4]);
         }
+    }
+}
+
+#[test]
+fn the_oil_surface_beside_the_drop_is_measured_where_lines_of_sight_see_it() {
+    // A level camera sees, at lateral offset x, the highest meniscus point
+    // the line of sight passes: z3(|x|) where the surface falls towards the
+    // wall (θw < 0), the wall's height where it rises to it (θw > 0, the dip
+    // next to the drop hidden). Rendered that way (blur 1 px, noise 3), the
+    // extracted surface points lie on the model's visible surface to a
+    // fraction of a pixel on both sides, across the frame, and they fix θw
+    // in a fit from γ2 + 0.1 and θw = 0.
+    use floatdrop::geometry::MENISCUS;
+    use floatdrop::sideview::render::visible_meniscus_height;
+    for wall_angle in [-0.2, 0.2] {
+        let truth = problem(1.9, wall_angle, 100);
+        let (profile, scale) = rendered(&truth, 2);
+        let shape = solve(&truth.parameters, &ReferenceOptions::new([100; 3])).unwrap().shape();
+        // ℓ in mm (the profile's volume is ℓ³ at Ṽ = 1), heights from the triple line.
+        let ell = profile.volume().cbrt();
+        let zt = shape.triple().z;
+        let px: Vec<f64> = profile
+            .meniscus
+            .iter()
+            .map(|p| (p.z / ell - (visible_meniscus_height(&shape.curves[MENISCUS], p.r / ell) - zt)) * ell * scale)
+            .collect();
+        let sides = ["left", "right"].map(|s| profile.meniscus.iter().filter(|p| p.side == s).count());
+        // The cut line (the extracted triple line) has its own sub-pixel
+        // error, shared by every point: the fit's offset takes it.
+        let mean = px.iter().sum::<f64>() / px.len() as f64;
+        let rms = (px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64).sqrt();
+        let reach = profile.meniscus.iter().map(|p| p.r).fold(0.0, f64::max) / ell;
+        let mut start = truth.clone();
+        start.parameters.gamma2 += 0.1;
+        start.parameters.wall_angle = 0.0;
+        let f = fit(&start, &profile, &[Free::Gamma2, Free::WallAngle]).unwrap();
+        println!(
+            "θw = {wall_angle}: {sides:?} surface points out to r = {reach:.2} ℓ, {rms:.3} px rms about {mean:+.3} px from the \
+             visible surface; fitted θw = {:.5} ± {:.1e}, γ2 = {:.5}",
+            f.estimates[1].value, f.estimates[1].standard_error, f.estimates[0].value
+        );
+        assert!(sides.iter().all(|&n| n > 300), "{sides:?} surface points");
+        assert!(reach > 2.0, "the surface traced to r = {reach} ℓ only");
+        assert!(rms < 0.3 && mean.abs() < 0.5, "{rms} px rms about {mean} px from the visible surface");
+        assert!((f.estimates[1].value - wall_angle).abs() < 2e-3, "θw = {}", f.estimates[1].value);
+        assert!((f.estimates[0].value / 1.9 - 1.0).abs() < 1e-3, "γ2 = {}", f.estimates[0].value);
     }
 }

@@ -238,3 +238,38 @@ fn the_triple_line_of_a_drop_sunk_deep_is_found_in_the_top_tenth_of_its_height()
         assert!(dr.abs() < 1.5 && dy.abs() < 1.5, "blur {blur}: triple line off by {dr:.2} px in r, {dy:.2} px in z");
     }
 }
+
+#[test]
+fn an_oil_surface_seen_at_the_wall_above_the_drop_is_not_taken_for_a_tilt() {
+    // θw = 0.36: the oil rises to the wall, and a level camera sees the
+    // surface at the wall's height along every line of sight — above the
+    // drop's top here (a random scan's reference), outside the drop's
+    // window. The tilt search looked only at the window's rows, took noise
+    // for the surface and "levelled" the photo by −0.17°; searched from the
+    // frame's top down to the drop's bottom, the level photo is left as it
+    // is and its triple line found to a fraction of a pixel, and the surface
+    // traced beside the drop is level on both sides.
+    let text = "gamma1 = 2.8768\ngamma2 = 2.2487\nbond = 0.646\ndensity_ratio = 0.253\nwall_angle = 0.3608\n\
+                container_radius = 5.0\noil_depth = 2.0\nvolume_ratios = []\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, None, &opts).unwrap();
+    let ex = extract(&img, &options(t.scale)).unwrap();
+    let dr = (ex.measures.triple_radius - t.triple_radius) * t.scale;
+    let side = |left: bool| -> Vec<f64> { ex.meniscus.iter().filter(|e| (e.x < ex.axis_x) == left).map(|e| e.y).collect() };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (l, r) = (side(true), side(false));
+    let above = ex.outline.iter().map(|e| e.y).fold(f64::INFINITY, f64::min) - mean(&l);
+    println!(
+        "tilt {:.4}°, triple radius {dr:+.2} px; surface rows left {:.2}, right {:.2} ({} / {} columns), {above:.1} px above the drop's top",
+        ex.tilt.to_degrees(),
+        mean(&l),
+        mean(&r),
+        l.len(),
+        r.len()
+    );
+    assert!(above > 5.0, "the surface is not above the drop's top: the test no longer covers the case");
+    assert_eq!(ex.tilt, 0.0);
+    assert!(dr.abs() < 0.5, "triple radius {dr:.2} px off");
+    assert!((mean(&l) - mean(&r)).abs() < 0.3, "the surface's two sides at rows {} and {}", mean(&l), mean(&r));
+}
