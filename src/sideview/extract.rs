@@ -39,6 +39,8 @@
 //!    patch does: no bending stiffness) or p = 2 (joined smoothly), a and p
 //!    by least squares (a on a 0.1 px grid); the diameter 2a is reported, 0
 //!    when a < 3 px (the flatness tolerance: a spherical cap fits with a ≈ 0).
+//! 6. **Oil surface** (floating): traced across the frame beside the drop
+//!    ([`meniscus_line`]), the data that determine θw in a fit.
 
 use image::GrayImage;
 use imageproc::distance_transform::Norm;
