@@ -802,7 +802,7 @@ fn extract_in(
 
 /// Columns beside the silhouette where the oil-surface trace starts, px:
 /// past the blur of the drop's edge.
-const MENISCUS_CLEARANCE: f64 = 12.0;
+pub const MENISCUS_CLEARANCE: f64 = 12.0;
 
 /// The oil surface of a floating drop's photo, traced across the frame:
 /// from [`MENISCUS_CLEARANCE`] beside the silhouette's widest point

@@ -372,7 +372,7 @@ const BIG_STAGE_MIN_TIME_STEP: f64 = 1.0;
 /// Rounds of a saddle exit ([`Continuation::leave_saddle`]): each starts
 /// from the previous round's best trial, which has fewer unstable modes
 /// or lower potential, so the exit ends where no trial improves.
-const SADDLE_ROUNDS: usize = 8;
+pub const SADDLE_ROUNDS: usize = 8;
 
 /// Relative nudge of the target of a retried big lowering stage: it
 /// changes the iterates in their last digits and nothing physical (the
