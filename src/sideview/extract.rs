@@ -831,7 +831,8 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
     for dir in [-1.0f64, 1.0] {
         let start = ex.axis_x + dir * (half + MENISCUS_CLEARANCE);
         let (mut y, mut reach) = (ex.cut_y.round() as i64, h as i64);
-        let mut strengths: Vec<f32> = Vec::new();
+        // A quarter of the median edge over the first 20 columns.
+        let (mut strengths, mut fade): (Vec<f32>, Option<f32>) = (Vec::new(), None);
         let mut x = start.round() as i64;
         while x >= 2 && x + 2 < w as i64 {
             let xu = x as u32;
@@ -842,16 +843,13 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
                     (best, by) = (g, yy);
                 }
             }
-            if strengths.len() >= 20 {
-                let mut first = strengths[..20].to_vec();
-                if best < 0.25 * median(&mut first).unwrap_or(0.0) {
-                    break;
-                }
-            }
-            if best <= 0.0 {
+            if best <= 0.0 || fade.is_some_and(|f| best < f) {
                 break;
             }
             strengths.push(best);
+            if strengths.len() == 20 {
+                fade = median(&mut strengths).map(|m| 0.25 * m);
+            }
             let off = peak_offset(strength(xu, by - 1), best, strength(xu, by + 1));
             out.push(Edge { x: x as f64 + 0.5, y: by as f64 + 0.5 + off as f64 });
             (y, reach) = (by, 3);

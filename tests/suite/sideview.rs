@@ -256,7 +256,8 @@ fn an_oil_surface_seen_at_the_wall_above_the_drop_is_not_taken_for_a_tilt() {
     let (img, t) = floatdrop::run::render(&problem, None, &opts).unwrap();
     let ex = extract(&img, &options(t.scale)).unwrap();
     let dr = (ex.measures.triple_radius - t.triple_radius) * t.scale;
-    let side = |left: bool| -> Vec<f64> { ex.meniscus.iter().filter(|e| (e.x < ex.axis_x) == left).map(|e| e.y).collect() };
+    let side =
+        |left: bool| -> Vec<f64> { ex.meniscus.iter().filter(|e| (e.x < ex.axis_x) == left).map(|e| e.y).collect() };
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let (l, r) = (side(true), side(false));
     let above = ex.outline.iter().map(|e| e.y).fold(f64::INFINITY, f64::min) - mean(&l);
