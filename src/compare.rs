@@ -224,6 +224,7 @@ pub fn compare_all(
                     &title,
                     &profile,
                     &caps_mm(state, ell_mm, c.offset_mm),
+                    &[],
                     "predicted state",
                 )?;
                 let px = |mm: f64| c.mm_per_px.map_or(String::new(), |s| format!("{:.3}", mm / s));

@@ -177,6 +177,9 @@ pub struct Fit {
     /// The fitted caps Γ1, Γ2 (units of ℓ, triple line at z = 0).
     #[serde(skip)]
     pub caps: [Vec<Point>; 2],
+    /// The fitted meniscus Γ3 (units of ℓ, triple line at z = 0).
+    #[serde(skip)]
+    pub meniscus: Vec<Point>,
 }
 
 /// Why a fit failed.
@@ -457,6 +460,7 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
         residuals: e,
         meniscus_points: profile.meniscus.len(),
         caps: [current[0].clone(), current[1].clone()],
+        meniscus: current[2].clone(),
     })
 }
 
@@ -545,9 +549,25 @@ pub fn write_outputs(
 
 /// The fitted caps in mm, in the profile's frame (the offset applied), for the figure.
 pub fn fitted_caps_mm(fit: &Fit) -> [Vec<Point>; 2] {
+    fit.caps.clone().map(|c| in_profile_frame(fit, &c))
+}
+
+/// The oil surface the fitted state shows a level camera, at the radii of
+/// the profile's surface points (mm, the profile's frame; empty without).
+pub fn fitted_surface_mm(fit: &Fit, profile: &Profile) -> Vec<Point> {
+    let ell = fit.length_unit_mm;
+    let mut r: Vec<f64> = profile.meniscus.iter().map(|p| p.r.abs() / ell).collect();
+    r.sort_by(f64::total_cmp);
+    r.dedup();
+    let visible: Vec<Point> = r.iter().map(|&r| Point::new(r, visible_meniscus_height(&fit.meniscus, r))).collect();
+    in_profile_frame(fit, &visible)
+}
+
+/// Points in units of ℓ (triple line at z = 0) in the profile's frame, mm.
+fn in_profile_frame(fit: &Fit, curve: &[Point]) -> Vec<Point> {
     let offset = fit.estimates.last().map_or(0.0, |e| e.value);
     let ell = fit.length_unit_mm;
-    fit.caps.clone().map(|c| c.iter().map(|q| Point::new(ell * q.r, ell * (q.z - offset))).collect())
+    curve.iter().map(|q| Point::new(ell * q.r, ell * (q.z - offset))).collect()
 }
 
 /// JᵀJ and Jᵀe.

@@ -377,20 +377,24 @@ pub fn fit_overlay(base: &Path, fit: &crate::fit::Fit, profile: &crate::sideview
         .collect::<Vec<_>>()
         .join(", ");
     let title = format!("{title}; rms {:.2e} mm", fit.rms_mm);
-    profile_overlay(base, &title, profile, &caps, "fitted reference state")
+    let surface = crate::fit::fitted_surface_mm(fit, profile);
+    profile_overlay(base, &title, profile, &caps, &surface, "fitted reference state")
 }
 
 /// An extracted profile (grey points) under computed caps (`caps`, mm, in
-/// the profile's frame, drawn mirrored and labelled `label`), equal axes.
+/// the profile's frame, drawn mirrored and labelled `label`), equal axes;
+/// with a computed oil surface (`surface`, the same frame, mirrored), the
+/// profile's surface points too.
 pub fn profile_overlay(
     base: &Path,
     title: &str,
     profile: &crate::sideview::Profile,
     caps: &[Vec<Point>; 2],
+    surface: &[Point],
     label: &str,
 ) -> Result<(), OutputError> {
-    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_overlay(area, title, profile, caps, label);
-    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_overlay(area, title, profile, caps, label);
+    let draw = |area: &DrawingArea<SVGBackend, Shift>| draw_overlay(area, title, profile, caps, surface, label);
+    let draw_png = |area: &DrawingArea<BitMapBackend, Shift>| draw_overlay(area, title, profile, caps, surface, label);
     render_both(base, (900, 640), draw, draw_png)
 }
 
@@ -399,13 +403,15 @@ fn draw_overlay<DB: DrawingBackend>(
     title: &str,
     profile: &crate::sideview::Profile,
     caps: &[Vec<Point>; 2],
+    surface: &[Point],
     label: &str,
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
-    let rmax = profile.points.iter().map(|p| p.r.abs()).fold(0.0, f64::max) * 1.1 + 1e-9;
-    let (zlo, zhi) =
-        profile.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.z), b.max(p.z)));
+    let shown: Vec<&crate::sideview::ProfilePoint> =
+        profile.points.iter().chain(profile.meniscus.iter().filter(|_| !surface.is_empty())).collect();
+    let rmax = shown.iter().map(|p| p.r.abs()).fold(0.0, f64::max) * 1.1 + 1e-9;
+    let (zlo, zhi) = shown.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.z), b.max(p.z)));
     let pad = 0.1 * (zhi - zlo) + 1e-9;
     // Equal axes: widen the shorter range.
     let (w, h) = (2.0 * rmax, zhi - zlo + 2.0 * pad);
@@ -432,7 +438,7 @@ fn draw_overlay<DB: DrawingBackend>(
         .map_err(|x| e(&x))?;
     let grey = RGBColor(120, 120, 120);
     chart
-        .draw_series(profile.points.iter().map(|p| {
+        .draw_series(shown.iter().map(|p| {
             let r = if p.side == "left" { -p.r.abs() } else { p.r.abs() };
             Circle::new((r, p.z), 2, grey.filled())
         }))
@@ -440,7 +446,7 @@ fn draw_overlay<DB: DrawingBackend>(
         .label("extracted profile")
         .legend(move |(x, y)| Circle::new((x + 8, y), 3, grey.filled()));
     let blue = RGBColor(31, 119, 180);
-    for (k, cap) in caps.iter().enumerate() {
+    for (k, cap) in caps.iter().chain([surface.to_vec()].iter().filter(|c| !c.is_empty())).enumerate() {
         for sign in [-1.0, 1.0] {
             let s = chart
                 .draw_series(LineSeries::new(cap.iter().map(|q| (sign * q.r, q.z)), blue.stroke_width(2)))
