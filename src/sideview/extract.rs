@@ -808,9 +808,9 @@ pub const MENISCUS_CLEARANCE: f64 = 12.0;
 /// from [`MENISCUS_CLEARANCE`] beside the silhouette's widest point
 /// outwards on each side, per column the sub-pixel row of the strongest
 /// air-over-oil edge (bright above, darker below; the mean of 5 columns)
-/// within 3 px of the previous column's (the first anywhere in its
-/// column: where the surface rises to the wall, the line of sight sees it
-/// at the wall's height, above the triple line); a side ends at the frame or where the edge fades below a
+/// within 3 px of the previous column's (the first anywhere above the
+/// drop's bottom: where the surface rises to the wall, the line of sight
+/// sees it at the wall's height, above the triple line); a side ends at the frame or where the edge fades below a
 /// quarter of its median over the first 20 columns (a wall, the
 /// container's rim). What the camera sees is the highest surface point
 /// along each line of sight, which [`crate::sideview::render::visible_meniscus_height`]
@@ -827,6 +827,8 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
         (x - 2..=x + 2).map(|xx| at(xx, y - 1) + at(xx, y - 2) - at(xx, y + 1) - at(xx, y + 2)).sum::<f32>() / 10.0
     };
     let half = ex.outline.iter().map(|e| (e.x - ex.axis_x).abs()).fold(0.0, f64::max);
+    // A floating drop's bottom lies below the surface: no row under it.
+    let bottom = (ex.outline.iter().map(|e| e.y).fold(0.0, f64::max) as i64).min(h as i64 - 4);
     let mut out = Vec::new();
     for dir in [-1.0f64, 1.0] {
         let start = ex.axis_x + dir * (half + MENISCUS_CLEARANCE);
@@ -837,7 +839,7 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
         while x >= 2 && x + 2 < w as i64 {
             let xu = x as u32;
             let (mut best, mut by) = (f32::NEG_INFINITY, y);
-            for yy in (y - reach).max(3)..=(y + reach).min(h as i64 - 4) {
+            for yy in (y - reach).max(3)..=(y + reach).min(bottom) {
                 let g = strength(xu, yy);
                 if g > best {
                     (best, by) = (g, yy);

@@ -274,3 +274,28 @@ fn an_oil_surface_seen_at_the_wall_above_the_drop_is_not_taken_for_a_tilt() {
     assert!(dr.abs() < 0.5, "triple radius {dr:.2} px off");
     assert!((mean(&l) - mean(&r)).abs() < 0.3, "the surface's two sides at rows {} and {}", mean(&l), mean(&r));
 }
+
+#[test]
+fn the_oil_surface_trace_is_not_drawn_to_a_darker_band_below_the_drop() {
+    // A darker band across the frame below the drop (a support, the cell's
+    // floor) makes a brighter-over-darker edge stronger than the oil
+    // surface's; the trace's first column is searched above the drop's
+    // bottom only, so it still follows the surface, on both sides.
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 3, ..RenderOptions::default() };
+    let (img, truth) = rendered(1.0, &opts);
+    let clean = extract(&img, &options(truth.scale)).unwrap();
+    let bottom = clean.outline.iter().map(|e| e.y).fold(0.0, f64::max) as u32;
+    let mut photo = img.clone();
+    for y in bottom + 20..photo.height() {
+        for x in 0..photo.width() {
+            photo.put_pixel(x, y, image::Luma([150u8]));
+        }
+    }
+    let ex = extract(&photo, &options(truth.scale)).unwrap();
+    let rows = |e: &floatdrop::sideview::extract::Extraction| e.meniscus.iter().map(|p| p.y).collect::<Vec<_>>();
+    let (a, b) = (rows(&clean), rows(&ex));
+    let off = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    println!("{} / {} surface points, at most {off:.3} px from the clean photo's", a.len(), b.len());
+    assert!(b.len() > 600 && b.len() == a.len(), "{} surface points, {} in the clean photo", b.len(), a.len());
+    assert!(off < 0.5, "the trace left the surface by {off} px");
+}
