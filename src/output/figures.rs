@@ -446,7 +446,7 @@ fn draw_overlay<DB: DrawingBackend>(
         .label("extracted profile")
         .legend(move |(x, y)| Circle::new((x + 8, y), 3, grey.filled()));
     let blue = RGBColor(31, 119, 180);
-    for (k, cap) in caps.iter().chain([surface.to_vec()].iter().filter(|c| !c.is_empty())).enumerate() {
+    for (k, cap) in caps.iter().map(Vec::as_slice).chain(Some(surface).filter(|s| !s.is_empty())).enumerate() {
         for sign in [-1.0, 1.0] {
             let s = chart
                 .draw_series(LineSeries::new(cap.iter().map(|q| (sign * q.r, q.z)), blue.stroke_width(2)))

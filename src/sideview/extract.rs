@@ -512,10 +512,14 @@ fn peak_offset(gm: f32, g0: f32, gp: f32) -> f32 {
 /// columns x − k … x + k (noise; the meniscus moves by less than a pixel
 /// per column); 0 at the border.
 fn vertical_edge(n: &[f32], w: u32, h: u32, x: u32, y: u32, k: u32) -> f32 {
+    vertical_edge_of(|xx, yy| n[(yy * w + xx) as usize], w, h, x, y, k)
+}
+
+/// [`vertical_edge`] of the w × h image whose pixel (x, y) is `at(x, y)`.
+fn vertical_edge_of(at: impl Fn(u32, u32) -> f32, w: u32, h: u32, x: u32, y: u32, k: u32) -> f32 {
     if y < 2 || y + 2 >= h || x < k || x + k >= w {
         return 0.0;
     }
-    let at = |xx: u32, yy: u32| n[(yy * w + xx) as usize];
     (x - k..=x + k).map(|xx| at(xx, y + 2) + at(xx, y + 1) - at(xx, y - 1) - at(xx, y - 2)).sum::<f32>()
         / (2 * (2 * k + 1)) as f32
 }
@@ -817,15 +821,9 @@ pub const MENISCUS_CLEARANCE: f64 = 12.0;
 /// models.
 pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
     let (w, h) = img.dimensions();
-    let at = |x: u32, y: u32| img.get_pixel(x, y).0[0] as f32;
-    // Air above oil: the two rows above minus the two below, 5 columns.
-    let strength = |x: u32, y: i64| -> f32 {
-        if y < 2 || y + 2 >= h as i64 || x < 2 || x + 2 >= w {
-            return 0.0;
-        }
-        let y = y as u32;
-        (x - 2..=x + 2).map(|xx| at(xx, y - 1) + at(xx, y - 2) - at(xx, y + 1) - at(xx, y + 2)).sum::<f32>() / 10.0
-    };
+    // Air above oil (bright over darker) is a negative vertical edge; 5 columns.
+    let strength =
+        |x: u32, y: i64| -> f32 { -vertical_edge_of(|xx, yy| img.get_pixel(xx, yy).0[0] as f32, w, h, x, y as u32, 2) };
     let half = ex.outline.iter().map(|e| (e.x - ex.axis_x).abs()).fold(0.0, f64::max);
     // A floating drop's bottom lies below the surface: no row under it.
     let bottom = (ex.outline.iter().map(|e| e.y).fold(0.0, f64::max) as i64).min(h as i64 - 4);
