@@ -10,11 +10,19 @@
 //! (z_T the triple line), and the misfit is the signed distance d_i of each
 //! outline point to its cap (Γ1 above the cut, Γ2 below) after the one
 //! vertical offset δ that minimises Σ d_i(δ)², as the fit has one for the
-//! reference: rms and largest |d_i| in mm and in pixels.
+//! reference: rms and largest |d_i| in mm and in pixels. The oil-surface
+//! points beside the drop (the profile's `meniscus` curve, where the frame
+//! shows the surface) are compared at that δ, not fitted with it: each
+//! point's height above the surface a level line of sight at its r sees
+//! on the state's Γ3, e_j = z_j − (ℓ z̄3(r_j/ℓ) + δ) with z̄3(r) =
+//! max_{r′ ≥ r} z3(r′) ([`visible_meniscus_height`]). The surface carries
+//! what the outline barely does — θw and the triple line's height in the
+//! interface — so a prediction can match the drop and miss the surface.
 
 use crate::geometry::Point;
 use crate::output::{OutputError, write_file};
 use crate::sideview::Profile;
+use crate::sideview::render::visible_meniscus_height;
 use std::path::{Path, PathBuf};
 
 /// Largest |Ṽ_profile − Ṽ_state| of a match (the profile's volume and the
@@ -30,6 +38,9 @@ pub struct PredictedState {
     pub dir: String,
     /// Γ1 and Γ2, axis → triple line, with the triple line at z = 0.
     pub caps: [Vec<Point>; 2],
+    /// Γ3, wall → triple line, in the same frame (empty where the nodes
+    /// file has none).
+    pub meniscus: Vec<Point>,
 }
 
 /// The states of a `solve` directory (its `summary.json` and nodes files).
@@ -46,12 +57,13 @@ pub fn predicted_states(dir: &Path) -> Result<Vec<PredictedState>, String> {
         };
         let file = dir.join(nodes);
         let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: cannot read: {e}", file.display()))?;
-        let mut caps = [Vec::new(), Vec::new()];
+        let mut caps = [Vec::new(), Vec::new(), Vec::new()];
         for (k, line) in text.lines().enumerate().skip(1) {
             let f: Vec<&str> = line.split(',').collect();
             let cap = match f.first() {
                 Some(&"gamma1") => 0,
                 Some(&"gamma2") => 1,
+                Some(&"gamma3") => 2,
                 _ => continue,
             };
             let num = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
@@ -66,8 +78,13 @@ pub fn predicted_states(dir: &Path) -> Result<Vec<PredictedState>, String> {
         if caps[1].len() < 2 {
             return Err(format!("{}: no gamma2 nodes", file.display()));
         }
-        let caps = caps.map(|c| c.iter().map(|q| Point::new(q.r, q.z - triple.z)).collect());
-        out.push(PredictedState { volume_ratio: v, dir: nodes.rsplit_once('/').map_or("", |x| x.0).into(), caps });
+        let [exposed, submerged, meniscus] = caps.map(|c| c.iter().map(|q| Point::new(q.r, q.z - triple.z)).collect());
+        out.push(PredictedState {
+            volume_ratio: v,
+            dir: nodes.rsplit_once('/').map_or("", |x| x.0).into(),
+            caps: [exposed, submerged],
+            meniscus,
+        });
     }
     Ok(out)
 }
@@ -98,11 +115,42 @@ pub struct Comparison {
     pub rms_caps_mm: [f64; 2],
     /// The profile's scale, mm per px, when its header gives it.
     pub mm_per_px: Option<f64>,
+    /// Oil-surface points compared (0 where the profile has none or the
+    /// state no Γ3).
+    pub meniscus_points: usize,
+    /// Root-mean-square and largest height of the surface points above the
+    /// predicted visible surface at δ, mm (0 without points).
+    pub meniscus_rms_mm: f64,
+    /// See `meniscus_rms_mm`.
+    pub meniscus_max_mm: f64,
 }
 
 /// The predicted caps in mm in the profile's frame, lowered by `offset`.
 fn caps_mm(state: &PredictedState, ell: f64, offset: f64) -> [Vec<Point>; 2] {
     state.caps.clone().map(|c| c.iter().map(|q| Point::new(ell * q.r, ell * q.z + offset)).collect())
+}
+
+/// The visible surface of `state` in mm in the profile's frame at the radii
+/// of the profile's surface points (sorted, for the figure; lowered by
+/// `offset` as the caps are).
+fn surface_mm(state: &PredictedState, profile: &Profile, ell: f64, offset: f64) -> Vec<Point> {
+    if state.meniscus.len() < 2 {
+        return Vec::new();
+    }
+    let mut r: Vec<f64> = profile.meniscus.iter().map(|p| p.r.abs()).collect();
+    r.sort_by(f64::total_cmp);
+    r.dedup();
+    r.iter().map(|&r| Point::new(r, ell * visible_meniscus_height(&state.meniscus, r / ell) + offset)).collect()
+}
+
+/// Heights of the profile's surface points above the visible surface of
+/// `state` lowered by `offset` (mm; empty without Γ3).
+fn surface_heights(profile: &Profile, state: &PredictedState, ell: f64, offset: f64) -> Vec<f64> {
+    if state.meniscus.len() < 2 {
+        return Vec::new();
+    }
+    let seen = |r: f64| ell * visible_meniscus_height(&state.meniscus, r.abs() / ell) + offset;
+    profile.meniscus.iter().map(|p| p.z - seen(p.r)).collect()
 }
 
 /// Signed distances of the profile's points to `caps` (mm).
@@ -171,6 +219,7 @@ pub fn compare_profile<'a>(
     }
     let d = distances(profile, &caps_mm(state, ell_mm, delta));
     let n = d.len();
+    let e = surface_heights(profile, state, ell_mm, delta);
     let comparison = Comparison {
         profile: profile_path.to_path_buf(),
         volume_ratio: v,
@@ -185,6 +234,9 @@ pub fn compare_profile<'a>(
             (on.iter().map(|x| x * x).sum::<f64>() / on.len().max(1) as f64).sqrt()
         }),
         mm_per_px,
+        meniscus_points: e.len(),
+        meniscus_rms_mm: (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt(),
+        meniscus_max_mm: e.iter().fold(0.0, |m: f64, x| m.max(x.abs())),
     };
     Ok((comparison, state))
 }
@@ -207,7 +259,8 @@ pub fn compare_all(
 ) -> Result<Vec<Result<Comparison, String>>, OutputError> {
     let mut rows = Vec::new();
     let mut csv = String::from(
-        "profile,status,error,volume_ratio,state_volume_ratio,state,points,offset_mm,rms_mm,max_mm,rms_px,max_px,rms_exposed_mm,rms_submerged_mm\n",
+        "profile,status,error,volume_ratio,state_volume_ratio,state,points,offset_mm,rms_mm,max_mm,rms_px,max_px,rms_exposed_mm,rms_submerged_mm,\
+         meniscus_points,meniscus_rms_mm,meniscus_max_mm,meniscus_rms_px\n",
     );
     for path in profiles {
         let name = path.display().to_string();
@@ -224,12 +277,12 @@ pub fn compare_all(
                     &title,
                     &profile,
                     &caps_mm(state, ell_mm, c.offset_mm),
-                    &[],
+                    &surface_mm(state, &profile, ell_mm, c.offset_mm),
                     "predicted state",
                 )?;
                 let px = |mm: f64| c.mm_per_px.map_or(String::new(), |s| format!("{:.3}", mm / s));
                 csv += &format!(
-                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{},{:.6e},{:.6e}\n",
+                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{}\n",
                     c.volume_ratio,
                     c.state_volume_ratio,
                     c.state,
@@ -240,12 +293,16 @@ pub fn compare_all(
                     px(c.rms_mm),
                     px(c.max_mm),
                     c.rms_caps_mm[0],
-                    c.rms_caps_mm[1]
+                    c.rms_caps_mm[1],
+                    c.meniscus_points,
+                    c.meniscus_rms_mm,
+                    c.meniscus_max_mm,
+                    if c.meniscus_points > 0 { px(c.meniscus_rms_mm) } else { String::new() }
                 );
                 rows.push(Ok(c));
             }
             Err(e) => {
-                csv += &format!("{name},failed,\"{}\",,,,,,,,,,,\n", e.replace('"', "'"));
+                csv += &format!("{name},failed,\"{}\",,,,,,,,,,,,,,,\n", e.replace('"', "'"));
                 rows.push(Err(e));
             }
         }
@@ -263,9 +320,14 @@ pub fn compare_all(
 fn summary_figure(base: &Path, rows: &[&Comparison]) -> Result<(), OutputError> {
     let px = rows.iter().all(|c| c.mm_per_px.is_some());
     let unit = |c: &Comparison, mm: f64| if px { mm / c.mm_per_px.unwrap_or(1.0) } else { mm };
-    let mut pts: Vec<(f64, f64, f64)> =
-        rows.iter().map(|c| (c.volume_ratio, unit(c, c.rms_mm), unit(c, c.max_mm))).collect();
-    pts.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut pts: Vec<[f64; 4]> = rows
+        .iter()
+        .map(|c| {
+            let surface = if c.meniscus_points > 0 { unit(c, c.meniscus_rms_mm) } else { f64::NAN };
+            [c.volume_ratio, unit(c, c.rms_mm), unit(c, c.max_mm), surface]
+        })
+        .collect();
+    pts.sort_by(|a, b| b[0].total_cmp(&a[0]));
     let label = if px { "distance to the prediction (px)" } else { "distance to the prediction (mm)" };
     crate::output::figures::render_both(
         base,
@@ -277,15 +339,16 @@ fn summary_figure(base: &Path, rows: &[&Comparison]) -> Result<(), OutputError> 
 
 fn draw_summary<DB: plotters::prelude::DrawingBackend>(
     area: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
-    pts: &[(f64, f64, f64)],
+    pts: &[[f64; 4]],
     label: &str,
 ) -> Result<(), String> {
     use plotters::prelude::*;
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
-    let (v0, v1) = (pts[pts.len() - 1].0, pts[0].0);
+    let (v0, v1) = (pts[pts.len() - 1][0], pts[0][0]);
     let pad = 0.05 * (v1 - v0).max(0.02);
-    let ymax = pts.iter().map(|p| p.2).fold(0.0, f64::max) * 1.15 + 1e-12;
+    // f64::max passes over the NaN of frames without surface points.
+    let ymax = pts.iter().map(|p| p[2].max(p[3])).fold(0.0, f64::max) * 1.15 + 1e-12;
     let mut chart = ChartBuilder::on(area)
         .caption(label, ("sans-serif", 18))
         .margin(12)
@@ -294,11 +357,15 @@ fn draw_summary<DB: plotters::prelude::DrawingBackend>(
         .build_cartesian_2d((v1 + pad)..(v0 - pad), 0.0..ymax)
         .map_err(|x| e(&x))?;
     chart.configure_mesh().x_desc("V/V0").label_style(("sans-serif", 13)).draw().map_err(|x| e(&x))?;
-    for (name, colour, pick) in [
-        ("rms", RGBColor(31, 119, 180), (|p: &(f64, f64, f64)| p.1) as fn(&(f64, f64, f64)) -> f64),
-        ("largest", RGBColor(215, 25, 28), |p| p.2),
+    for (name, colour, k) in [
+        ("outline rms", RGBColor(31, 119, 180), 1),
+        ("outline largest", RGBColor(215, 25, 28), 2),
+        ("oil surface rms", RGBColor(0, 170, 190), 3),
     ] {
-        let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, pick(p))).collect();
+        let line: Vec<(f64, f64)> = pts.iter().filter(|p| p[k].is_finite()).map(|p| (p[0], p[k])).collect();
+        if line.is_empty() {
+            continue;
+        }
         chart
             .draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))
             .map_err(|x| e(&x))?
@@ -338,7 +405,12 @@ mod tests {
                 })
                 .collect()
         };
-        PredictedState { volume_ratio: 0.0, dir: "v".into(), caps: [cap(0.4, 1.0), cap(0.7, -1.0)] }
+        PredictedState {
+            volume_ratio: 0.0,
+            dir: "v".into(),
+            caps: [cap(0.4, 1.0), cap(0.7, -1.0)],
+            meniscus: Vec::new(),
+        }
     }
 
     /// The lens in mm (ℓ = 2) sampled at its segments' midpoints, raised by `lift`.
@@ -397,6 +469,48 @@ mod tests {
             c.rms_mm, c.rms_caps_mm[0], c.rms_caps_mm[1]
         );
         assert!(c.rms_caps_mm[1] > 2.0 * c.rms_caps_mm[0], "{:?}", c.rms_caps_mm);
+    }
+
+    #[test]
+    fn the_oil_surface_is_compared_where_a_line_of_sight_sees_it_at_the_outlines_offset() {
+        // Γ3 from the wall (r = 3) to the triple line (r = 1, z = 0): it
+        // dips to −0.1 at r = 1.5 and rises to 0.2 at the wall, so a level
+        // line of sight at r < 1.5 sees the wall's height, not z3 there.
+        let z3 = |r: f64| if r < 1.5 { -0.2 * (r - 1.0) } else { -0.1 + 0.2 * (r - 1.5) / 1.5 };
+        let mut state = lens();
+        state.meniscus = (0..=80).map(|k| 3.0 - 2.0 * k as f64 / 80.0).map(|r| Point::new(r, z3(r))).collect();
+        let mut profile = photo(&state, 0.013);
+        state.volume_ratio = profile.volume() / 8.0;
+        // The frame's surface points (mm, ℓ = 2) at what the camera sees.
+        let seen = |r: f64| visible_meniscus_height(&state.meniscus, r);
+        let surface = |lift: f64| -> Vec<ProfilePoint> {
+            (1..=40)
+                .map(|k| 1.0 + 2.0 * k as f64 / 41.0)
+                .map(|r| ProfilePoint {
+                    curve: "meniscus".into(),
+                    side: "right".into(),
+                    r: 2.0 * r,
+                    z: 2.0 * seen(r) + lift,
+                })
+                .collect()
+        };
+        profile.meniscus = surface(0.013);
+        let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
+        println!("surface at the visible height: {} points, rms {:.2e} mm", c.meniscus_points, c.meniscus_rms_mm);
+        assert_eq!(c.meniscus_points, 40);
+        assert!(c.meniscus_rms_mm < 1e-12 && c.meniscus_max_mm < 1e-12, "{c:?}");
+        assert!(seen(1.2) > z3(1.2) + 0.1, "the wall hides the dip");
+        // The surface 0.02 mm higher than predicted: that misfit, while the
+        // outline's offset and misfit stay what they were.
+        profile.meniscus = surface(0.033);
+        let lifted = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
+        println!("surface lifted by 0.02 mm: rms {:.6e} mm, outline rms {:.2e}", lifted.meniscus_rms_mm, lifted.rms_mm);
+        assert!((lifted.meniscus_rms_mm - 0.02).abs() < 1e-12 && (lifted.meniscus_max_mm - 0.02).abs() < 1e-12);
+        assert_eq!((lifted.offset_mm, lifted.rms_mm), (c.offset_mm, c.rms_mm));
+        // Without Γ3 in the prediction (or surface points) nothing is compared.
+        state.meniscus.clear();
+        let none = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
+        assert_eq!((none.meniscus_points, none.meniscus_rms_mm), (0, 0.0));
     }
 
     #[test]

@@ -315,16 +315,29 @@ fn run(command: Command) -> anyhow::Result<()> {
             let ell = floatdrop::compare::length_unit_from_fit(&fit).map_err(anyhow::Error::msg)?;
             let states = floatdrop::compare::predicted_states(&predicted).map_err(anyhow::Error::msg)?;
             let rows = floatdrop::compare::compare_all(&profiles, ell, &states, &out)?;
-            sayln!("{:<40} {:>8} {:>8} {:>11} {:>8}", "profile", "Ṽ", "state", "rms (mm)", "rms (px)");
+            sayln!(
+                "{:<40} {:>8} {:>8} {:>11} {:>8} {:>13}",
+                "profile",
+                "Ṽ",
+                "state",
+                "rms (mm)",
+                "rms (px)",
+                "surface (px)"
+            );
             for row in &rows {
                 match row {
                     Ok(c) => sayln!(
-                        "{:<40} {:>8.4} {:>8.4} {:>11.3e} {:>8}",
+                        "{:<40} {:>8.4} {:>8.4} {:>11.3e} {:>8} {:>13}",
                         c.profile.file_name().map_or(c.profile.display().to_string(), |n| n.to_string_lossy().into()),
                         c.volume_ratio,
                         c.state_volume_ratio,
                         c.rms_mm,
-                        c.mm_per_px.map_or("–".into(), |s| format!("{:.3}", c.rms_mm / s))
+                        c.mm_per_px.map_or("–".into(), |s| format!("{:.3}", c.rms_mm / s)),
+                        match (c.meniscus_points, c.mm_per_px) {
+                            (0, _) => "–".into(),
+                            (_, Some(s)) => format!("{:.3}", c.meniscus_rms_mm / s),
+                            (_, None) => format!("{:.3e} mm", c.meniscus_rms_mm),
+                        }
                     ),
                     Err(e) => eprintln!("{e}"),
                 }

@@ -384,12 +384,18 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     let rms_px = |row: &Vec<String>| row[10].parse::<f64>().unwrap();
     assert!(rows[0][5] == "reference" && rows[1][5].starts_with("v0.84"), "{rows:?}");
     assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) < 0.5), "{rows:?}");
+    // The oil surface beside each drop, at the outline's offset: where the
+    // prediction puts it too (hundreds of points, sub-pixel).
+    let surface = |row: &Vec<String>| (row[14].parse::<usize>().unwrap(), row[17].parse::<f64>().unwrap());
+    assert!(rows.iter().all(|r| surface(r).0 > 200 && surface(r).1 < 0.5), "{rows:?}");
     assert!(dir.join("cmp/later.png.compare.png").is_file() && dir.join("cmp/compare.png").is_file());
     let wrong = config(&dir, "wrong.toml", &[("[0.84, 0.82, 0.75]", &format!("{:?}", fitted.volume_ratios))]);
     let (code, _, err) = floatdrop(&["solve", wrong.to_str().unwrap(), "--out", dir.join("wrong").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let rows = compare(&dir.join("wrong"), "cmp_wrong");
     assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) > 2.0), "{rows:?}");
+    // γ2 = 1.8 sits the drop deeper: its surface misses by more than its outline.
+    assert!(rows.iter().all(|r| surface(r).1 > 2.0 * rms_px(r)), "{rows:?}");
     // A prediction without the frame's volume: that row says so, the other is compared.
     let (code, _, err) = floatdrop(&["solve", start.to_str().unwrap(), "--out", dir.join("other").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
