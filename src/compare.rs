@@ -4,8 +4,8 @@
 //!
 //! Each extracted profile (mm, z up from its cut line) is matched to the
 //! predicted state of the same volume, Ṽ = V/ℓ³ with V the profile's
-//! volume of revolution (frusta through its points, as the fit reads ℓ)
-//! and ℓ the fit's length unit, nearest within [`VOLUME_MATCH`]. The
+//! volume of revolution ([`Profile::volume`], as the fit reads ℓ) and ℓ
+//! the fit's length unit, nearest within [`VOLUME_MATCH`]. The
 //! state's caps are put in the profile's frame, r ↦ ℓ r and z ↦ ℓ (z − z_T)
 //! (z_T the triple line), and the misfit is the signed distance d_i of each
 //! outline point to its cap (Γ1 above the cut, Γ2 below) after the one
@@ -25,8 +25,9 @@ use crate::sideview::Profile;
 use crate::sideview::render::visible_meniscus_height;
 use std::path::{Path, PathBuf};
 
-/// Largest |Ṽ_profile − Ṽ_state| of a match (the profile's volume and the
-/// measures' one, from which `fit --volumes` took Ṽ, differ by ≈ 1e-4).
+/// Largest |Ṽ_profile − Ṽ_state| of a match (the profile's volume is the
+/// measures' one, from which `fit --volumes` took Ṽ; a profile without
+/// it, by frusta through its points, is off by up to ≈ 0.5 %).
 pub const VOLUME_MATCH: f64 = 2e-3;
 
 /// A predicted state read back from a `solve` directory.
@@ -429,7 +430,7 @@ mod tests {
                 }
             }
         }
-        Profile { points, meniscus: Vec::new() }
+        Profile { points, meniscus: Vec::new(), volume_mm3: None }
     }
 
     #[test]

@@ -10,7 +10,8 @@
 //!   surface beside it as curve `meniscus` (the surface a line of sight
 //!   at distance r from the axis sees, [`extract::meniscus_line`]);
 //!   comment lines start with `#` and record
-//!   the file, scale, axis and cut line. [`Profile::load`] reads it back
+//!   the file, scale, axis, cut line, tilt and the silhouette's volume
+//!   (`volume_mm3`, [`Profile::volume`]). [`Profile::load`] reads it back
 //!   (the input of fitting).
 //! - `DIR/<name>.overlay.png`: the photo with the outline (green), the oil
 //!   surface traced beside it (cyan), axis (blue), cut line and triple
@@ -40,6 +41,10 @@ pub struct Profile {
     /// The oil surface beside the drop (curve `meniscus`), same frame;
     /// empty where the photo had none or the CSV predates it.
     pub meniscus: Vec<ProfilePoint>,
+    /// The silhouette's volume of revolution, mm³, where the extraction
+    /// recorded it (header `volume_mm3=`, the measures' volume); `None` for
+    /// a CSV without it.
+    pub volume_mm3: Option<f64>,
 }
 
 /// One point of a [`Profile`].
@@ -81,7 +86,7 @@ impl Profile {
                 z: (ex.cut_y - e.y) * scale,
             })
             .collect();
-        Self { points, meniscus }
+        Self { points, meniscus, volume_mm3: Some(ex.measures.volume) }
     }
 
     /// CSV text (see the module docs).
@@ -93,9 +98,17 @@ impl Profile {
         out
     }
 
-    /// Volume of revolution, mm³: frusta through each side's points (exact
-    /// for the polyline through them, in z order), the two sides' mean.
+    /// Volume of revolution, mm³: the extraction's ([`Profile::volume_mm3`],
+    /// Pappus over the silhouette's pixel coverage) where the CSV records
+    /// it, else frusta through each side's points (exact for the polyline
+    /// through them, in z order), the two sides' mean. The outline leaves
+    /// out the rows beside the cut line, so the frusta cut a sharp triple
+    /// line's wedge off: 0.4 % of a deflated drop's volume (Ṽ = 0.7, caps
+    /// meeting at ≈ 90°), 2e-4 of a reference's.
     pub fn volume(&self) -> f64 {
+        if let Some(v) = self.volume_mm3 {
+            return v;
+        }
         let side = |s: &str| {
             let mut pts: Vec<(f64, f64)> =
                 self.points.iter().filter(|p| p.side == s).map(|p| (p.z, p.r.abs())).collect();
@@ -152,7 +165,20 @@ impl Profile {
         if points.is_empty() {
             return Err(format!("{name}: no outline points after the header"));
         }
-        Ok(Self { points, meniscus })
+        // `volume_mm3=` of the header (comment lines), if recorded.
+        let volume_mm3 = text
+            .lines()
+            .filter(|l| l.starts_with('#'))
+            .flat_map(|l| l.split_whitespace())
+            .find_map(|w| w.strip_prefix("volume_mm3="))
+            .map(|v| {
+                v.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .ok_or_else(|| format!("{name}: header: volume_mm3 must be a positive number, found `{v}`"))
+            })
+            .transpose()?;
+        Ok(Self { points, meniscus, volume_mm3 })
     }
 }
 
@@ -242,11 +268,12 @@ pub fn extract_batch(
             let result = image::open(path).map_err(|e| format!("cannot read the image: {e}")).and_then(|img| {
                 let ex = extract::extract(&img.to_luma8(), opts).map_err(|e| e.to_string())?;
                 let header = format!(
-                    "floatdrop extract: file={name} scale_mm_per_px={} axis_px={:.3} cut_px={:.3} tilt_deg={:.4}",
+                    "floatdrop extract: file={name} scale_mm_per_px={} axis_px={:.3} cut_px={:.3} tilt_deg={:.4} volume_mm3={:.9e}",
                     opts.scale,
                     ex.axis_x,
                     ex.cut_y,
-                    ex.tilt.to_degrees()
+                    ex.tilt.to_degrees(),
+                    ex.measures.volume
                 );
                 let csv = Profile::of(&ex, opts.scale).to_csv(&header);
                 write_file(&out.join(format!("{name}.profile.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;

@@ -35,7 +35,7 @@ fn data() -> Profile {
             }
         }
     }
-    Profile { points, meniscus: Vec::new() }
+    Profile { points, meniscus: Vec::new(), volume_mm3: None }
 }
 
 #[test]

@@ -299,3 +299,34 @@ fn the_oil_surface_trace_is_not_drawn_to_a_darker_band_below_the_drop() {
     assert!(b.len() > 600 && b.len() == a.len(), "{} surface points, {} in the clean photo", b.len(), a.len());
     assert!(off < 0.5, "the trace left the surface by {off} px");
 }
+
+#[test]
+fn a_profile_carries_the_silhouettes_volume_not_its_outlines_frusta() {
+    // A deflated drop whose caps meet at a sharp corner (a random scan's
+    // reference, Ṽ = 0.7): the outline leaves out the rows beside the cut
+    // line, and frusta through its points cut the corner's wedge off —
+    // 0.4 %, twice `compare`'s volume match, which then found no state for
+    // the frame. The profile's volume is the extraction's.
+    let text = "gamma1 = 1.5509\ngamma2 = 1.3338\nbond = 0.251\ndensity_ratio = 0.337\nwall_angle = -0.2352\n\
+                container_radius = 5.0\noil_depth = 3.0\nyoung = 18.0\npoisson = 0.5\nvolume_ratios = [0.7]\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, truth) = floatdrop::run::render(&problem, Some(0.7), &opts).unwrap();
+    let dir = tempdir("volume");
+    let path = dir.join("frame.png");
+    img.save(&path).unwrap();
+    let out = dir.join("out");
+    extract_batch(std::slice::from_ref(&path), &options(truth.scale), &out, false).unwrap();
+    let profile = Profile::load(&out.join("frame.png.profile.csv")).unwrap();
+    let frusta = Profile { volume_mm3: None, ..profile.clone() }.volume();
+    let (recorded, err) = (profile.volume(), |v: f64| v / truth.volume - 1.0);
+    println!("volume: recorded {:+.2e}, frusta {:+.2e} (relative to the truth)", err(recorded), err(frusta));
+    assert!(err(recorded).abs() < 2e-4, "recorded {recorded}, truth {}", truth.volume);
+    assert!(err(frusta) < -2e-3, "the frusta's wedge deficit is gone: {frusta}");
+    // A header value that is not a positive number is refused by name.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "# floatdrop extract: volume_mm3=-1\ncurve,side,r,z\nexposed,left,0.1,0.2\n").unwrap();
+    let e = Profile::load(&bad).unwrap_err();
+    assert!(e.contains("bad.csv") && e.contains("volume_mm3"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
