@@ -33,6 +33,15 @@
 //!    only the corner itself); if no corner is found, where the oil surface
 //!    (the strongest horizontal edge beside the drop, followed column by
 //!    column towards it and extrapolated quadratically) meets the outline.
+//!    The triple line lies on the oil surface, which a level camera sees
+//!    beside the drop at or above it (the meniscus' highest point
+//!    outwards): corners far above the surface seen beside the drop are a
+//!    flat top's rim, not the triple line; a drop hanging below that surface
+//!    with a flat top has its triple line at the top's rim; and where no
+//!    corner pair is found (one within 12 rows of the top or bottom, where
+//!    the bulges are not defined) the corners are searched from the
+//!    surface's row down (one-sided next to an apex), else the cut is at the
+//!    surface's row.
 //!    **Flat spots**: the bottom (top) outline over its lowest (highest)
 //!    max(4 px, 5 % of the height) is fitted by y = y0 ∓ k max(0, ρ − a)^p,
 //!    p = 1 (a flat disc meeting the membrane at a corner, as a crumpled
@@ -524,6 +533,113 @@ fn vertical_edge_of(at: impl Fn(u32, u32) -> f32, w: u32, h: u32, x: u32, y: u32
         / (2 * (2 * k + 1)) as f32
 }
 
+/// Least strength of the oil surface's edge beside the drop
+/// ([`surface_beside`]; normalised grey levels: air over oil at 235 / 200
+/// gives ≈ 0.13, noise of σ = 3 grey levels reaches ≈ 0.02).
+const SURFACE_EDGE: f32 = 0.04;
+
+/// Row of the oil surface beside the drop, window coordinates (negative
+/// above the window): on each side the strongest air-over-oil edge (bright
+/// above darker) that `column` finds in the frame's column
+/// [`MENISCUS_CLEARANCE`] beyond the widest row edge, from the frame's top
+/// down to the drop's bottom (below it a support or the cell's floor may
+/// be darker), at least [`SURFACE_EDGE`]; the two sides' mean where they
+/// agree within `tol`, else `None`. A level camera sees the surface at the
+/// wall's height where the oil rises to the wall: above the drop's window,
+/// even above the whole drop.
+fn surface_beside(column: &SurfaceColumn, rows: &[Option<(f64, f64)>], axis: f64, tol: f64) -> Option<f64> {
+    let half = rows.iter().flatten().map(|&(l, r)| (axis - l).max(r - axis)).fold(0.0, f64::max);
+    let [l, r] = [-1.0, 1.0].map(|dir: f64| column(axis + dir * (half + MENISCUS_CLEARANCE)));
+    let (l, r) = (l?, r?);
+    ((l - r).abs() <= tol).then_some(0.5 * (l + r))
+}
+
+/// The strongest air-over-oil edge of a frame column at a window abscissa
+/// ([`surface_beside`]).
+type SurfaceColumn<'a> = dyn Fn(f64) -> Option<f64> + 'a;
+
+/// [`SurfaceColumn`] of the level photo `img` (normalised by `bg`) for the
+/// drop's `window`, searched from the frame's top to the window's bottom
+/// less its 40 px margin (the drop's bottom).
+fn surface_column<'a>(
+    img: &'a GrayImage,
+    bg: &'a Background,
+    window: (u32, u32, u32, u32),
+) -> impl Fn(f64) -> Option<f64> + 'a {
+    move |x: f64| {
+        let (iw, ih) = img.dimensions();
+        let x = (window.0 as f64 + x).round();
+        if x < 4.0 || x + 4.0 >= iw as f64 {
+            return None;
+        }
+        // The edge kernel reaches two rows below the last searched.
+        let bottom = (window.1 + window.3).saturating_sub(40).min(ih);
+        let rows = (bottom + 4).min(ih);
+        let strip = bg.normalised(img, (x as u32 - 2, 0, 5, rows), 1);
+        let at = |xx: u32, yy: u32| strip[(yy * 5 + xx) as usize];
+        let (mut best, mut by) = (0.0f32, None);
+        for y in 3..bottom.min(rows.saturating_sub(3)) {
+            let g = -vertical_edge_of(at, 5, rows, 2, y, 2);
+            if g > best {
+                (best, by) = (g, Some(y as f64 + 0.5 - window.1 as f64));
+            }
+        }
+        by.filter(|_| best >= SURFACE_EDGE)
+    }
+}
+
+/// The triple line from the oil surface seen beside the drop (`beside`,
+/// its row, [`surface_beside`]) where the corner search found no pair: the
+/// triple line lies at or below that row, by at most `hidden` px (the dip
+/// of a meniscus that rises to the wall, which a level camera does not
+/// see). In order: corners searched in those rows on both sides, one-sided
+/// next to an apex, agreeing within `tol`; else, with the surface's row
+/// inside the silhouette (`y_span` = its top and bottom), the row edges
+/// there, where the surface meets the outline; else, with the surface
+/// seen above the whole drop, the rim of a flat top ([`top_rim`]): the
+/// drop hangs below the wall's meniscus with its triple line at that rim.
+/// `None` otherwise.
+fn cut_from_surface(
+    rows: &[Option<(f64, f64)>],
+    beside: Option<f64>,
+    (y_top, y_bot): (f64, f64),
+    tol: f64,
+    hidden: f64,
+) -> Option<[Edge; 2]> {
+    let y_s = beside.filter(|&y| y <= y_bot + tol)?;
+    let span = ((y_s - tol + y_s + hidden) / 2.0, (hidden + tol) / 2.0);
+    let corner = |dir: f64| rim_corner(rows, y_top, y_bot, dir, Some(span), true);
+    if let (Some(l), Some(r)) = (corner(-1.0), corner(1.0))
+        && (l.y - r.y).abs() <= tol
+    {
+        return Some([l, r]);
+    }
+    if y_s >= y_top { row_edges_at(rows, y_s.min(y_bot)) } else { top_rim(rows, y_top) }
+}
+
+/// The row edges at y: lines through the six rows with edges nearest it
+/// (the rows next to an apex have none), as at a needle's tip.
+fn row_edges_at(rows: &[Option<(f64, f64)>], y: f64) -> Option<[Edge; 2]> {
+    let mut near: Vec<(f64, (f64, f64))> =
+        rows.iter().enumerate().filter_map(|(k, e)| e.map(|e| (k as f64 + 0.5, e))).collect();
+    near.sort_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()));
+    near.truncate(6);
+    let at = |pick: fn(&(f64, f64)) -> f64| -> Option<f64> {
+        let pts: Vec<(f64, f64)> = near.iter().map(|(k, e)| (*k, pick(e))).collect();
+        line_fit(&pts).map(|(a, b)| a + b * y)
+    };
+    Some([Edge { x: at(|e| e.0)?, y }, Edge { x: at(|e| e.1)?, y }])
+}
+
+/// The rim of a flat top at the silhouette's top row `y_top`: its row
+/// edges there ([`row_edges_at`]) where the top is at least half as wide
+/// as the widest row (a rounded cap's top is a point).
+fn top_rim(rows: &[Option<(f64, f64)>], y_top: f64) -> Option<[Edge; 2]> {
+    let widest = rows.iter().flatten().map(|&(l, r)| r - l).fold(0.0, f64::max);
+    let top = row_edges_at(rows, y_top)?;
+    (top[1].x - top[0].x >= 0.5 * widest).then_some(top)
+}
+
 /// The row of the strongest mean vertical edge beside the drop (outside
 /// `far`, the drop's mask grown by 6 px): the oil surface's level near the
 /// drop; `None` without a clear edge.
@@ -588,7 +704,17 @@ const CORNER_SHARPNESS: f64 = 0.3;
 /// With `near = Some((y, tol))` only rows within `tol` of `y` are searched
 /// (the other side's corner, when the two sides' searches disagree), any
 /// peak counts and there is no shallow-corner fallback.
-fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64, near: Option<(f64, f64)>) -> Option<Edge> {
+/// With `one_sided` a row within 12 of the silhouette's top or bottom
+/// compares its bulge with the one bulge that exists (a corner next to an
+/// apex: a cap a few pixels tall).
+fn rim_corner(
+    rows: &[Option<(f64, f64)>],
+    y_top: f64,
+    y_bot: f64,
+    dir: f64,
+    near: Option<(f64, f64)>,
+    one_sided: bool,
+) -> Option<Edge> {
     let edge = |y: usize| rows.get(y).copied().flatten().map(|(l, r)| if dir < 0.0 { -l } else { r });
     let bulge = |y: usize| -> Option<f64> {
         let (a, m, b) = (edge(y.checked_sub(4)?)?, edge(y)?, edge(y + 4)?);
@@ -601,8 +727,12 @@ fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64, nea
     }
     let mut best: Option<(f64, usize)> = None;
     for y in lo.max(12)..hi {
-        let (Some(up), Some(m), Some(down)) = (bulge(y - 8), bulge(y), bulge(y + 8)) else { continue };
-        let sharp = m - up.max(down);
+        let (up, Some(m), down) = (bulge(y - 8), bulge(y), bulge(y + 8)) else { continue };
+        let sharp = match (up, down) {
+            (Some(up), Some(down)) => m - up.max(down),
+            (Some(one), None) | (None, Some(one)) if one_sided => m - one,
+            _ => continue,
+        };
         if best.is_none_or(|(v, _)| sharp > v) {
             best = Some((sharp, y));
         }
@@ -627,11 +757,16 @@ fn rim_corner(rows: &[Option<(f64, f64)>], y_top: f64, y_bot: f64, dir: f64, nea
             .collect();
         line_fit(&pts)
     };
-    let (a1, b1) = side(-6..=-2)?;
-    let (a2, b2) = side(2..=6)?;
-    if (b1 - b2).abs() < 1e-6 {
-        return None;
-    }
+    let refined = (|| {
+        let (a1, b1) = side(-6..=-2)?;
+        let (a2, b2) = side(2..=6)?;
+        ((b1 - b2).abs() >= 1e-6).then_some((a1, b1, a2, b2))
+    })();
+    let Some((a1, b1, a2, b2)) = refined else {
+        // Next to an apex the rows beyond the corner may be too few for a
+        // line: the row edge itself.
+        return one_sided.then(|| edge(yc).map(|x| Edge { x: dir * x, y: yc as f64 + 0.5 })).flatten();
+    };
     let y = (a2 - a1) / (b1 - b2);
     let x = a1 + b1 * y;
     ((y - (yc as f64 + 0.5)).abs() < 4.0).then_some(Edge { x: dir * x, y })
@@ -784,7 +919,8 @@ fn extract_in(
 ) -> Result<Extraction, ExtractError> {
     let (iw, ih) = img.dimensions();
     let n = bg.normalised(img, window, 1);
-    let mut ex = extract_window(&n, window.2, window.3, t, opts)?;
+    let column = surface_column(img, bg, window);
+    let mut ex = extract_window(&n, window.2, window.3, t, opts, &column)?;
     let (dx, dy) = (window.0 as f64, window.1 as f64);
     ex.size = (iw, ih);
     ex.axis_x += dx;
@@ -889,7 +1025,14 @@ fn drop_window(half: &[f32], iw: u32, ih: u32, t: f64) -> Result<(u32, u32, u32,
 }
 
 /// [`extract`] on a normalised window `n` (w × h).
-fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
+fn extract_window(
+    n: &[f32],
+    w: u32,
+    h: u32,
+    t: f64,
+    opts: &ExtractOptions,
+    surface: &SurfaceColumn,
+) -> Result<Extraction, ExtractError> {
     let (mask, cut) = drop_mask(n, w, h, t, opts)?;
     let (c, inner) = coverage(n, &mask);
     let rows = row_edges(&c, &inner, w, h);
@@ -955,18 +1098,35 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
             // pairing on the surface's row beside the drop kept (within
             // the same tolerance).
             let tol = 3.0 + 0.02 * (y_bot - y_top);
-            let corner = |dir: f64, near| rim_corner(&rows, y_top, y_bot, dir, near);
+            let corner = |dir: f64, near| rim_corner(&rows, y_top, y_bot, dir, near, false);
             let (l, r) = (corner(-1.0, None), corner(1.0, None));
+            // The surface a level camera sees beside the drop is the
+            // highest point of the meniscus outwards, so at or above the
+            // triple line, which lies on it: corners far above it on both
+            // sides are not the triple line (the rim of a crumpled flat
+            // top, say), and where no pair of corners is found the surface
+            // places the search (`cut_from_surface`).
+            let beside = surface_beside(surface, &rows, axis, tol);
+            let hidden = (0.1 * height).max(tol);
+            let in_air = |c: &Edge| beside.is_some_and(|y| y - c.y > hidden);
+            let from_surface = || cut_from_surface(&rows, beside, (y_top, y_bot), tol, hidden);
+            // A drop that hangs below the surface a level camera sees
+            // (the oil rising to the wall hides its dip) with a flat top:
+            // its exposed cap is flat or dimpled, and the top's rim is the
+            // triple line — corners lower down are a crumpled patch's.
+            let hanging_rim = beside.filter(|&y| y < y_top - tol).and_then(|_| top_rim(&rows, y_top));
             match (l, r) {
-                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol => [l, r],
+                _ if hanging_rim.is_some() => hanging_rim.expect("just checked"),
+                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol && !(in_air(&l) && in_air(&r)) => [l, r],
+                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol => {
+                    from_surface().ok_or(ExtractError::NoCutLine { what: "triple line below the corners in air" })?
+                }
                 _ => {
                     let no_cut = ExtractError::NoCutLine { what: "oil surface" };
                     // The mask grown by 6 px: what lies beside the drop.
                     let far = imageproc::morphology::dilate(&mask, Norm::LInf, 6);
-                    let y_surface = surface_row(n, &far).ok_or(no_cut.clone())?;
-                    match oil_surface(n, &far, y_surface, &rows) {
-                        Some(cut) => cut,
-                        None => {
+                    let traced = surface_row(n, &far).and_then(|y_surface| {
+                        oil_surface(n, &far, y_surface, &rows).or_else(|| {
                             let y = y_surface as f64 + 0.5;
                             let left_led = l.and_then(|l| corner(1.0, Some((l.y, tol))).map(|r2| [l, r2]));
                             let right_led = r.and_then(|r| corner(-1.0, Some((r.y, tol))).map(|l2| [l2, r]));
@@ -976,9 +1136,9 @@ fn extract_window(n: &[f32], w: u32, h: u32, t: f64, opts: &ExtractOptions) -> R
                                 .flatten()
                                 .filter(|p| off(p) <= tol)
                                 .min_by(|a, b| off(a).total_cmp(&off(b)))
-                                .ok_or(no_cut)?
-                        }
-                    }
+                        })
+                    });
+                    traced.or_else(from_surface).ok_or(no_cut)?
                 }
             }
         }

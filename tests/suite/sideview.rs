@@ -330,3 +330,68 @@ fn a_profile_carries_the_silhouettes_volume_not_its_outlines_frusta() {
     assert!(e.contains("bad.csv") && e.contains("volume_mm3"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A random scan's reference (γ1, γ2, Bo, D, θw, R, H; E = 18, ν = 0.5,
+/// N = 100) rendered at Ṽ = `v` (blur 1 px, noise 3), extracted: the cut
+/// line's row and the triple radius against the truth's, px.
+fn triple_line_error(case: [f64; 7], v: f64) -> Result<(f64, f64), String> {
+    let [g1, g2, bo, d, tw, rc, h] = case;
+    let text = format!(
+        "gamma1 = {g1}\ngamma2 = {g2}\nbond = {bo}\ndensity_ratio = {d}\nwall_angle = {tw}\ncontainer_radius = {rc}\n\
+         oil_depth = {h}\nyoung = 18.0\npoisson = 0.5\nvolume_ratios = [{v}]\nelements = 100\n"
+    );
+    let problem = Problem::from_toml(&text, "test").unwrap();
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, Some(v), &opts).unwrap();
+    let ex = extract(&img, &options(t.scale)).map_err(|e| e.to_string())?;
+    Ok((ex.cut_y - t.triple_y, (ex.measures.triple_radius - t.triple_radius) * t.scale))
+}
+
+#[test]
+fn corners_that_cannot_be_the_triple_line_give_way_to_the_oil_surface() {
+    // The triple line lies on the oil surface, which a level camera sees
+    // beside the drop at or above it (the highest point of the meniscus
+    // outwards). Two deflated frames of a random scan whose corner pairs
+    // were taken for the triple line: a drop mostly in air (Ṽ = 0.85) whose
+    // flat top's rim lies 240 px above the surface beside it, and a drop
+    // hanging below the surface seen at the wall's height (Ṽ = 0.7) with a
+    // flat exposed cap at its top, whose crumpled bottom's corners were
+    // taken 256 px too low. Their triple lines: near the bottom (found one-
+    // sidedly, 10 px above it: the caps there meet at a nearly straight
+    // angle, so only the row is well defined — the corner seen is Γ1's bend,
+    // 8 px outside the triple radius) and at the top's rim.
+    let cases = [
+        ("flat top in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], 0.85, f64::INFINITY),
+        ("hanging, crumpled bottom", [3.4484, 3.172, 3.382, 1.392, 0.3266, 3.0, 1.5], 0.7, 1.5),
+    ];
+    for (label, case, v, radius_bound) in cases {
+        let (dy, dr) = triple_line_error(case, v).unwrap();
+        println!("{label} (Ṽ = {v}): triple line's row {dy:+.2} px, radius {dr:+.2} px");
+        assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
+        assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
+    }
+}
+
+#[test]
+fn a_triple_line_next_to_the_top_or_the_bottom_is_placed_by_the_oil_surface() {
+    // Deflated frames (Ṽ = 0.7) of a random scan whose triple line lies
+    // within the 12 rows of the silhouette's top or bottom where the
+    // corner search (bulges 4 and 8 rows away) cannot look; all were
+    // refused ("no oil surface found"). 12 px below the top with the
+    // surface seen there; 1.2 px above a flat bottom; at the rim of a flat
+    // top of a drop hanging below the surface seen at the wall's height
+    // (26 px above it); 6.5 px above the bottom of a drop mostly in air
+    // (the caps meeting at a nearly straight angle: the row only).
+    let cases = [
+        ("below the top", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 2.0),
+        ("above a flat bottom", [1.9531, 2.5662, 0.236, 1.967, -0.2965, 2.0, 2.0], 5.0),
+        ("rim of a hanging drop", [1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], 1.5),
+        ("above a bottom in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], f64::INFINITY),
+    ];
+    for (label, case, radius_bound) in cases {
+        let (dy, dr) = triple_line_error(case, 0.7).unwrap();
+        println!("{label}: triple line's row {dy:+.2} px, radius {dr:+.2} px");
+        assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
+        assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
+    }
+}
