@@ -248,6 +248,11 @@ fn run(command: Command) -> anyhow::Result<()> {
             for r in &failed {
                 eprintln!("{}: {}", r.path.display(), r.result.as_ref().err().unwrap());
             }
+            for (r, ex) in results.iter().filter_map(|r| r.result.as_ref().ok().map(|ex| (r, ex))) {
+                for w in &ex.warnings {
+                    eprintln!("warning: {}: {w}", r.path.display());
+                }
+            }
             if results.len() > 1 {
                 floatdrop::sideview::timeseries(&out.join("timeseries"), &results)?;
             }

@@ -37,7 +37,8 @@
 //!    beside the drop at or above it (the meniscus' highest point
 //!    outwards): corners far above the surface seen beside the drop are a
 //!    flat top's rim, not the triple line; a drop hanging below that surface
-//!    with a flat top has its triple line at the top's rim; and where no
+//!    with a flat top has its triple line at the top's rim (warned: a
+//!    dimpled exposed cap would not show); and where no
 //!    corner pair is found (one within 12 rows of the top or bottom, where
 //!    the bulges are not defined) the corners are searched from the
 //!    surface's row down (one-sided next to an apex), else the cut is at the
@@ -146,7 +147,14 @@ pub struct Extraction {
     /// beside the drop outwards ([`meniscus_line`]); empty for other
     /// geometries.
     pub meniscus: Vec<Edge>,
+    /// What the photo cannot show (one line each): a flat top's rim taken
+    /// for the triple line may hide a dimpled exposed cap.
+    pub warnings: Vec<String>,
 }
+
+/// Warning of a drop cut at its flat top's rim ([`Extraction::warnings`]).
+pub const HIDDEN_TOP: &str = "the triple line is the flat top's rim: a dimpled exposed cap would be hidden \
+                              from a side view (the volume then the silhouette's: above the drop's)";
 
 /// Measures of one image (lengths in mm, volumes in mm³ = µL).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -1080,6 +1088,7 @@ fn extract_window(
     let y_bot = bots.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let height = y_bot - y_top;
     // Cut line.
+    let mut warnings = Vec::new();
     let cut_points = match (opts.geometry, opts.cut_line) {
         (_, Some(cy)) => {
             let (l, r) = rows
@@ -1115,6 +1124,9 @@ fn extract_window(
             // its exposed cap is flat or dimpled, and the top's rim is the
             // triple line — corners lower down are a crumpled patch's.
             let hanging_rim = beside.filter(|&y| y < y_top - tol).and_then(|_| top_rim(&rows, y_top));
+            if hanging_rim.is_some() {
+                warnings.push(HIDDEN_TOP.to_string());
+            }
             match (l, r) {
                 _ if hanging_rim.is_some() => hanging_rim.expect("just checked"),
                 (Some(l), Some(r)) if (l.y - r.y).abs() <= tol && !(in_air(&l) && in_air(&r)) => [l, r],
@@ -1236,5 +1248,6 @@ fn extract_window(
         measures,
         flat_segments,
         meniscus: Vec::new(),
+        warnings,
     })
 }

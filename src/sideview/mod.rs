@@ -20,7 +20,8 @@
 //!   volume, left/right volumes, asymmetry, height, width, triple radius,
 //!   flat-spot diameters, axis and cut rows in px, the camera tilt
 //!   corrected in degrees — coordinates are the levelled photo's, and the
-//!   overlay is drawn on it); a failed image has
+//!   overlay is drawn on it — and what the photo cannot show, `warnings`);
+//!   a failed image has
 //!   status `failed` and its reason, and the batch goes on.
 //! - `DIR/timeseries.svg/png`: volume and flat-spot diameters against time
 //!   (time = the last number in the file name, else the position in the list).
@@ -296,7 +297,7 @@ pub fn extract_batch(
 /// `measures.csv` of a batch.
 pub fn measures_csv(results: &[ImageResult]) -> String {
     let mut out = String::from(
-        "file,time,status,error,volume,volume_left,volume_right,asymmetry,height,width,triple_radius,flat_bottom,flat_top,axis_px,cut_px,tilt_deg\n",
+        "file,time,status,error,volume,volume_left,volume_right,asymmetry,height,width,triple_radius,flat_bottom,flat_top,axis_px,cut_px,tilt_deg,warnings\n",
     );
     for r in results {
         let name = r.path.display().to_string();
@@ -304,7 +305,7 @@ pub fn measures_csv(results: &[ImageResult]) -> String {
             Ok(ex) => {
                 let m = &ex.measures;
                 out += &format!(
-                    "{name},{},ok,,{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{:.4}\n",
+                    "{name},{},ok,,{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{:.4},{}\n",
                     r.time,
                     m.volume,
                     m.volume_left,
@@ -317,10 +318,15 @@ pub fn measures_csv(results: &[ImageResult]) -> String {
                     m.flat_top,
                     ex.axis_x,
                     ex.cut_y,
-                    ex.tilt.to_degrees()
+                    ex.tilt.to_degrees(),
+                    if ex.warnings.is_empty() {
+                        String::new()
+                    } else {
+                        format!("\"{}\"", ex.warnings.join("; ").replace('"', "'"))
+                    }
                 );
             }
-            Err(e) => out += &format!("{name},{},failed,\"{}\",,,,,,,,,,,,\n", r.time, e.replace('"', "'")),
+            Err(e) => out += &format!("{name},{},failed,\"{}\",,,,,,,,,,,,,\n", r.time, e.replace('"', "'")),
         }
     }
     out

@@ -344,6 +344,10 @@ fn triple_line_error(case: [f64; 7], v: f64) -> Result<(f64, f64), String> {
     let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
     let (img, t) = floatdrop::run::render(&problem, Some(v), &opts).unwrap();
     let ex = extract(&img, &options(t.scale)).map_err(|e| e.to_string())?;
+    // A cut at a flat top's rim (the triple line at the silhouette's top)
+    // is warned — a dimple would be hidden —, no other.
+    let below_top = t.triple_y - ex.outline.iter().map(|e| e.y).fold(f64::INFINITY, f64::min);
+    assert_eq!(ex.warnings.is_empty(), below_top > 3.0, "{below_top:.1} px below the top: {:?}", ex.warnings);
     Ok((ex.cut_y - t.triple_y, (ex.measures.triple_radius - t.triple_radius) * t.scale))
 }
 
