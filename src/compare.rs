@@ -8,7 +8,7 @@
 //! the fit's length unit, nearest within [`VOLUME_MATCH`]. The
 //! state's caps are put in the profile's frame, r ↦ ℓ r and z ↦ ℓ (z − z_T)
 //! (z_T the triple line), and the misfit is the signed distance d_i of each
-//! outline point to its cap (Γ1 above the cut, Γ2 below) after the one
+//! outline point to the nearer cap after the one
 //! vertical offset δ that minimises Σ d_i(δ)², as the fit has one for the
 //! reference: rms and largest |d_i| in mm and in pixels. The oil-surface
 //! points beside the drop (the profile's `meniscus` curve, where the frame
@@ -154,14 +154,18 @@ fn surface_heights(profile: &Profile, state: &PredictedState, ell: f64, offset: 
     profile.meniscus.iter().map(|p| p.z - seen(p.r)).collect()
 }
 
-/// Signed distances of the profile's points to `caps` (mm).
+/// Signed distances of the profile's points to the nearer of `caps` (mm):
+/// a point's label (above or below the cut line) need not be its cap's —
+/// a flat bottom that lies at the triple line's height straddles the cut,
+/// and half of it measured against Γ1 gave a scan frame 7.8 px rms.
 fn distances(profile: &Profile, caps: &[Vec<Point>; 2]) -> Vec<f64> {
     profile
         .points
         .iter()
         .map(|p| {
-            let cap = if p.curve == "exposed" { 0 } else { 1 };
-            crate::fit::signed_distance(&caps[cap], Point::new(p.r.abs(), p.z))
+            let q = Point::new(p.r.abs(), p.z);
+            let [d1, d2] = caps.each_ref().map(|c| crate::fit::signed_distance(c, q));
+            if d1.abs() <= d2.abs() { d1 } else { d2 }
         })
         .collect()
 }
@@ -512,6 +516,24 @@ mod tests {
         state.meniscus.clear();
         let none = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
         assert_eq!((none.meniscus_points, none.meniscus_rms_mm), (0, 0.0));
+    }
+
+    #[test]
+    fn a_point_labelled_for_the_other_cap_is_measured_to_its_own() {
+        // A flat bottom at the triple line's height straddles the cut line:
+        // its points above the cut are labelled `exposed`. Here the lens's
+        // Γ2 points within 0.1 mm of the triple line are relabelled so.
+        let mut state = lens();
+        let mut profile = photo(&state, 0.0);
+        let mut moved = 0;
+        for p in profile.points.iter_mut().filter(|p| p.curve == "submerged" && p.r > 1.9) {
+            p.curve = "exposed".into();
+            moved += 1;
+        }
+        state.volume_ratio = profile.volume() / 8.0;
+        let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
+        println!("{moved} points relabelled: rms {:.2e} mm", c.rms_mm);
+        assert!(moved >= 4 && c.rms_mm < 1e-12, "{moved} relabelled, rms {}", c.rms_mm);
     }
 
     #[test]
