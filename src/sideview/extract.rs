@@ -968,13 +968,47 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
     // Air above oil (bright over darker) is a negative vertical edge; 5 columns.
     let strength =
         |x: u32, y: i64| -> f32 { -vertical_edge_of(|xx, yy| img.get_pixel(xx, yy).0[0] as f32, w, h, x, y as u32, 2) };
-    let half = ex.outline.iter().map(|e| (e.x - ex.axis_x).abs()).fold(0.0, f64::max);
+    // The silhouette's extent: the outline leaves out rows where the edge
+    // moves fast, such as the lip a meniscus pulls out at the triple line,
+    // whose corners are the cut points (which lie within a pixel of the
+    // outline's extent at an ordinary corner).
+    let extent = |pts: &[Edge]| pts.iter().map(|e| (e.x - ex.axis_x).abs()).fold(0.0, f64::max);
+    let (outline, corners) = (extent(&ex.outline), extent(&ex.cut_points));
+    let half = if corners > outline + 2.0 { corners } else { outline };
     // A floating drop's bottom lies below the surface: no row under it.
     let bottom = (ex.outline.iter().map(|e| e.y).fold(0.0, f64::max) as i64).min(h as i64 - 4);
     let mut out = Vec::new();
+    // The first column's row: the strongest step between the 6 rows above
+    // and the 6 below — a lasting change of level, as from air to oil; a
+    // thin dark line (a pressed fold's lip that the meniscus pulls out
+    // beyond the silhouette, where a trace started on it followed it) is an
+    // edge but hardly a step. The trace then follows the edge from there.
+    let step = |x: u32, y: i64| -> f32 {
+        let band = |from: i64| -> f32 {
+            let mut sum = 0.0;
+            for yy in from..from + 6 {
+                for xx in x - 2..=x + 2 {
+                    sum += img.get_pixel(xx, yy as u32).0[0] as f32;
+                }
+            }
+            sum / 30.0
+        };
+        band(y - 6) - band(y + 1)
+    };
     for dir in [-1.0f64, 1.0] {
         let start = ex.axis_x + dir * (half + MENISCUS_CLEARANCE);
-        let (mut y, mut reach) = (ex.cut_y.round() as i64, h as i64);
+        let x0 = start.round() as i64;
+        if x0 < 2 || x0 + 2 >= w as i64 {
+            continue;
+        }
+        // Rows down to the drop's bottom, as the trace searches (the bands
+        // reach 6 rows further).
+        let Some(y0) =
+            (8..=bottom.min(h as i64 - 8)).max_by(|&a, &b| step(x0 as u32, a).total_cmp(&step(x0 as u32, b)))
+        else {
+            continue;
+        };
+        let (mut y, mut reach) = (y0, 3);
         // A quarter of the median edge over the first 20 columns.
         let (mut strengths, mut fade): (Vec<f32>, Option<f32>) = (Vec::new(), None);
         let mut x = start.round() as i64;
@@ -1121,9 +1155,19 @@ fn extract_window(
             let from_surface = || cut_from_surface(&rows, beside, (y_top, y_bot), tol, hidden);
             // A drop that hangs below the surface a level camera sees
             // (the oil rising to the wall hides its dip) with a flat top:
-            // its exposed cap is flat or dimpled, and the top's rim is the
-            // triple line — corners lower down are a crumpled patch's.
-            let hanging_rim = beside.filter(|&y| y < y_top - tol).and_then(|_| top_rim(&rows, y_top));
+            // the top's rim is the triple line where no wider pair of
+            // corners lies lower down (the meniscus pulls the triple line
+            // out; a narrower pair is a crumpled bottom patch's rim, a wider
+            // one the triple line under a crumpled flat top).
+            let width = |p: &[Edge; 2]| p[1].x - p[0].x;
+            let agreeing = match (l, r) {
+                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol => Some([l, r]),
+                _ => None,
+            };
+            let hanging_rim = beside
+                .filter(|&y| y < y_top - tol)
+                .and_then(|_| top_rim(&rows, y_top))
+                .filter(|rim| agreeing.is_none_or(|c| width(rim) > width(&c)));
             if hanging_rim.is_some() {
                 warnings.push(HIDDEN_TOP.to_string());
             }

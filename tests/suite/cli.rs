@@ -382,6 +382,7 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     };
     let rows = compare(&dir.join("pred"), "cmp");
     let rms_px = |row: &Vec<String>| row[10].parse::<f64>().unwrap();
+    let fitted_rms: Vec<f64> = rows.iter().map(rms_px).collect();
     assert!(rows[0][5] == "reference" && rows[1][5].starts_with("v0.84"), "{rows:?}");
     assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) < 0.5), "{rows:?}");
     // The oil surface beside each drop, at the outline's offset: where the
@@ -393,7 +394,8 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     let (code, _, err) = floatdrop(&["solve", wrong.to_str().unwrap(), "--out", dir.join("wrong").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let rows = compare(&dir.join("wrong"), "cmp_wrong");
-    assert!(rows.iter().all(|r| r[1] == "ok" && rms_px(r) > 2.0), "{rows:?}");
+    // Every frame an order of magnitude further from it than from the fitted γ2's.
+    assert!(rows.iter().zip(&fitted_rms).all(|(r, f)| r[1] == "ok" && rms_px(r) > 10.0 * f), "{rows:?}");
     // γ2 = 1.8 sits the drop deeper: its surface misses by more than its outline.
     assert!(rows.iter().all(|r| surface(r).1 > 2.0 * rms_px(r)), "{rows:?}");
     // A prediction without the frame's volume: that row says so, the other is compared.

@@ -351,6 +351,10 @@ fn triple_line_error(case: [f64; 7], v: f64) -> Result<(f64, f64), String> {
     Ok((ex.cut_y - t.triple_y, (ex.measures.triple_radius - t.triple_radius) * t.scale))
 }
 
+/// A random scan's reference whose Ṽ = 0.5 hangs 174 px below the oil
+/// surface seen at the wall, with a crumpled flat top.
+const CRUMPLED_TOP: [f64; 7] = [2.2507, 2.6671, 0.339, 1.719, 0.3278, 5.0, 1.5];
+
 #[test]
 fn corners_that_cannot_be_the_triple_line_give_way_to_the_oil_surface() {
     // The triple line lies on the oil surface, which a level camera sees
@@ -363,10 +367,14 @@ fn corners_that_cannot_be_the_triple_line_give_way_to_the_oil_surface() {
     // taken 256 px too low. Their triple lines: near the bottom (found one-
     // sidedly, 10 px above it: the caps there meet at a nearly straight
     // angle, so only the row is well defined — the corner seen is Γ1's bend,
-    // 8 px outside the triple radius) and at the top's rim.
+    // 8 px outside the triple radius) and at the top's rim. And the case
+    // that keeps its corners: a drop hanging below that surface (here 174 px
+    // below it) with a crumpled flat top, whose triple line is the wider
+    // pair of corners lower down, thin lips the meniscus pulls out.
     let cases = [
         ("flat top in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], 0.85, f64::INFINITY),
         ("hanging, crumpled bottom", [3.4484, 3.172, 3.382, 1.392, 0.3266, 3.0, 1.5], 0.7, 1.5),
+        ("hanging, crumpled top", CRUMPLED_TOP, 0.5, 6.0),
     ];
     for (label, case, v, radius_bound) in cases {
         let (dy, dr) = triple_line_error(case, v).unwrap();
@@ -398,4 +406,44 @@ fn a_triple_line_next_to_the_top_or_the_bottom_is_placed_by_the_oil_surface() {
         assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
         assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
     }
+}
+
+#[test]
+fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
+    // A random scan's reference at Ṽ = 0.5: Γ2 pressed against Γ1 at the
+    // triple line makes a lip about a pixel thin that the meniscus pulls
+    // out 22 px beyond the outline's extent. The trace, started 12 px
+    // beside the outline at the strongest edge of that column, started on
+    // the lip and followed it for 50 columns (64 px rms off the surface in
+    // `compare`); started at the strongest step (6 rows either side) it
+    // lies on the surface a level camera sees, across the frame.
+    let dir = tempdir("lip");
+    let text = "gamma1 = 1.9112\ngamma2 = 2.2008\nbond = 0.072\ndensity_ratio = 0.962\nwall_angle = 0.0991\n\
+                container_radius = 5.0\noil_depth = 1.5\nyoung = 18.0\npoisson = 0.5\nvolume_ratios = [0.5]\n\
+                elements = 100\n";
+    let config = dir.join("lip.toml");
+    std::fs::write(&config, text).unwrap();
+    let problem = Problem::from_file(&config).unwrap();
+    let predicted = dir.join("predicted");
+    floatdrop::run::solve(&problem, &predicted, false).unwrap();
+    let opts = RenderOptions { blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, truth) = floatdrop::run::render(&problem, Some(0.5), &opts).unwrap();
+    let frame = dir.join("frame.png");
+    img.save(&frame).unwrap();
+    let out = dir.join("out");
+    extract_batch(std::slice::from_ref(&frame), &options(truth.scale), &out, false).unwrap();
+    let profile = Profile::load(&out.join("frame.png.profile.csv")).unwrap();
+    let states = floatdrop::compare::predicted_states(&predicted).unwrap();
+    let ell = 1.0; // mm: 300 px per ℓ at 1/300 mm per px
+    let (c, _) = floatdrop::compare::compare_profile(&profile, &frame, None, ell, &states).unwrap();
+    let px = truth.scale / ell;
+    let sides = ["left", "right"].map(|s| profile.meniscus.iter().filter(|p| p.side == s).count());
+    println!(
+        "{sides:?} surface points, {:.3} px rms from the visible surface (outline {:.3} px)",
+        c.meniscus_rms_mm * px,
+        c.rms_mm * px
+    );
+    assert!(sides.iter().all(|&n| n > 300), "{sides:?} surface points");
+    assert!(c.meniscus_rms_mm * px < 0.5, "the surface {:.1} px rms off", c.meniscus_rms_mm * px);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
