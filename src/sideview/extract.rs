@@ -600,8 +600,9 @@ fn surface_column<'a>(
 /// its row, [`surface_beside`]) where the corner search found no pair: the
 /// triple line lies at or below that row, by at most `hidden` px (the dip
 /// of a meniscus that rises to the wall, which a level camera does not
-/// see). In order: corners searched in those rows on both sides, one-sided
-/// next to an apex, agreeing within `tol`; else, with the surface's row
+/// see). In order: corners searched in those rows (from the drop's top
+/// where the surface is seen above it) on both sides, one-sided next to
+/// an apex, agreeing within `tol`; else, with the surface's row
 /// inside the silhouette (`y_span` = its top and bottom), the row edges
 /// there, where the surface meets the outline; else, with the surface
 /// seen above the whole drop, the rim of a flat top ([`top_rim`]): the
@@ -615,7 +616,10 @@ fn cut_from_surface(
     hidden: f64,
 ) -> Option<[Edge; 2]> {
     let y_s = beside.filter(|&y| y <= y_bot + tol)?;
-    let span = ((y_s - tol + y_s + hidden) / 2.0, (hidden + tol) / 2.0);
+    // With the surface seen above the whole drop the rows searched are
+    // the top's `hidden` rows (a shallow dome's rim lies there).
+    let from = y_s.max(y_top);
+    let span = ((from - tol + from + hidden) / 2.0, (hidden + tol) / 2.0);
     let corner = |dir: f64| rim_corner(rows, y_top, y_bot, dir, Some(span), true);
     if let (Some(l), Some(r)) = (corner(-1.0), corner(1.0))
         && (l.y - r.y).abs() <= tol

@@ -393,15 +393,20 @@ fn a_triple_line_next_to_the_top_or_the_bottom_is_placed_by_the_oil_surface() {
     // surface seen there; 1.2 px above a flat bottom; at the rim of a flat
     // top of a drop hanging below the surface seen at the wall's height
     // (26 px above it); 6.5 px above the bottom of a drop mostly in air
-    // (the caps meeting at a nearly straight angle: the row only).
+    // (the caps meeting at a nearly straight angle: the row only); and at
+    // Ṽ = 0.5 just below the top of a slab hanging below the surface seen
+    // at the wall, whose exposed cap is a shallow dome (its rim a shallow
+    // corner: the radius to 6 px; the top row is not wide enough for a
+    // flat top's rim).
     let cases = [
-        ("below the top", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 2.0),
-        ("above a flat bottom", [1.9531, 2.5662, 0.236, 1.967, -0.2965, 2.0, 2.0], 5.0),
-        ("rim of a hanging drop", [1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], 1.5),
-        ("above a bottom in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], f64::INFINITY),
+        ("below the top", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 2.0, 0.7),
+        ("above a flat bottom", [1.9531, 2.5662, 0.236, 1.967, -0.2965, 2.0, 2.0], 5.0, 0.7),
+        ("rim of a hanging drop", [1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], 1.5, 0.7),
+        ("above a bottom in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], f64::INFINITY, 0.7),
+        ("shallow dome's rim", [2.8768, 2.2487, 0.646, 0.253, 0.3608, 5.0, 2.0], 7.0, 0.5),
     ];
-    for (label, case, radius_bound) in cases {
-        let (dy, dr) = triple_line_error(case, 0.7).unwrap();
+    for (label, case, radius_bound, v) in cases {
+        let (dy, dr) = triple_line_error(case, v).unwrap();
         println!("{label}: triple line's row {dy:+.2} px, radius {dr:+.2} px");
         assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
         assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
