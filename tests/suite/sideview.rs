@@ -355,6 +355,17 @@ fn triple_line_error(case: [f64; 7], v: f64) -> Result<(f64, f64), String> {
 /// surface seen at the wall, with a crumpled flat top.
 const CRUMPLED_TOP: [f64; 7] = [2.2507, 2.6671, 0.339, 1.719, 0.3278, 5.0, 1.5];
 
+/// Cases (label, reference, Ṽ, bound on the triple radius's error in px):
+/// each frame's cut line within 2 px of the triple line's row.
+fn assert_triple_lines(cases: &[(&str, [f64; 7], f64, f64)]) {
+    for &(label, case, v, radius_bound) in cases {
+        let (dy, dr) = triple_line_error(case, v).unwrap();
+        println!("{label} (Ṽ = {v}): triple line's row {dy:+.2} px, radius {dr:+.2} px");
+        assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
+        assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
+    }
+}
+
 #[test]
 fn corners_that_cannot_be_the_triple_line_give_way_to_the_oil_surface() {
     // The triple line lies on the oil surface, which a level camera sees
@@ -376,12 +387,7 @@ fn corners_that_cannot_be_the_triple_line_give_way_to_the_oil_surface() {
         ("hanging, crumpled bottom", [3.4484, 3.172, 3.382, 1.392, 0.3266, 3.0, 1.5], 0.7, 1.5),
         ("hanging, crumpled top", CRUMPLED_TOP, 0.5, 6.0),
     ];
-    for (label, case, v, radius_bound) in cases {
-        let (dy, dr) = triple_line_error(case, v).unwrap();
-        println!("{label} (Ṽ = {v}): triple line's row {dy:+.2} px, radius {dr:+.2} px");
-        assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
-        assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
-    }
+    assert_triple_lines(&cases);
 }
 
 #[test]
@@ -399,18 +405,13 @@ fn a_triple_line_next_to_the_top_or_the_bottom_is_placed_by_the_oil_surface() {
     // corner: the radius to 6 px; the top row is not wide enough for a
     // flat top's rim).
     let cases = [
-        ("below the top", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 2.0, 0.7),
-        ("above a flat bottom", [1.9531, 2.5662, 0.236, 1.967, -0.2965, 2.0, 2.0], 5.0, 0.7),
-        ("rim of a hanging drop", [1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], 1.5, 0.7),
-        ("above a bottom in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], f64::INFINITY, 0.7),
-        ("shallow dome's rim", [2.8768, 2.2487, 0.646, 0.253, 0.3608, 5.0, 2.0], 7.0, 0.5),
+        ("below the top", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 0.7, 2.0),
+        ("above a flat bottom", [1.9531, 2.5662, 0.236, 1.967, -0.2965, 2.0, 2.0], 0.7, 5.0),
+        ("rim of a hanging drop", [1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], 0.7, 1.5),
+        ("above a bottom in air", [1.2934, 2.178, 1.111, 0.515, -0.0556, 5.0, 2.0], 0.7, f64::INFINITY),
+        ("shallow dome's rim", [2.8768, 2.2487, 0.646, 0.253, 0.3608, 5.0, 2.0], 0.5, 7.0),
     ];
-    for (label, case, radius_bound, v) in cases {
-        let (dy, dr) = triple_line_error(case, v).unwrap();
-        println!("{label}: triple line's row {dy:+.2} px, radius {dr:+.2} px");
-        assert!(dy.abs() < 2.0, "{label}: the cut line is {dy:.1} px off the triple line");
-        assert!(dr.abs() < radius_bound, "{label}: triple radius {dr:.2} px off");
-    }
+    assert_triple_lines(&cases);
 }
 
 #[test]
