@@ -1175,13 +1175,13 @@ fn extract_window(
             if hanging_rim.is_some() {
                 warnings.push(HIDDEN_TOP.to_string());
             }
-            match (l, r) {
-                _ if hanging_rim.is_some() => hanging_rim.expect("just checked"),
-                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol && !(in_air(&l) && in_air(&r)) => [l, r],
-                (Some(l), Some(r)) if (l.y - r.y).abs() <= tol => {
+            match (hanging_rim, agreeing) {
+                (Some(rim), _) => rim,
+                (None, Some([l, r])) if !(in_air(&l) && in_air(&r)) => [l, r],
+                (None, Some(_)) => {
                     from_surface().ok_or(ExtractError::NoCutLine { what: "triple line below the corners in air" })?
                 }
-                _ => {
+                (None, None) => {
                     let no_cut = ExtractError::NoCutLine { what: "oil surface" };
                     // The mask grown by 6 px: what lies beside the drop.
                     let far = imageproc::morphology::dilate(&mask, Norm::LInf, 6);
