@@ -7,6 +7,7 @@ use floatdrop::assembly::Model;
 use floatdrop::evaporation::{ContactOptions, EvaporationOptions, evaporate, laws};
 use floatdrop::geometry::{Point, Shape};
 use floatdrop::reference::{ReferenceOptions, solve};
+use floatdrop::solver::continuation::Stats;
 use floatdrop::state;
 use std::f64::consts::PI;
 
@@ -412,22 +413,35 @@ fn shapes_converge_as_the_barrier_distance_vanishes() {
     assert!(op.iter().all(|o| *o > 0.7), "pressure differences must shrink at about first order: {op:?}");
 }
 
+/// The path of `p` from `reference` to its one stop Ṽ = `v` with `opts`:
+/// the stop's unknowns and summary, checked free of crossings by
+/// [`brute_force_crossings`], and the path's effort.
+fn admissible_stop(
+    reference: &floatdrop::reference::ReferenceState,
+    p: &floatdrop::config::Parameters,
+    v: f64,
+    opts: &EvaporationOptions,
+) -> (Vec<f64>, state::Summary, Stats) {
+    let mut out = None;
+    let stats = evaporate(reference, laws(p), &[v], opts, |s| {
+        if s.index.is_some() {
+            assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0, "the state at Ṽ = {v} crosses");
+            out = Some((s.x.to_vec(), state::summary(s.model, s.x)));
+        }
+    })
+    .unwrap();
+    let (x, summary) = out.unwrap_or_else(|| panic!("no state at Ṽ = {v}"));
+    (x, summary, stats)
+}
+
 /// The state at Ṽ = 0.4 of a path at N elements per curve with the contact
 /// lowering's stage factor `factor`, its p and the path's Newton iterations.
 fn lowered_with(p: &floatdrop::config::Parameters, n: usize, factor: f64) -> (Vec<f64>, f64, usize) {
     let reference = solve(p, &ReferenceOptions::new([n; 3])).unwrap();
     let mut opts = with_contact(0.1);
     opts.continuation.contact_stage_factor = factor;
-    let mut out = None;
-    let stats = evaporate(&reference, laws(p), &[0.4], &opts, |s| {
-        if s.index.is_some() {
-            assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0);
-            out = Some((s.x.to_vec(), state::summary(s.model, s.x).p));
-        }
-    })
-    .unwrap();
-    let (x, p) = out.unwrap();
-    (x, p, stats.newton_iterations)
+    let (x, summary, stats) = admissible_stop(&reference, p, 0.4, &opts);
+    (x, summary.p, stats.newton_iterations)
 }
 
 #[test]
@@ -495,15 +509,8 @@ fn a_path_whose_basin_shrinks_below_the_smallest_step_passes_on_the_last_retry()
     let run = |factor: f64| {
         let mut opts = with_contact(0.1);
         opts.continuation.path_pinning *= factor;
-        let mut end = None;
-        let stats = evaporate(&reference, laws(&p), &[0.5], &opts, |s| {
-            if s.index.is_some() {
-                assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0, "the state crosses");
-                end = Some(state::summary(s.model, s.x));
-            }
-        })
-        .unwrap();
-        (end.expect("the state at Ṽ = 0.5"), stats)
+        let (_, end, stats) = admissible_stop(&reference, &p, 0.5, &opts);
+        (end, stats)
     };
     let (retried, stats) = run(1.0);
     let (tripled, tripled_stats) = run(3.0);
@@ -544,15 +551,8 @@ fn a_thousandfold_stage_that_stalls_at_a_pressed_fold_is_retried_and_ends_on_the
     let run = |k: f64| {
         let mut opts = with_contact(0.1);
         opts.continuation.path_pinning *= 1.0 + k * 1e-9;
-        let mut energy = None;
-        let stats = evaporate(&reference, laws(&p), &[0.4], &opts, |s| {
-            if s.index.is_some() {
-                assert_eq!(brute_force_crossings(&s.model.layout.shape(s.x)), 0);
-                energy = Some(state::summary(s.model, s.x).energy);
-            }
-        })
-        .unwrap();
-        (energy.expect("the state at Ṽ = 0.4"), stats)
+        let (_, end, stats) = admissible_stop(&reference, &p, 0.4, &opts);
+        (end.energy, stats)
     };
     let (usual, usual_stats) = run(0.0);
     let (retried, stats) = run(20.0);
