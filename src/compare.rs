@@ -138,10 +138,8 @@ fn surface_mm(state: &PredictedState, profile: &Profile, ell: f64, offset: f64) 
     if state.meniscus.len() < 2 {
         return Vec::new();
     }
-    let mut r: Vec<f64> = profile.meniscus.iter().map(|p| p.r.abs()).collect();
-    r.sort_by(f64::total_cmp);
-    r.dedup();
-    r.iter().map(|&r| Point::new(r, ell * visible_meniscus_height(&state.meniscus, r / ell) + offset)).collect()
+    let visible = crate::fit::visible_surface(&state.meniscus, profile, ell);
+    visible.iter().map(|q| Point::new(ell * q.r, ell * q.z + offset)).collect()
 }
 
 /// Heights of the profile's surface points above the visible surface of
@@ -248,8 +246,7 @@ pub fn compare_profile<'a>(
 
 /// `scale_mm_per_px=` from an extracted profile's header.
 fn mm_per_px(text: &str) -> Option<f64> {
-    let line = text.lines().find(|l| l.starts_with('#'))?;
-    line.split_whitespace().find_map(|w| w.strip_prefix("scale_mm_per_px=")?.parse().ok())
+    crate::sideview::header_value(text, "scale_mm_per_px")?.parse().ok()
 }
 
 /// Compare every profile, writing `DIR/compare.csv` (one row per profile;

@@ -555,12 +555,18 @@ pub fn fitted_caps_mm(fit: &Fit) -> [Vec<Point>; 2] {
 /// The oil surface the fitted state shows a level camera, at the radii of
 /// the profile's surface points (mm, the profile's frame; empty without).
 pub fn fitted_surface_mm(fit: &Fit, profile: &Profile) -> Vec<Point> {
-    let ell = fit.length_unit_mm;
-    let mut r: Vec<f64> = profile.meniscus.iter().map(|p| p.r.abs() / ell).collect();
+    in_profile_frame(fit, &visible_surface(&fit.meniscus, profile, fit.length_unit_mm))
+}
+
+/// The surface a level camera sees on `meniscus` (Γ3 in units of ℓ,
+/// [`visible_meniscus_height`]) at the radii of `profile`'s surface points
+/// (mm, ℓ = `ell_mm`), sorted outwards without repeats, in units of ℓ: the
+/// curve drawn over those points.
+pub fn visible_surface(meniscus: &[Point], profile: &Profile, ell_mm: f64) -> Vec<Point> {
+    let mut r: Vec<f64> = profile.meniscus.iter().map(|p| p.r.abs() / ell_mm).collect();
     r.sort_by(f64::total_cmp);
     r.dedup();
-    let visible: Vec<Point> = r.iter().map(|&r| Point::new(r, visible_meniscus_height(&fit.meniscus, r))).collect();
-    in_profile_frame(fit, &visible)
+    r.iter().map(|&r| Point::new(r, visible_meniscus_height(meniscus, r))).collect()
 }
 
 /// Points in units of ℓ (triple line at z = 0) in the profile's frame, mm.

@@ -64,30 +64,22 @@ pub struct ProfilePoint {
 impl Profile {
     /// The profile of an extraction (mm).
     pub fn of(ex: &Extraction, scale: f64) -> Self {
-        let points = ex
-            .outline
-            .iter()
-            .map(|e| {
-                let z = (ex.cut_y - e.y) * scale;
-                ProfilePoint {
-                    curve: if z >= 0.0 { "exposed" } else { "submerged" }.into(),
-                    side: if e.x < ex.axis_x { "left" } else { "right" }.into(),
-                    r: (e.x - ex.axis_x).abs() * scale,
-                    z,
-                }
-            })
-            .collect();
-        let meniscus = ex
-            .meniscus
-            .iter()
-            .map(|e| ProfilePoint {
-                curve: "meniscus".into(),
+        // mm about the axis, z up from the cut line; the outline's curve by
+        // the side of the cut it lies on.
+        let point = |e: &extract::Edge, curve: Option<&str>| {
+            let z = (ex.cut_y - e.y) * scale;
+            ProfilePoint {
+                curve: curve.unwrap_or(if z >= 0.0 { "exposed" } else { "submerged" }).into(),
                 side: if e.x < ex.axis_x { "left" } else { "right" }.into(),
                 r: (e.x - ex.axis_x).abs() * scale,
-                z: (ex.cut_y - e.y) * scale,
-            })
-            .collect();
-        Self { points, meniscus, volume_mm3: Some(ex.measures.volume) }
+                z,
+            }
+        };
+        Self {
+            points: ex.outline.iter().map(|e| point(e, None)).collect(),
+            meniscus: ex.meniscus.iter().map(|e| point(e, Some("meniscus"))).collect(),
+            volume_mm3: Some(ex.measures.volume),
+        }
     }
 
     /// CSV text (see the module docs).
@@ -166,12 +158,7 @@ impl Profile {
         if points.is_empty() {
             return Err(format!("{name}: no outline points after the header"));
         }
-        // `volume_mm3=` of the header (comment lines), if recorded.
-        let volume_mm3 = text
-            .lines()
-            .filter(|l| l.starts_with('#'))
-            .flat_map(|l| l.split_whitespace())
-            .find_map(|w| w.strip_prefix("volume_mm3="))
+        let volume_mm3 = header_value(text, "volume_mm3")
             .map(|v| {
                 v.parse::<f64>()
                     .ok()
@@ -181,6 +168,15 @@ impl Profile {
             .transpose()?;
         Ok(Self { points, meniscus, volume_mm3 })
     }
+}
+
+/// The value of `key=` in a profile CSV's header (its `#` comment lines),
+/// if recorded.
+pub fn header_value<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    text.lines()
+        .filter(|l| l.starts_with('#'))
+        .flat_map(|l| l.split_whitespace())
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
 }
 
 /// The last number in a file name (its time stamp), if any.
