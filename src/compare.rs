@@ -152,19 +152,13 @@ fn surface_heights(profile: &Profile, state: &PredictedState, ell: f64, offset: 
     profile.meniscus.iter().map(|p| p.z - seen(p.r)).collect()
 }
 
-/// Signed distances of the profile's points to the nearer of `caps` (mm):
-/// a point's label (above or below the cut line) need not be its cap's —
-/// a flat bottom that lies at the triple line's height straddles the cut,
-/// and half of it measured against Γ1 gave a scan frame 7.8 px rms.
+/// Signed distances of the profile's points to the nearer of `caps` (mm,
+/// [`crate::fit::outline_distance`]).
 fn distances(profile: &Profile, caps: &[Vec<Point>; 2]) -> Vec<f64> {
     profile
         .points
         .iter()
-        .map(|p| {
-            let q = Point::new(p.r.abs(), p.z);
-            let [d1, d2] = caps.each_ref().map(|c| crate::fit::signed_distance(c, q));
-            if d1.abs() <= d2.abs() { d1 } else { d2 }
-        })
+        .map(|p| crate::fit::outline_distance(&caps[0], &caps[1], Point::new(p.r.abs(), p.z)))
         .collect()
 }
 

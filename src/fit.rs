@@ -240,6 +240,19 @@ pub fn signed_distance(curve: &[Point], p: Point) -> f64 {
     best.1 * best.0.sqrt()
 }
 
+/// Distance from an outline point `p` to the nearer of the caps Γ1
+/// (`exposed`) and Γ2 (`submerged`), each from the axis to the triple
+/// line, positive outside the
+/// drop. A point's label (above or below the cut line) need not be its
+/// cap's: a flat top or bottom at the triple line's height straddles the
+/// cut, and half of it measured against the other cap gave a scan frame
+/// 7.8 px rms in `compare`.
+pub fn outline_distance(exposed: &[Point], submerged: &[Point], p: Point) -> f64 {
+    // Γ1 runs with the drop on its right, Γ2 with the drop on its left.
+    let (d1, d2) = (signed_distance(exposed, p), -signed_distance(submerged, p));
+    if d1.abs() <= d2.abs() { d1 } else { d2 }
+}
+
 /// `base` with the `free` parameters set to `theta`.
 fn with_free(base: &Parameters, free: &[Free], theta: &[f64]) -> Parameters {
     let mut p = base.clone();
@@ -319,8 +332,8 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
         solves += 1;
         reference::solve(&params, &opts).ok().map(|s| curves(&s.shape()))
     };
-    // Outline points: signed distances to their cap; surface points: the
-    // height above the surface a line of sight at their r sees.
+    // Outline points: signed distances to the nearer cap; surface points:
+    // the height above the surface a line of sight at their r sees.
     let residuals = |c: &[Vec<Point>; 3], offset: f64| -> Vec<f64> {
         points
             .iter()
@@ -328,8 +341,7 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
                 let q = Point::new(q.r, q.z + offset);
                 ell * match curve {
                     MENISCUS => q.z - visible_meniscus_height(&c[2], q.r),
-                    EXPOSED => signed_distance(&c[0], q),
-                    _ => signed_distance(&c[1], q),
+                    _ => outline_distance(&c[0], &c[1], q),
                 }
             })
             .collect()

@@ -41,8 +41,11 @@ fn data() -> Profile {
 #[test]
 fn exact_profiles_give_back_gamma2_and_the_wall_angle_with_second_order_mesh_error() {
     // Fitted from the benchmark's γ2 = 1.8, θw = −π/25. On the data's own
-    // mesh the fit must recover the parameters to solver accuracy; on
-    // coarser meshes the error is the discretisation's, second order.
+    // mesh the fit must recover the parameters and the offset (the cut
+    // line 0.01 mm off) to solver accuracy; on coarser meshes the error is
+    // the discretisation's, second order (the offset's 1.1e-4 / 2.2e-5 mm at
+    // N = 100 / 200, held to a fixed 1e-4 before the outline points were
+    // measured to the nearer cap: 8.8e-5 / 1.8e-5 then).
     let profile = data();
     let mut errors = Vec::new();
     for n in [100, 200, 400] {
@@ -62,13 +65,12 @@ fn exact_profiles_give_back_gamma2_and_the_wall_angle_with_second_order_mesh_err
             f.solves
         );
         assert!((f.length_unit_mm - 2.0).abs() < 1e-5, "ℓ = {}", f.length_unit_mm);
-        assert!((off.value * f.length_unit_mm + 0.01).abs() < 1e-4, "offset {} ℓ", off.value);
-        errors.push(((g2.value - 1.9).abs(), (tw.value + 0.1).abs()));
+        errors.push([(g2.value - 1.9).abs(), (tw.value + 0.1).abs(), (off.value * f.length_unit_mm + 0.01).abs()]);
     }
     let (e100, e200, e400) = (errors[0], errors[1], errors[2]);
-    assert!(e400.0 < 1e-6 && e400.1 < 1e-5, "own mesh: errors {e400:?}");
-    for (k, name) in [(0, "γ2"), (1, "θw")] {
-        let (a, b) = ([e100.0, e100.1][k], [e200.0, e200.1][k]);
+    assert!(e400[0] < 1e-6 && e400[1] < 1e-5 && e400[2] < 1e-7, "own mesh: errors {e400:?}");
+    for (k, name) in [(0, "γ2"), (1, "θw"), (2, "offset (mm)")] {
+        let (a, b) = (e100[k], e200[k]);
         let order = (a / b).log2();
         println!("{name}: error {a:.2e} (N = 100), {b:.2e} (N = 200), order {order:.2}");
         assert!((1.5..2.6).contains(&order), "{name}: observed order {order}");
@@ -111,6 +113,26 @@ fn render_extract_fit_gives_back_gamma2_from_a_noisy_image() {
     assert!((g2.value - 1.9).abs() < 2e-3, "γ2 = {}", g2.value);
     assert!((f.length_unit_mm - 1.0).abs() < 5e-3, "ℓ = {}", f.length_unit_mm);
     assert!(px(f.rms_mm) < 0.5, "rms residual {} px", px(f.rms_mm));
+}
+
+#[test]
+fn a_point_labelled_for_the_other_cap_is_fitted_to_its_own() {
+    // A flat top or bottom at the triple line's height straddles the cut
+    // line, and its points on the far side carry the other cap's label.
+    // Here Γ2's points within 0.2 mm below the cut line are labelled
+    // `exposed`: γ2 must still come back to solver accuracy on the data's
+    // own mesh (measured to their label's cap it came back as 2.013).
+    let mut profile = data();
+    let mut moved = 0;
+    for p in profile.points.iter_mut().filter(|p| p.curve == "submerged" && p.z > -0.2) {
+        p.curve = "exposed".into();
+        moved += 1;
+    }
+    let f = fit(&problem(1.8, -0.1, 400), &profile, &[Free::Gamma2]).unwrap();
+    let g2 = &f.estimates[0];
+    println!("{moved} points relabelled: γ2 = {:.9}, rms {:.2e} mm", g2.value, f.rms_mm);
+    assert!(moved >= 10, "{moved} relabelled");
+    assert!((g2.value - 1.9).abs() < 1e-6 && f.rms_mm < 1e-6, "γ2 = {}, rms {} mm", g2.value, f.rms_mm);
 }
 
 #[test]
