@@ -5,10 +5,13 @@
 //! Each extracted profile (mm, z up from its cut line) is matched to the
 //! predicted state of the same volume, Ṽ = V/ℓ³ with V the profile's
 //! volume of revolution ([`Profile::volume`], as the fit reads ℓ) and ℓ
-//! the fit's length unit, nearest within [`VOLUME_MATCH`]. The
-//! state's caps are put in the profile's frame, r ↦ ℓ r and z ↦ ℓ (z − z_T)
-//! (z_T the triple line), and the misfit is the signed distance d_i of each
-//! outline point to the nearer cap after the one
+//! the fit's length unit, the state whose side view's volume V_sil/V0 is
+//! nearest, within [`VOLUME_MATCH`] (a photo's volume is its
+//! silhouette's). The state's caps are put in the profile's frame, r ↦ ℓ r
+//! and z ↦ ℓ (z − z_T) (z_T the triple line), and the misfit is the signed
+//! distance d_i of each outline point to the state's side-view outline
+//! ([`crate::geometry::silhouette_outline`]: the caps, with a lid over a
+//! dimple the side view cannot see) after the one
 //! vertical offset δ that minimises Σ d_i(δ)², as the fit has one for the
 //! reference: rms and largest |d_i| in mm and in pixels. The oil-surface
 //! points beside the drop (the profile's `meniscus` curve, where the frame
@@ -35,6 +38,9 @@ pub const VOLUME_MATCH: f64 = 2e-3;
 pub struct PredictedState {
     /// Ṽ.
     pub volume_ratio: f64,
+    /// V_sil/V0 of its side view (summary.json's `silhouette_volume`;
+    /// Ṽ where a run has none): what a photo's volume measures.
+    pub silhouette_volume_ratio: f64,
     /// Its directory, relative to the run's.
     pub dir: String,
     /// Γ1 and Γ2, axis → triple line, with the triple line at z = 0.
@@ -82,6 +88,7 @@ pub fn predicted_states(dir: &Path) -> Result<Vec<PredictedState>, String> {
         let [exposed, submerged, meniscus] = caps.map(|c| c.iter().map(|q| Point::new(q.r, q.z - triple.z)).collect());
         out.push(PredictedState {
             volume_ratio: v,
+            silhouette_volume_ratio: s["silhouette_volume"].as_f64().unwrap_or(v),
             dir: nodes.rsplit_once('/').map_or("", |x| x.0).into(),
             caps: [exposed, submerged],
             meniscus,
@@ -99,6 +106,8 @@ pub struct Comparison {
     pub volume_ratio: f64,
     /// Ṽ of the matched state.
     pub state_volume_ratio: f64,
+    /// V_sil/V0 of the matched state, the volume matched to the profile's.
+    pub state_silhouette_volume_ratio: f64,
     /// The matched state's directory.
     pub state: String,
     /// Outline points compared.
@@ -152,14 +161,10 @@ fn surface_heights(profile: &Profile, state: &PredictedState, ell: f64, offset: 
     profile.meniscus.iter().map(|p| p.z - seen(p.r)).collect()
 }
 
-/// Signed distances of the profile's points to the nearer of `caps` (mm,
-/// [`crate::fit::outline_distance`]).
-fn distances(profile: &Profile, caps: &[Vec<Point>; 2]) -> Vec<f64> {
-    profile
-        .points
-        .iter()
-        .map(|p| crate::fit::outline_distance(&caps[0], &caps[1], Point::new(p.r.abs(), p.z)))
-        .collect()
+/// Signed distances of the profile's points to `outline`, the predicted
+/// state's side view in mm ([`crate::fit::outline_distance`]).
+fn distances(profile: &Profile, outline: &[Point]) -> Vec<f64> {
+    profile.points.iter().map(|p| crate::fit::outline_distance(outline, Point::new(p.r.abs(), p.z))).collect()
 }
 
 /// Compare the profile CSV at `profile_path` with the state of `states`
@@ -189,38 +194,29 @@ pub fn compare_profile<'a>(
     let v = profile.volume() / ell_mm.powi(3);
     let state = states
         .iter()
-        .min_by(|a, b| (a.volume_ratio - v).abs().total_cmp(&(b.volume_ratio - v).abs()))
-        .filter(|s| (s.volume_ratio - v).abs() <= VOLUME_MATCH)
+        .min_by(|a, b| (a.silhouette_volume_ratio - v).abs().total_cmp(&(b.silhouette_volume_ratio - v).abs()))
+        .filter(|s| (s.silhouette_volume_ratio - v).abs() <= VOLUME_MATCH)
         .ok_or_else(|| {
-            let have: Vec<String> = states.iter().map(|s| format!("{:.4}", s.volume_ratio)).collect();
+            let have: Vec<String> = states.iter().map(|s| format!("{:.4}", s.silhouette_volume_ratio)).collect();
             format!(
-                "{}: Ṽ = {v:.4}: no predicted state within {VOLUME_MATCH} (the run has {})",
+                "{}: Ṽ = {v:.4}: no predicted state whose silhouette is within {VOLUME_MATCH} (the run's \
+                 silhouettes have {}; `silhouette_volumes = true` solves for them)",
                 profile_path.display(),
                 have.join(", ")
             )
         })?;
-    let cost = |delta: f64| distances(profile, &caps_mm(state, ell_mm, delta)).iter().map(|d| d * d).sum::<f64>();
-    let mut delta = 0.0;
-    let h = 1e-6 * ell_mm;
-    for _ in 0..20 {
-        let (cm, c0, cp) = (cost(delta - h), cost(delta), cost(delta + h));
-        let (g, curv) = ((cp - cm) / (2.0 * h), (cp - 2.0 * c0 + cm) / (h * h));
-        if curv.is_nan() || curv <= 0.0 {
-            break;
-        }
-        let step = -g / curv;
-        delta += step;
-        if step.abs() < 1e-9 * ell_mm {
-            break;
-        }
-    }
-    let d = distances(profile, &caps_mm(state, ell_mm, delta));
+    let outline = crate::geometry::silhouette_outline(&caps_mm(state, ell_mm, 0.0));
+    let lifted = |delta: f64| -> Vec<Point> { outline.iter().map(|q| Point::new(q.r, q.z + delta)).collect() };
+    let cost = |delta: f64| distances(profile, &lifted(delta)).iter().map(|d| d * d).sum::<f64>();
+    let delta = best_offset(profile, &outline, cost);
+    let d = distances(profile, &lifted(delta));
     let n = d.len();
     let e = surface_heights(profile, state, ell_mm, delta);
     let comparison = Comparison {
         profile: profile_path.to_path_buf(),
         volume_ratio: v,
         state_volume_ratio: state.volume_ratio,
+        state_silhouette_volume_ratio: state.silhouette_volume_ratio,
         state: state.dir.clone(),
         points: n,
         offset_mm: delta,
@@ -236,6 +232,68 @@ pub fn compare_profile<'a>(
         meniscus_max_mm: e.iter().fold(0.0, |m: f64, x| m.max(x.abs())),
     };
     Ok((comparison, state))
+}
+
+/// The vertical offset δ (mm) minimising `cost`, the profile's squared
+/// distances to the predicted `outline` lifted by δ. The cut line a profile's z starts from
+/// need not be the state's triple line (a flat top flush with the oil
+/// surface, a misplaced corner: 0.65 mm off in a scan frame), and the cost
+/// has kinks wherever a point's nearest segment or cap changes, so a
+/// Newton iteration from δ = 0 ended in another local minimum after a
+/// 1e-10 change of the state (66 px rms against 0.07). Started from the
+/// best of δ = 0 and the offsets that put the profile's top or bottom on
+/// the state's, a golden-section search within 5 % of the profile's
+/// height of it, to 1e-12 of that height.
+fn best_offset(profile: &Profile, outline: &[Point], cost: impl Fn(f64) -> f64) -> f64 {
+    let range = |z: &mut dyn Iterator<Item = f64>| {
+        z.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), z| (lo.min(z), hi.max(z)))
+    };
+    let (plo, phi) = range(&mut profile.points.iter().map(|p| p.z));
+    let (slo, shi) = range(&mut outline.iter().map(|q| q.z));
+    let start = [0.0, plo - slo, phi - shi]
+        .into_iter()
+        .filter(|d| d.is_finite())
+        .map(|d| (d, cost(d)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0.0, |(d, _)| d);
+    let width = 0.05 * (phi - plo);
+    if width.is_nan() || width <= 0.0 {
+        return start;
+    }
+    let golden = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (start - width, start + width);
+    let (mut c, mut d) = (b - golden * (b - a), a + golden * (b - a));
+    let (mut fc, mut fd) = (cost(c), cost(d));
+    while b - a > 1e-12 * (phi - plo) {
+        if fc <= fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - golden * (b - a);
+            fc = cost(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + golden * (b - a);
+            fd = cost(d);
+        }
+    }
+    // Newton's polish on the bracket's middle (central differences), kept
+    // while it lowers the cost: the golden section ends at the cost's
+    // round-off in δ, the square root of the misfit's.
+    let (mut x, mut fx) = (0.5 * (a + b), cost(0.5 * (a + b)));
+    let h = 1e-6 * (phi - plo);
+    for _ in 0..3 {
+        let (fm, fp) = (cost(x - h), cost(x + h));
+        let curvature = (fp - 2.0 * fx + fm) / (h * h);
+        if curvature.is_nan() || curvature <= 0.0 {
+            break;
+        }
+        let trial = x - (fp - fm) / (2.0 * h) / curvature;
+        let ft = cost(trial);
+        if ft.is_nan() || ft >= fx {
+            break;
+        }
+        (x, fx) = (trial, ft);
+    }
+    x
 }
 
 /// `scale_mm_per_px=` from an extracted profile's header.
@@ -256,7 +314,7 @@ pub fn compare_all(
     let mut rows = Vec::new();
     let mut csv = String::from(
         "profile,status,error,volume_ratio,state_volume_ratio,state,points,offset_mm,rms_mm,max_mm,rms_px,max_px,rms_exposed_mm,rms_submerged_mm,\
-         meniscus_points,meniscus_rms_mm,meniscus_max_mm,meniscus_rms_px\n",
+         meniscus_points,meniscus_rms_mm,meniscus_max_mm,meniscus_rms_px,state_silhouette_volume_ratio\n",
     );
     for path in profiles {
         let name = path.display().to_string();
@@ -278,7 +336,7 @@ pub fn compare_all(
                 )?;
                 let px = |mm: f64| c.mm_per_px.map_or(String::new(), |s| format!("{:.3}", mm / s));
                 csv += &format!(
-                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{}\n",
+                    "{name},ok,,{:.6},{:.4},{},{},{:.6e},{:.6e},{:.6e},{},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{},{:.6}\n",
                     c.volume_ratio,
                     c.state_volume_ratio,
                     c.state,
@@ -293,12 +351,13 @@ pub fn compare_all(
                     c.meniscus_points,
                     c.meniscus_rms_mm,
                     c.meniscus_max_mm,
-                    if c.meniscus_points > 0 { px(c.meniscus_rms_mm) } else { String::new() }
+                    if c.meniscus_points > 0 { px(c.meniscus_rms_mm) } else { String::new() },
+                    c.state_silhouette_volume_ratio
                 );
                 rows.push(Ok(c));
             }
             Err(e) => {
-                csv += &format!("{name},failed,\"{}\",,,,,,,,,,,,,,,\n", e.replace('"', "'"));
+                csv += &format!("{name},failed,\"{}\",,,,,,,,,,,,,,,,\n", e.replace('"', "'"));
                 rows.push(Err(e));
             }
         }
@@ -403,6 +462,7 @@ mod tests {
         };
         PredictedState {
             volume_ratio: 0.0,
+            silhouette_volume_ratio: 0.0,
             dir: "v".into(),
             caps: [cap(0.4, 1.0), cap(0.7, -1.0)],
             meniscus: Vec::new(),
@@ -429,20 +489,40 @@ mod tests {
     }
 
     #[test]
+    fn the_offset_starts_where_the_tops_or_bottoms_align_not_in_the_nearest_basin() {
+        // A profile spanning z ∈ [−1, 1] against an outline spanning
+        // [−1.65, 0.35]: aligned at δ = 0.65, where the cost vanishes;
+        // it has a second, shallower minimum near δ = 0.2, the one a
+        // descent from δ = 0 finds.
+        let point = |z: f64| ProfilePoint { curve: "exposed".into(), side: "left".into(), r: 0.5, z };
+        let profile = Profile { points: vec![point(-1.0), point(1.0)], meniscus: Vec::new(), volume_mm3: None };
+        let outline = [Point::new(0.0, -1.65), Point::new(1.0, -1.65), Point::new(0.0, 0.35)];
+        let cost = |d: f64| (d - 0.65).powi(2) * ((d - 0.2).powi(2) + 0.01);
+        let delta = best_offset(&profile, &outline, cost);
+        assert!((delta - 0.65).abs() < 1e-9, "δ = {delta}");
+    }
+
+    #[test]
     fn the_offset_of_a_shifted_profile_is_found_and_its_misfit_vanishes() {
         let mut state = lens();
-        let profile = photo(&state, 0.013);
-        state.volume_ratio = profile.volume() / 8.0;
-        let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
-        println!("offset {:.6e} mm (0.013), rms {:.2e} mm", c.offset_mm, c.rms_mm);
-        // The points lie on the state's polylines: no misfit but round-off.
-        assert!((c.offset_mm - 0.013).abs() < 1e-12, "offset {}", c.offset_mm);
-        assert!(c.rms_mm < 1e-12, "rms {}", c.rms_mm);
+        // Near the triple line, and far from it (a cut line misplaced by
+        // half the drop's height, as at a flat top flush with the surface).
+        for lift in [0.013, -0.9, 1.3] {
+            let profile = photo(&state, lift);
+            state.volume_ratio = profile.volume() / 8.0;
+            state.silhouette_volume_ratio = state.volume_ratio;
+            let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
+            println!("offset {:.6e} mm ({lift}), rms {:.2e} mm", c.offset_mm, c.rms_mm);
+            // The points lie on the state's polylines: no misfit but round-off.
+            assert!((c.offset_mm - lift).abs() < 1e-12, "offset {} against {lift}", c.offset_mm);
+            assert!(c.rms_mm < 1e-12, "rms {}", c.rms_mm);
+        }
         // A profile of another shape is not: a lens 10 % taller below.
         let mut other = lens();
         other.caps[1].iter_mut().for_each(|q| q.z *= 1.1);
         let taller = photo(&other, 0.0);
         state.volume_ratio = taller.volume() / 8.0;
+        state.silhouette_volume_ratio = state.volume_ratio;
         let c = compare_profile(&taller, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
         println!(
             "a lens 10 % taller below: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
@@ -459,6 +539,7 @@ mod tests {
             .for_each(|q| q.r += 0.05 * (std::f64::consts::PI * (q.r - 0.3) / 0.7).sin());
         let flank = photo(&bulged, 0.0);
         state.volume_ratio = flank.volume() / 8.0;
+        state.silhouette_volume_ratio = state.volume_ratio;
         let c = compare_profile(&flank, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
         println!(
             "Γ2's flank bulged: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
@@ -477,6 +558,7 @@ mod tests {
         state.meniscus = (0..=80).map(|k| 3.0 - 2.0 * k as f64 / 80.0).map(|r| Point::new(r, z3(r))).collect();
         let mut profile = photo(&state, 0.013);
         state.volume_ratio = profile.volume() / 8.0;
+        state.silhouette_volume_ratio = state.volume_ratio;
         // The frame's surface points (mm, ℓ = 2) at what the camera sees.
         let seen = |r: f64| visible_meniscus_height(&state.meniscus, r);
         let surface = |lift: f64| -> Vec<ProfilePoint> {
@@ -522,14 +604,32 @@ mod tests {
             moved += 1;
         }
         state.volume_ratio = profile.volume() / 8.0;
+        state.silhouette_volume_ratio = state.volume_ratio;
         let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
         println!("{moved} points relabelled: rms {:.2e} mm", c.rms_mm);
         assert!(moved >= 4 && c.rms_mm < 1e-12, "{moved} relabelled, rms {}", c.rms_mm);
     }
 
     #[test]
+    fn a_profile_is_matched_to_the_state_whose_silhouette_has_its_volume() {
+        // A photo measures the silhouette's volume: a state whose dimple the
+        // side view hides has a silhouette above its Ṽ. Of a state at the
+        // profile's Ṽ with a larger silhouette and one 4 % below it whose
+        // silhouette is the profile's, the second is the match.
+        let profile = photo(&lens(), 0.0);
+        let v = profile.volume() / 8.0;
+        let at_volume =
+            PredictedState { volume_ratio: v, silhouette_volume_ratio: v + 0.04, dir: "a".into(), ..lens() };
+        let seen = PredictedState { volume_ratio: v - 0.04, silhouette_volume_ratio: v, dir: "b".into(), ..lens() };
+        let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[at_volume.clone(), seen]).unwrap().0;
+        assert_eq!((c.state.as_str(), c.state_volume_ratio, c.state_silhouette_volume_ratio), ("b", v - 0.04, v));
+        let e = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[at_volume]).unwrap_err();
+        assert!(e.contains("silhouette") && e.contains(&format!("{:.4}", v + 0.04)), "{e}");
+    }
+
+    #[test]
     fn a_profile_without_a_state_at_its_volume_is_refused_naming_the_volumes() {
-        let state = PredictedState { volume_ratio: 0.5, ..lens() };
+        let state = PredictedState { volume_ratio: 0.5, silhouette_volume_ratio: 0.5, ..lens() };
         let e = compare_profile(&photo(&lens(), 0.0), Path::new("p.csv"), None, 2.0, &[state]).unwrap_err();
         assert!(e.contains("p.csv") && e.contains("no predicted state") && e.contains("0.5000"), "{e}");
     }

@@ -172,6 +172,91 @@ pub fn evaporate(
     evaporate_on(reference, coarse_elements(reference, opts), laws, volume_ratios, opts, on_state)
 }
 
+/// Largest |V_sil/V0 − target| of a state reported by
+/// [`evaporate_to_silhouettes`]: the Ṽ that `fit --volumes` writes are
+/// rounded to 1e-4 (a photo's volume is measured to ≈ 2e-4), and where a
+/// contact fold hides volume its V_sil varies by ≈ 3e-5 from one path to
+/// the next (the fold's nearby minima), which a tolerance of 1e-6 chased
+/// for eight paths in 4 of 34 scan cases.
+pub const SILHOUETTE_TOLERANCE: f64 = 1e-4;
+
+/// Most paths [`evaporate_to_silhouettes`] runs before it gives up.
+pub const SILHOUETTE_ROUNDS: usize = 8;
+
+/// [`evaporate`] to the states whose side-view silhouettes have the volume
+/// ratios `targets` (ordered away from 1): V_sil/V0 =
+/// [`Shape::silhouette_volume`] / V0, what `extract` measures from a photo,
+/// above Ṽ where a dimple or a fold is hidden from the side. Each target's
+/// Ṽ is found by the secant method on whole paths: the first path stops
+/// at Ṽ = the targets; where a state's silhouette misses its target by
+/// more than [`SILHOUETTE_TOLERANCE`], the path runs again to the secant's
+/// Ṽ (the first correction Ṽ − (V_sil/V0 − target)), at most
+/// [`SILHOUETTE_ROUNDS`] times. `on_state` sees each state once, when it
+/// and every state before it on its path hit their targets (`index` is
+/// the target's); the stats passed along and returned are the sums over
+/// the paths run.
+pub fn evaporate_to_silhouettes(
+    reference: &ReferenceState,
+    laws: [Membrane; 2],
+    targets: &[f64],
+    opts: &EvaporationOptions,
+    mut on_state: impl FnMut(CurrentState<'_>),
+) -> Result<Stats, ContinuationError> {
+    let v0 = reference.model.physics.drop_volume;
+    let mut guesses = targets.to_vec();
+    // (Ṽ, V_sil/V0) of each target's states so far.
+    let mut tried: Vec<Vec<(f64, f64)>> = vec![Vec::new(); targets.len()];
+    let (mut spent, mut reported) = (Stats::default(), 0);
+    for round in 1..=SILHOUETTE_ROUNDS {
+        let mut all_hit = true;
+        let before = spent.clone();
+        let stats = evaporate(reference, laws, &guesses, opts, |s| {
+            let mut stats = s.stats.clone();
+            stats.absorb(&before);
+            let Some(i) = s.index else {
+                // A stopped path's last state, for diagnosis.
+                return on_state(CurrentState { stats: &stats, ..s });
+            };
+            let silhouette = s.model.layout.shape(s.x).silhouette_volume() / v0;
+            tried[i].push((guesses[i], silhouette));
+            all_hit &= (silhouette - targets[i]).abs() <= SILHOUETTE_TOLERANCE;
+            if all_hit && i >= reported {
+                reported = i + 1;
+                on_state(CurrentState { stats: &stats, ..s });
+            }
+        });
+        spent.absorb(&stats?);
+        if reported == targets.len() {
+            return Ok(spent);
+        }
+        for (i, t) in tried.iter().enumerate().skip(reported) {
+            let &(v, sil) = t.last().expect("every target's state was reached");
+            let step = match t.len() {
+                1 => sil - targets[i],
+                n => {
+                    let (v0, sil0) = t[n - 2];
+                    let slope = (sil - sil0) / (v - v0);
+                    // A secant outside [0.2, 5] (noise, a jump of the fold)
+                    // falls back to the first correction.
+                    (sil - targets[i]) / if (0.2..=5.0).contains(&slope) { slope } else { 1.0 }
+                }
+            };
+            guesses[i] = v - step;
+        }
+        // The stops stay ordered away from 1 and distinct.
+        for i in 1..guesses.len() {
+            let gap = 1e-9 * (guesses[i - 1] - 1.0).signum();
+            if (guesses[i] - guesses[i - 1]) * gap.signum() <= 0.0 {
+                guesses[i] = guesses[i - 1] + gap;
+            }
+        }
+        log(|| format!("  silhouette round {round}: stops {guesses:?}"));
+    }
+    let i = reported;
+    let &(volume_ratio, silhouette) = tried[i].last().expect("a target tried");
+    Err(ContinuationError::Silhouette { target: targets[i], volume_ratio, silhouette, rounds: SILHOUETTE_ROUNDS })
+}
+
 /// [`evaporate`] with the two-level path's plan given (`None`: the
 /// single-level path).
 fn evaporate_on(

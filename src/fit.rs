@@ -240,17 +240,26 @@ pub fn signed_distance(curve: &[Point], p: Point) -> f64 {
     best.1 * best.0.sqrt()
 }
 
-/// Distance from an outline point `p` to the nearer of the caps Γ1
-/// (`exposed`) and Γ2 (`submerged`), each from the axis to the triple
-/// line, positive outside the
-/// drop. A point's label (above or below the cut line) need not be its
-/// cap's: a flat top or bottom at the triple line's height straddles the
-/// cut, and half of it measured against the other cap gave a scan frame
-/// 7.8 px rms in `compare`.
-pub fn outline_distance(exposed: &[Point], submerged: &[Point], p: Point) -> f64 {
-    // Γ1 runs with the drop on its right, Γ2 with the drop on its left.
-    let (d1, d2) = (signed_distance(exposed, p), -signed_distance(submerged, p));
-    if d1.abs() <= d2.abs() { d1 } else { d2 }
+/// Distance from an outline point `p` to the side view's `outline` of a
+/// computed drop ([`crate::geometry::silhouette_outline`] of its caps),
+/// positive outside the drop. The point's label (above or below the cut
+/// line) does not enter: a flat top or bottom at the triple line's height
+/// straddles the cut, and half of it measured against the other cap gave
+/// a scan frame 7.8 px rms in `compare`; and a dimple hidden under the
+/// silhouette's lid is not what the photo shows.
+pub fn outline_distance(outline: &[Point], p: Point) -> f64 {
+    // Inside or outside by the crossings of a ray towards +r (the outline
+    // closed along the axis), not by the nearest segment's side, which is
+    // ambiguous where the nearest point is a corner (the triple line).
+    let crossings = outline
+        .windows(2)
+        .filter(|w| {
+            let (a, b) = (w[0], w[1]);
+            (a.z > p.z) != (b.z > p.z) && p.r < a.r + (b.r - a.r) * (p.z - a.z) / (b.z - a.z)
+        })
+        .count();
+    let d = signed_distance(outline, p).abs();
+    if crossings % 2 == 1 { -d } else { d }
 }
 
 /// `base` with the `free` parameters set to `theta`.
@@ -332,16 +341,17 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
         solves += 1;
         reference::solve(&params, &opts).ok().map(|s| curves(&s.shape()))
     };
-    // Outline points: signed distances to the nearer cap; surface points:
+    // Outline points: signed distances to the side view's outline; surface points:
     // the height above the surface a line of sight at their r sees.
     let residuals = |c: &[Vec<Point>; 3], offset: f64| -> Vec<f64> {
+        let outline = crate::geometry::silhouette_outline(&c[..2]);
         points
             .iter()
             .map(|&(curve, q)| {
                 let q = Point::new(q.r, q.z + offset);
                 ell * match curve {
                     MENISCUS => q.z - visible_meniscus_height(&c[2], q.r),
-                    _ => outline_distance(&c[0], &c[1], q),
+                    _ => outline_distance(&outline, q),
                 }
             })
             .collect()
@@ -511,7 +521,8 @@ pub fn volume_ratios_from_measures(path: &std::path::Path, length_unit_mm: f64) 
 
 /// Write `DIR/fit.json`, `DIR/fitted.toml` (the configuration `config_text`
 /// of `config_file` with the fitted keys replaced, and `volume_ratios` when
-/// given: `floatdrop solve` on it predicts the deflated shapes) and the
+/// given, the frames' silhouette volumes, with `silhouette_volumes = true`:
+/// `floatdrop solve` on it predicts the deflated shapes) and the
 /// overlay figure `DIR/fit.svg/png`.
 pub fn write_outputs(
     out: &std::path::Path,
@@ -532,6 +543,9 @@ pub fn write_outputs(
             "volume_ratios".into(),
             toml::Value::Array(ratios.iter().map(|r| toml::Value::Float(*r)).collect()),
         );
+        // A photo's volume is its silhouette's: a dimple hidden from the
+        // side is in it.
+        table.insert("silhouette_volumes".into(), toml::Value::Boolean(true));
     }
     let header = format!(
         "# fitted by floatdrop {} to {profile_file} from {config_file}: {}\n",
@@ -630,6 +644,23 @@ mod tests {
         assert!((signed_distance(&curve, Point::new(1.4, 0.5)) - 0.4).abs() < 1e-15);
         // Past the end: distance to the end point.
         assert!((signed_distance(&curve, Point::new(1.0, -0.5)).abs() - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn outline_distances_are_to_the_side_view_and_positive_outside() {
+        // A unit cylinder with a conical dimple down to z = 0.5 on the
+        // axis: the side view's lid at z = 1 hides it, so a point in the
+        // hollow is inside, 0.1 below the lid, not 0.2 above Γ1.
+        let caps = [
+            vec![Point::new(0.0, 0.5), Point::new(1.0, 1.0)],
+            vec![Point::new(0.0, 0.0), Point::new(1.0, 0.0), Point::new(1.0, 1.0)],
+        ];
+        let outline = crate::geometry::silhouette_outline(&caps);
+        for (p, d) in [((0.5, 0.9), -0.1), ((0.5, 1.1), 0.1), ((1.2, 0.5), 0.2), ((0.9, 0.5), -0.1), ((1.3, 1.4), 0.5)]
+        {
+            let got = outline_distance(&outline, Point::new(p.0, p.1));
+            assert!((got - d).abs() < 1e-15, "{p:?}: {got} against {d}");
+        }
     }
 
     #[test]

@@ -250,6 +250,21 @@ impl Shape {
         polyline_sum(&self.curves[SUBMERGED], volume) - polyline_sum(&self.curves[EXPOSED], volume)
     }
 
+    /// Volume of revolution of the drop's side-view silhouette,
+    /// V_sil = ∫ π R(z)² dz with R(z) the largest radius of Γ1 ∪ Γ2 at
+    /// height z: what `extract` measures from a photo. Equal to
+    /// [`Shape::drop_volume`] when every height cuts the drop in one disc;
+    /// larger where a dimple of a cap or a fold of Γ2 leaves a ring, whose
+    /// hole a side view cannot see. Exact for the polylines between node
+    /// heights, where the outermost segment is one (curves that cross may
+    /// switch it inside a slab).
+    pub fn silhouette_volume(&self) -> f64 {
+        silhouette_slabs(&self.curves[..2])
+            .iter()
+            .map(|&[lo, hi, ra, rb]| std::f64::consts::PI * (hi - lo) * (ra * ra + ra * rb + rb * rb) / 3.0)
+            .sum()
+    }
+
     /// Oil volume V_ℓ = π R² z_w + ∫_Γ3 π r² z' ds − ∫_Γ2 π r² z' ds.
     pub fn oil_volume(&self) -> f64 {
         let r = self.curves[MENISCUS][0].r;
@@ -266,6 +281,65 @@ impl Shape {
     pub fn drop_max_radius(&self) -> f64 {
         self.curves[..2].iter().flatten().map(|p| p.r).fold(0.0, f64::max)
     }
+}
+
+/// The outline a side view shows of the drop bounded by the polylines
+/// `caps` (Γ1 and Γ2): from the axis along the bottom, up the largest
+/// radius R(z) of the caps at each height, and back to the axis along the
+/// top — where a dimple dips below its rim, the flat lid at the rim's
+/// height that hides it ([`Shape::silhouette_volume`]'s R(z)).
+pub fn silhouette_outline(caps: &[Vec<Point>]) -> Vec<Point> {
+    let slabs = silhouette_slabs(caps);
+    let (Some(first), Some(last)) = (slabs.first(), slabs.last()) else { return Vec::new() };
+    let mut out = vec![Point::new(0.0, first[0])];
+    for &[lo, hi, ra, rb] in &slabs {
+        for q in [Point::new(ra, lo), Point::new(rb, hi)] {
+            if out.last() != Some(&q) {
+                out.push(q);
+            }
+        }
+    }
+    out.push(Point::new(0.0, last[1]));
+    out
+}
+
+/// The slabs [z_lo, z_hi] between consecutive node heights of `curves`
+/// with the largest radius of their segments at both ends: the outermost
+/// segment spanning the slab, the one outermost at its middle (exact for
+/// curves that do not cross). Swept upwards with the set of segments
+/// spanning the current slab: O(N log N).
+fn silhouette_slabs(curves: &[Vec<Point>]) -> Vec<[f64; 4]> {
+    let mut segments: Vec<(f64, f64, Point, Point)> = curves
+        .iter()
+        .flat_map(|c| c.windows(2))
+        .filter(|w| w[0].z != w[1].z)
+        .map(|w| (w[0].z.min(w[1].z), w[0].z.max(w[1].z), w[0], w[1]))
+        .collect();
+    segments.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut heights: Vec<f64> = curves.iter().flatten().map(|p| p.z).collect();
+    heights.sort_by(f64::total_cmp);
+    heights.dedup();
+    let (mut next, mut spanning) = (0, Vec::new());
+    let mut slabs = Vec::with_capacity(heights.len());
+    for w in heights.windows(2) {
+        let (lo, hi) = (w[0], w[1]);
+        while next < segments.len() && segments[next].0 <= lo {
+            spanning.push(segments[next]);
+            next += 1;
+        }
+        spanning.retain(|s| s.1 >= hi);
+        let mid = 0.5 * (lo + hi);
+        let outer = spanning.iter().max_by(|x, y| radius_at(x.2, x.3, mid).total_cmp(&radius_at(y.2, y.3, mid)));
+        if let Some(&(_, _, a, b)) = outer {
+            slabs.push([lo, hi, radius_at(a, b, lo), radius_at(a, b, hi)]);
+        }
+    }
+    slabs
+}
+
+/// Radius of the segment [a, b] (not horizontal) at height z.
+fn radius_at(a: Point, b: Point, z: f64) -> f64 {
+    a.r + (b.r - a.r) * (z - a.z) / (b.z - a.z)
 }
 
 #[cfg(test)]
@@ -304,6 +378,54 @@ pub(crate) mod tests {
         check_jet(area, a, b, 1e-7);
         check_jet(volume, a, b, 1e-7);
         check_jet(moment, a, b, 1e-7);
+    }
+
+    /// The drop bounded by `exposed` and `submerged` (axis → triple line),
+    /// with a flat meniscus from the triple line out to r = 3.
+    fn drop(exposed: Vec<Point>, submerged: Vec<Point>) -> Shape {
+        let t = *exposed.last().unwrap();
+        Shape { curves: [exposed, submerged, vec![Point::new(3.0, t.z), t]] }
+    }
+
+    #[test]
+    fn a_side_view_fills_the_dimples_a_drops_volume_leaves_out() {
+        // A unit cylinder whose top dips to a cone (axis at z = 0.5): a
+        // side view sees the whole cylinder, π, the drop is 5π/6.
+        let dimpled = drop(
+            vec![Point::new(0.0, 0.5), Point::new(0.5, 0.75), Point::new(1.0, 1.0)],
+            vec![Point::new(0.0, 0.0), Point::new(1.0, 0.0), Point::new(1.0, 1.0)],
+        );
+        println!("dimpled top: V = {:.15}, V_sil = {:.15}", dimpled.drop_volume(), dimpled.silhouette_volume());
+        assert!((dimpled.drop_volume() - 5.0 * PI / 6.0).abs() < 1e-14);
+        assert!((dimpled.silhouette_volume() - PI).abs() < 1e-14);
+        // Its outline: the bottom, the side (at every node height), and the
+        // lid over the dimple.
+        let outline = silhouette_outline(&dimpled.curves[..2]);
+        let corners =
+            [(0.0, 0.0), (1.0, 0.0), (1.0, 0.5), (1.0, 0.75), (1.0, 1.0), (0.0, 1.0)].map(|(r, z)| Point::new(r, z));
+        assert_eq!(outline, corners.to_vec());
+        // The same dimple in the bottom, with the rim at the triple line.
+        let bottom = drop(
+            vec![Point::new(0.0, 1.0), Point::new(1.0, 1.0), Point::new(1.0, 0.0)],
+            vec![Point::new(0.0, 0.5), Point::new(0.5, 0.25), Point::new(1.0, 0.0)],
+        );
+        assert!((bottom.drop_volume() - 5.0 * PI / 6.0).abs() < 1e-14);
+        assert!((bottom.silhouette_volume() - PI).abs() < 1e-14);
+        // A lens of two spherical caps (one disc per height): V_sil = V.
+        let cap = |h: f64, sign: f64| -> Vec<Point> {
+            let rho = 1.0;
+            let big = (rho * rho + h * h) / (2.0 * h);
+            (0..=64)
+                .map(|k| {
+                    let phi = (rho / big).asin() * k as f64 / 64.0;
+                    Point::new(big * phi.sin(), sign * (h - big * (1.0 - phi.cos())))
+                })
+                .collect()
+        };
+        let lens = drop(cap(0.4, 1.0), cap(0.9, -1.0));
+        let (v, v_sil) = (lens.drop_volume(), lens.silhouette_volume());
+        println!("lens: V = {v:.15}, V_sil = {v_sil:.15}");
+        assert!((v_sil - v).abs() < 1e-14 * v, "lens: V_sil {v_sil} against V {v}");
     }
 
     #[test]

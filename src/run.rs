@@ -104,44 +104,41 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
     let mut currents: Vec<StateOutput> = Vec::new();
     if !problem.volume_ratios.is_empty() {
         let bar = progress_bar(progress, problem.volume_ratios.len());
-        let laws = evaporation::laws(params);
         let mut write_error = None;
         let mut last_iterations = 0;
         let mut last_converged = None;
-        let result =
-            evaporation::evaporate(&reference, laws, &problem.volume_ratios, &evaporation_options(problem), |s| {
-                let mut st = StateOutput::new(
-                    StateKind::Current,
-                    s.model,
-                    s.x,
-                    &ref_shape,
-                    s.stats.newton_iterations - last_iterations,
-                );
-                last_iterations = s.stats.newton_iterations;
-                if s.index.is_none() {
-                    // Where a stopped path got to: written aside, for diagnosis.
-                    if let Err(e) = st.write_as(out, "last_converged", problem.output.figures, params.container_radius)
-                    {
-                        write_error = Some(e);
-                    }
-                    last_converged = Some(st.record);
-                    return;
+        let result = evaporate(problem, &reference, |s| {
+            let mut st = StateOutput::new(
+                StateKind::Current,
+                s.model,
+                s.x,
+                &ref_shape,
+                s.stats.newton_iterations - last_iterations,
+            );
+            last_iterations = s.stats.newton_iterations;
+            if s.index.is_none() {
+                // Where a stopped path got to: written aside, for diagnosis.
+                if let Err(e) = st.write_as(out, "last_converged", problem.output.figures, params.container_radius) {
+                    write_error = Some(e);
                 }
-                if write_error.is_none() {
-                    match st.write(out, problem.output.figures, params.container_radius) {
-                        Ok(()) => {
-                            summary.states.push(st.record.clone());
-                            if let Err(e) = summary.write(out) {
-                                write_error = Some(e);
-                            }
+                last_converged = Some(st.record);
+                return;
+            }
+            if write_error.is_none() {
+                match st.write(out, problem.output.figures, params.container_radius) {
+                    Ok(()) => {
+                        summary.states.push(st.record.clone());
+                        if let Err(e) = summary.write(out) {
+                            write_error = Some(e);
                         }
-                        Err(e) => write_error = Some(e),
                     }
+                    Err(e) => write_error = Some(e),
                 }
-                bar.set_message(format!("Ṽ = {:.3}", st.record.volume_ratio));
-                bar.inc(1);
-                currents.push(st);
-            });
+            }
+            bar.set_message(format!("Ṽ = {:.3}", st.record.volume_ratio));
+            bar.inc(1);
+            currents.push(st);
+        });
         bar.finish_and_clear();
         if let Some(e) = write_error {
             return Err(e.into());
@@ -267,6 +264,22 @@ fn flat_radius(state: &StateOutput, cap: usize) -> f64 {
     pts[pts.len() - 1].r
 }
 
+/// The evaporation path of `problem` from `reference` through its
+/// `volume_ratios`: the drop's, or with `silhouette_volumes` the side-view
+/// silhouettes' ([`evaporation::evaporate_to_silhouettes`]).
+fn evaporate(
+    problem: &Problem,
+    reference: &reference::ReferenceState,
+    on_state: impl FnMut(evaporation::CurrentState<'_>),
+) -> Result<crate::solver::continuation::Stats, crate::solver::continuation::ContinuationError> {
+    let (laws, opts) = (evaporation::laws(&problem.parameters), evaporation_options(problem));
+    if problem.silhouette_volumes {
+        evaporation::evaporate_to_silhouettes(reference, laws, &problem.volume_ratios, &opts, on_state)
+    } else {
+        evaporation::evaporate(reference, laws, &problem.volume_ratios, &opts, on_state)
+    }
+}
+
 /// `floatdrop render`: solve `problem` and draw the state at Ṽ =
 /// `volume_ratio` (default: the last requested; 1 or none requested: the
 /// reference state).
@@ -290,17 +303,12 @@ pub fn render(
                 )));
             }
             let mut found = None;
-            let result = evaporation::evaporate(
-                &reference,
-                evaporation::laws(params),
-                &problem.volume_ratios,
-                &evaporation_options(problem),
-                |s| {
-                    if s.index.is_some() && s.model.physics.drop_volume == v {
-                        found = Some(StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, 0));
-                    }
-                },
-            );
+            let index = problem.volume_ratios.iter().position(|r| *r == v);
+            let result = evaporate(problem, &reference, |s| {
+                if s.index.is_some() && s.index == index {
+                    found = Some(StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, 0));
+                }
+            });
             match (found, result) {
                 (Some(s), _) => s,
                 (None, Err(source)) => {

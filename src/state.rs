@@ -41,6 +41,10 @@ pub struct Summary {
     pub drop_volume: f64,
     /// Oil volume.
     pub oil_volume: f64,
+    /// Volume of revolution of the side-view silhouette
+    /// ([`Shape::silhouette_volume`]): what a photo's volume measures, above
+    /// `drop_volume` where a dimple or a fold is hidden from the side.
+    pub silhouette_volume: f64,
 }
 
 /// Summary of the state `x` of `model`.
@@ -59,6 +63,7 @@ pub fn summary(model: &Model, x: &[f64]) -> Summary {
         wall_height: shape.wall_height(),
         drop_volume,
         oil_volume,
+        silhouette_volume: shape.silhouette_volume(),
     }
 }
 

@@ -206,6 +206,9 @@ pub struct RawConfig {
     pub contact: Option<bool>,
     /// Allow Ṽ > 1 (inflation past the reference state).
     pub allow_inflation: Option<bool>,
+    /// `volume_ratios` are those of the states' side-view silhouettes
+    /// (V_sil/V0, as `extract` measures a photo), not of the drop.
+    pub silhouette_volumes: Option<bool>,
     /// Solver settings.
     pub solver: Option<SolverSettings>,
     /// Output settings.
@@ -251,6 +254,11 @@ pub struct Problem {
     pub dimensional: Option<Dimensional>,
     /// Ṽ of the states to report (sorted away from 1, deduplicated).
     pub volume_ratios: Vec<f64>,
+    /// `volume_ratios` are the silhouettes' volume ratios V_sil/V0
+    /// ([`crate::geometry::Shape::silhouette_volume`]): each reported state
+    /// is the one whose side view has that volume of revolution
+    /// ([`crate::evaporation::evaporate_to_silhouettes`]).
+    pub silhouette_volumes: bool,
     /// N1, N2, N3.
     pub elements: [usize; 3],
     /// Non-penetration on.
@@ -450,6 +458,7 @@ impl Problem {
             parameters,
             dimensional,
             volume_ratios: ratios,
+            silhouette_volumes: raw.silhouette_volumes.unwrap_or(false),
             elements,
             contact: raw.contact.unwrap_or(true),
             solver,

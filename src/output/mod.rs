@@ -96,6 +96,8 @@ pub struct ParametersRecord {
     pub contact: bool,
     /// Requested Ṽ.
     pub volume_ratios: Vec<f64>,
+    /// `volume_ratios` are the side-view silhouettes' V_sil/V0.
+    pub silhouette_volumes: bool,
     /// Dimensional input and its scales.
     pub dimensional: Option<DimensionalRecord>,
 }
@@ -121,6 +123,7 @@ impl ParametersRecord {
             elements: problem.elements,
             contact: problem.contact,
             volume_ratios: problem.volume_ratios.clone(),
+            silhouette_volumes: problem.silhouette_volumes,
             dimensional: problem.dimensional.as_ref().map(|d| DimensionalRecord {
                 input: d.clone(),
                 length_scale_mm: d.length_scale() * 1e3,

@@ -69,6 +69,10 @@ pub struct Truth {
     pub triple_y: f64,
     /// Drop volume.
     pub volume: f64,
+    /// Volume of revolution of the silhouette, what `extract` measures
+    /// ([`crate::geometry::Shape::silhouette_volume`]; above `volume` where
+    /// a dimple or a fold is hidden from the side).
+    pub silhouette_volume: f64,
     /// Apex-to-apex height.
     pub height: f64,
     /// Largest silhouette width.
@@ -201,6 +205,7 @@ pub fn render(shape: &Shape, flat: (f64, f64), opts: &RenderOptions) -> (GrayIma
         axis_x,
         triple_y: y_of(triple.z),
         volume,
+        silhouette_volume: shape.silhouette_volume(),
         height: ztop - zbot,
         width: 2.0 * max_half,
         triple_radius: triple.r,

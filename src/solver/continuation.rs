@@ -243,6 +243,24 @@ pub enum ContinuationError {
         /// The last stage's failure.
         source: NewtonError,
     },
+    /// No state of the path found whose side-view silhouette has the
+    /// requested volume ([`crate::evaporation::evaporate_to_silhouettes`]).
+    #[error(
+        "no state found whose side-view silhouette has V_sil/V0 = {}: after {rounds} paths the nearest, at Ṽ = {}, has {}",
+        Num(*target),
+        Num(*volume_ratio),
+        Num(*silhouette)
+    )]
+    Silhouette {
+        /// The requested silhouette volume ratio.
+        target: f64,
+        /// Ṽ of the last state tried.
+        volume_ratio: f64,
+        /// Its silhouette volume ratio.
+        silhouette: f64,
+        /// Paths run.
+        rounds: usize,
+    },
     /// A contact path cannot start: its start state already crosses.
     #[error(
         "the reference state is not admissible ({curve_a} crosses {curve_b} at r = {r:.4}, z = {z:.4}): \

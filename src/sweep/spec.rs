@@ -158,6 +158,9 @@ impl Sweep {
         if self.config.contains_key("volume_ratios") {
             return Err("config.volume_ratios: a sweep sets it from `target`; remove it".into());
         }
+        if self.config.get("silhouette_volumes").and_then(|v| v.as_bool()) == Some(true) {
+            return Err("config.silhouette_volumes: a sweep's `target` is the drop's Ṽ; remove it".into());
+        }
         for name in std::iter::once(&self.columns).chain(&self.rows) {
             if !self.axes.iter().any(|a| &a.key == name) {
                 return Err(format!("`{name}` (figure layout) is not an axis"));

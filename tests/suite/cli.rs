@@ -363,6 +363,7 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     // The later frame's measured V/V0 replaces the configuration's [0.9].
     assert_eq!(fitted.volume_ratios.len(), 1, "{:?}", fitted.volume_ratios);
     assert!((fitted.volume_ratios[0] - 0.84).abs() < 5e-3, "{:?}", fitted.volume_ratios);
+    assert!(fitted.silhouette_volumes, "a photo's volume is its silhouette's");
     let (code, _, err) =
         floatdrop(&["solve", out.join("fitted.toml").to_str().unwrap(), "--out", dir.join("pred").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
@@ -403,7 +404,7 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     assert_eq!(code, 0, "{err}");
     let rows = compare(&dir.join("other"), "cmp_other");
     assert_eq!(rows[1][1], "failed", "{rows:?}");
-    assert!(rows[1][2].contains("no predicted state within"), "{rows:?}");
+    assert!(rows[1][2].contains("no predicted state whose silhouette is within"), "{rows:?}");
     // Bad input: one line naming the problem.
     for (args, needle) in [
         (vec!["--free", "young"], "`young` is not a fittable key"),

@@ -388,3 +388,41 @@ fn a_stiff_membrane_converges_where_its_residual_floor_lies_above_the_tolerance(
     println!("single-level against two-level state at Ṽ = 0.9: {d:.2e}");
     assert!(d < 1e-6, "the single-level state is {d:.2e} from the two-level one");
 }
+
+#[test]
+fn a_state_is_found_by_the_volume_its_side_view_shows() {
+    // A random scan's reference (γ1 = 2.61, γ2 = 2.50, Bo = 2.31, D = 1.11,
+    // θw = 0.38, R = 2, h = 3) deflated to Ṽ = 0.5 crumples its exposed cap
+    // into a dimple that a side view cannot see: the silhouette's volume of
+    // revolution is 6 % above the drop's (at Ṽ = 0.7 there is none). Asked
+    // for the silhouettes' volumes, the path must find Ṽ = 0.7 itself and
+    // the dimpled state again, each to the silhouette tolerance.
+    let p = floatdrop::config::Parameters {
+        gamma1: 2.6135,
+        container_radius: 2.0,
+        oil_depth: 3.0,
+        ..params(2.4992, 2.308, 0.3810, 1.112)
+    };
+    let opts = EvaporationOptions { contact: Some(Default::default()), ..Default::default() };
+    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+    let mut seen = Vec::new();
+    evaporate(&reference, laws(&p), &[0.7, 0.5], &opts, |s| {
+        seen.push(s.model.layout.shape(s.x).silhouette_volume());
+    })
+    .unwrap();
+    println!("V_sil/V0 at Ṽ = 0.7, 0.5: {seen:?}");
+    assert!((seen[0] - 0.7).abs() < 1e-9 && seen[1] > 0.53, "{seen:?}");
+    let mut found = Vec::new();
+    let stats = floatdrop::evaporation::evaporate_to_silhouettes(&reference, laws(&p), &seen, &opts, |s| {
+        found.push((s.index, s.model.physics.drop_volume, s.model.layout.shape(s.x).silhouette_volume()));
+    })
+    .unwrap();
+    println!("found (index, Ṽ, V_sil/V0): {found:?}, {} Newton iterations", stats.newton_iterations);
+    assert_eq!(found.len(), 2);
+    // No dimple at Ṽ = 0.7: its stop is the target itself.
+    assert_eq!((found[0].0, found[0].1), (Some(0), seen[0]));
+    let (index, v, sil) = found[1];
+    assert_eq!(index, Some(1));
+    assert!((v - 0.5).abs() < 1e-4, "the dimpled state found at Ṽ = {v}");
+    assert!((sil - seen[1]).abs() <= floatdrop::evaporation::SILHOUETTE_TOLERANCE, "V_sil/V0 = {sil}");
+}

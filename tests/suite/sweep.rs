@@ -72,6 +72,7 @@ fn grid_ranges_presets_and_definition_errors() {
     for (text, names) in [
         ("target = 0.5\n[axes]\nbondd = [1.0]\n", "bondd"),
         ("target = 0.5\n[config]\nvolume_ratios = [0.5]\n[axes]\nbond = [1.0]\n", "volume_ratios"),
+        ("target = 0.5\n[config]\nsilhouette_volumes = true\n[axes]\nbond = [1.0]\n", "silhouette_volumes"),
         ("target = 0.5\nrows = \"gamma1\"\n[axes]\nbond = [1.0]\n", "gamma1"),
         ("target = 0.5\n[axes]\nbond = { from = 1.0, to = 2.0, count = 1 }\n", "count"),
         ("target = -1\n[axes]\nbond = [1.0]\n", "target"),
