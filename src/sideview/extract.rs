@@ -154,7 +154,8 @@ pub struct Extraction {
 
 /// Warning of a drop cut at its flat top's rim ([`Extraction::warnings`]).
 pub const HIDDEN_TOP: &str = "the triple line is the flat top's rim: a dimpled exposed cap would be hidden \
-                              from a side view (the volume then the silhouette's: above the drop's)";
+                              from a side view (the volume then the silhouette's, above the drop's: solve for it \
+                              with silhouette_volumes = true, as fit --volumes writes)";
 
 /// Measures of one image (lengths in mm, volumes in mm³ = µL).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
