@@ -37,7 +37,8 @@
 //!    beside the drop at or above it (the meniscus' highest point
 //!    outwards): corners far above the surface seen beside the drop are a
 //!    flat top's rim, not the triple line; a drop hanging below that surface
-//!    with a flat top has its triple line at the top's rim (warned: a
+//!    (or flush with it) with a flat top has its triple line at the top's
+//!    rim (warned: a
 //!    dimpled exposed cap would not show); and where no
 //!    corner pair is found (one within 12 rows of the top or bottom, where
 //!    the bulges are not defined) the corners are searched from the
@@ -1159,7 +1160,8 @@ fn extract_window(
             let in_air = |c: &Edge| beside.is_some_and(|y| y - c.y > hidden);
             let from_surface = || cut_from_surface(&rows, beside, (y_top, y_bot), tol, hidden);
             // A drop that hangs below the surface a level camera sees
-            // (the oil rising to the wall hides its dip) with a flat top:
+            // (the oil rising to the wall hides its dip), or whose flat top
+            // is flush with it (within `tol`), with a flat top:
             // the top's rim is the triple line where no wider pair of
             // corners lies lower down (the meniscus pulls the triple line
             // out; a narrower pair is a crumpled bottom patch's rim, a wider
@@ -1170,7 +1172,7 @@ fn extract_window(
                 _ => None,
             };
             let hanging_rim = beside
-                .filter(|&y| y < y_top - tol)
+                .filter(|&y| y < y_top + tol)
                 .and_then(|_| top_rim(&rows, y_top))
                 .filter(|rim| agreeing.is_none_or(|c| width(rim) > width(&c)));
             if hanging_rim.is_some() {

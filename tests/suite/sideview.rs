@@ -403,8 +403,12 @@ fn a_triple_line_next_to_the_top_or_the_bottom_is_placed_by_the_oil_surface() {
     // Ṽ = 0.5 just below the top of a slab hanging below the surface seen
     // at the wall, whose exposed cap is a shallow dome (its rim a shallow
     // corner: the radius to 6 px; the top row is not wide enough for a
-    // flat top's rim).
+    // flat top's rim). And the first case at Ṽ = 0.5, its flat top flush
+    // with the surface seen beside it: the top's rim, where the bulge
+    // search had taken the neck 194 px lower (the radius to 10 px: the
+    // flank flares out to the rim in a lip thinner than the blur).
     let cases = [
+        ("flat top flush with the surface", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 0.5, 12.0),
         ("below the top", [1.8772, 1.462, 0.193, 2.089, -0.3247, 5.0, 1.5], 0.7, 2.0),
         ("above a flat bottom", [1.9531, 2.5662, 0.236, 1.967, -0.2965, 2.0, 2.0], 0.7, 5.0),
         ("rim of a hanging drop", [1.4462, 1.3827, 2.241, 1.769, -0.3176, 5.0, 3.0], 0.7, 1.5),
