@@ -235,15 +235,15 @@ pub fn compare_profile<'a>(
 }
 
 /// The vertical offset δ (mm) minimising `cost`, the profile's squared
-/// distances to the predicted `outline` lifted by δ. The cut line a profile's z starts from
-/// need not be the state's triple line (a flat top flush with the oil
-/// surface, a misplaced corner: 0.65 mm off in a scan frame), and the cost
-/// has kinks wherever a point's nearest segment or cap changes, so a
-/// Newton iteration from δ = 0 ended in another local minimum after a
-/// 1e-10 change of the state (66 px rms against 0.07). Started from the
-/// best of δ = 0 and the offsets that put the profile's top or bottom on
-/// the state's, a golden-section search within 5 % of the profile's
-/// height of it, to 1e-12 of that height.
+/// distances to the predicted `outline` lifted by δ. The cut line a
+/// profile's z starts from need not be the state's triple line (a flat top
+/// flush with the oil surface, a misplaced corner: 0.65 mm off in a scan
+/// frame), and the cost has kinks wherever a point's nearest segment
+/// changes, so a Newton iteration from δ = 0 ended in another local
+/// minimum after a 1e-10 change of the state (66 px rms against 0.07).
+/// Started from the best of δ = 0 and the offsets that put the profile's
+/// top or bottom on the state's, a golden-section search within 5 % of the
+/// profile's height of it, to 1e-12 of that height, and Newton's polish.
 fn best_offset(profile: &Profile, outline: &[Point], cost: impl Fn(f64) -> f64) -> f64 {
     let range = |z: &mut dyn Iterator<Item = f64>| {
         z.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), z| (lo.min(z), hi.max(z)))

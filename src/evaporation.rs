@@ -234,8 +234,8 @@ pub fn evaporate_to_silhouettes(
             let step = match t.len() {
                 1 => sil - targets[i],
                 n => {
-                    let (v0, sil0) = t[n - 2];
-                    let slope = (sil - sil0) / (v - v0);
+                    let (v_prev, sil_prev) = t[n - 2];
+                    let slope = (sil - sil_prev) / (v - v_prev);
                     // A secant outside [0.2, 5] (noise, a jump of the fold)
                     // falls back to the first correction.
                     (sil - targets[i]) / if (0.2..=5.0).contains(&slope) { slope } else { 1.0 }

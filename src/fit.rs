@@ -250,7 +250,8 @@ pub fn signed_distance(curve: &[Point], p: Point) -> f64 {
 pub fn outline_distance(outline: &[Point], p: Point) -> f64 {
     // Inside or outside by the crossings of a ray towards +r (the outline
     // closed along the axis), not by the nearest segment's side, which is
-    // ambiguous where the nearest point is a corner (the triple line).
+    // ambiguous at a vertex both neighbours are nearest at (a waist of the
+    // outline at the triple line, its lid's rim).
     let crossings = outline
         .windows(2)
         .filter(|w| {
@@ -341,8 +342,9 @@ fn fit_once(problem: &Problem, profile: &Profile, free: &[Free]) -> Result<Fit, 
         solves += 1;
         reference::solve(&params, &opts).ok().map(|s| curves(&s.shape()))
     };
-    // Outline points: signed distances to the side view's outline; surface points:
-    // the height above the surface a line of sight at their r sees.
+    // Outline points: signed distances to the side view's outline;
+    // surface points: the height above the surface a line of sight at
+    // their r sees.
     let residuals = |c: &[Vec<Point>; 3], offset: f64| -> Vec<f64> {
         let outline = crate::geometry::silhouette_outline(&c[..2]);
         points
