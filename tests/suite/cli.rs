@@ -427,3 +427,56 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     assert_ne!(code, 0);
     assert!(err.contains("bad.csv") && err.contains("line 2"), "{err}");
 }
+
+#[test]
+fn a_frame_whose_dimple_the_side_view_hides_is_predicted_by_its_silhouette() {
+    // A random scan's reference (γ1 = 2.61, γ2 = 2.50, Bo = 2.31, D = 1.11,
+    // θw = 0.38, R = 2, h = 3) whose Ṽ = 0.5 crumples the exposed cap into
+    // a dimple below its rim: the photo's volume is the silhouette's, 6 %
+    // above the drop's. Through the binary: render both frames, extract,
+    // fit γ2 (from 2.55) with the frames' volumes, solve, compare. The
+    // deflated frame must be predicted to sub-pixel by the state found at
+    // its true Ṽ (the state at the measured one missed it by 2.7 px).
+    let dir = tempdir!();
+    let body = "gamma1 = 2.6135\nbond = 2.308\ndensity_ratio = 1.112\nwall_angle = 0.381\ncontainer_radius = 2.0\n\
+                oil_depth = 3.0\nyoung = 18.0\npoisson = 0.5\nelements = 100\n";
+    let truth = dir.join("truth.toml");
+    std::fs::write(&truth, format!("gamma2 = 2.4992\nvolume_ratios = [0.5]\n{body}")).unwrap();
+    let start = dir.join("start.toml");
+    std::fs::write(&start, format!("gamma2 = 2.55\nvolume_ratios = []\n{body}")).unwrap();
+    let (image, frame) = (dir.join("ref.png"), dir.join("dimpled.png"));
+    for (v, img) in [("1", &image), ("0.5", &frame)] {
+        let args = ["render", truth.to_str().unwrap(), "--volume-ratio", v, "--out", img.to_str().unwrap()];
+        let (code, _, err) = floatdrop(&[&args[..], &["--noise", "3", "--blur", "1"]].concat());
+        assert_eq!(code, 0, "{err}");
+    }
+    let ex = dir.join("ex");
+    let (p0, p1) = (image.to_str().unwrap(), frame.to_str().unwrap());
+    let (code, _, err) = floatdrop(&["extract", p0, p1, "--scale", "0.01", "--out", ex.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("flat top's rim"), "the hidden top is warned: {err}");
+    let (fit, measures, profile) = (dir.join("fit"), ex.join("measures.csv"), ex.join("ref.png.profile.csv"));
+    let args = ["fit", profile.to_str().unwrap(), "--config", start.to_str().unwrap(), "--free", "gamma2"];
+    let more = ["--volumes", measures.to_str().unwrap(), "--out", fit.to_str().unwrap()];
+    let (code, _, err) = floatdrop(&[&args[..], &more[..]].concat());
+    assert_eq!(code, 0, "{err}");
+    let pred = dir.join("pred");
+    let (code, _, err) =
+        floatdrop(&["solve", fit.join("fitted.toml").to_str().unwrap(), "--out", pred.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let cmp = dir.join("cmp");
+    let profiles = [ex.join("ref.png.profile.csv"), ex.join("dimpled.png.profile.csv")];
+    let (q0, q1) = (profiles[0].to_str().unwrap(), profiles[1].to_str().unwrap());
+    let fit_json = fit.join("fit.json");
+    let args = ["compare", q0, q1, "--fit", fit_json.to_str().unwrap(), "--predicted", pred.to_str().unwrap()];
+    let (code, stdout, err) = floatdrop(&[&args[..], &["--out", cmp.to_str().unwrap()]].concat());
+    assert_eq!(code, 0, "{err}");
+    println!("{stdout}");
+    let csv = std::fs::read_to_string(cmp.join("compare.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let num = |row: &Vec<&str>, k: usize| row[k].parse::<f64>().unwrap();
+    let dimpled = &rows[1];
+    println!("dimpled frame: measured Ṽ {}, state Ṽ {}, rms {} px", dimpled[3], dimpled[4], dimpled[10]);
+    assert!(rows.iter().all(|r| r[1] == "ok" && num(r, 10) < 0.2), "{rows:?}");
+    assert!(num(dimpled, 3) > 0.52 && (num(dimpled, 4) - 0.5).abs() < 2e-3, "{dimpled:?}");
+}
