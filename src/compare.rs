@@ -322,8 +322,13 @@ pub fn compare_all(
             Ok((c, profile, state)) => {
                 let stem = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
                 let stem = stem.trim_end_matches(".csv").trim_end_matches(".profile");
+                let seen = if (c.state_silhouette_volume_ratio - c.state_volume_ratio).abs() > 1e-4 {
+                    format!(" (its side view's {:.4})", c.state_silhouette_volume_ratio)
+                } else {
+                    String::new()
+                };
                 let title = format!(
-                    "{stem}: V/V0 = {:.4} against the state at {:.4}; rms {:.2e} mm",
+                    "{stem}: V/V0 = {:.4} against the state at {:.4}{seen}; rms {:.2e} mm",
                     c.volume_ratio, c.state_volume_ratio, c.rms_mm
                 );
                 crate::output::figures::profile_overlay(

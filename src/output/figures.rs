@@ -456,6 +456,22 @@ fn draw_overlay<DB: DrawingBackend>(
             }
         }
     }
+    // Where the side view hides part of the caps (a dimple under its rim's
+    // lid), the outline the points were measured to, dashed.
+    let drop = Shape { curves: [caps[0].clone(), caps[1].clone(), Vec::new()] };
+    if drop.silhouette_volume() > (1.0 + 1e-9) * drop.drop_volume().abs() {
+        let orange = RGBColor(255, 127, 14);
+        let outline = crate::geometry::silhouette_outline(&drop.curves[..2]);
+        for sign in [-1.0, 1.0] {
+            let points: Vec<(f64, f64)> = outline.iter().map(|q| (sign * q.r, q.z)).collect();
+            let s =
+                chart.draw_series(DashedLineSeries::new(points, 6, 4, orange.stroke_width(2))).map_err(|x| e(&x))?;
+            if sign > 0.0 {
+                s.label("side view (what is compared)")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], orange.stroke_width(2)));
+            }
+        }
+    }
     draw_legend(&mut chart, 13, Some(SeriesLabelPosition::UpperRight))?;
     Ok(())
 }
