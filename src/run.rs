@@ -198,11 +198,26 @@ fn progress_bar(show: bool, n: usize) -> indicatif::ProgressBar {
     bar
 }
 
-/// A short text table of the states (Ṽ, p, q, triple line, regimes per cap).
+/// A short text table of the states (Ṽ, p, q, triple line, regimes per
+/// cap; with `silhouette_volumes` also each side view's V_sil/V0, the
+/// volume asked for).
 pub fn table(summary: &Summary) -> String {
+    let seen = summary.parameters.silhouette_volumes;
+    // The Ṽ found for a side view's volume is not a round number.
+    let digits = if seen { 4 } else { 3 };
     let mut out = format!(
-        "{:<10} {:>6} {:>10} {:>10} {:>8} {:>8}  {:<32} {:<32} {:<10} {}\n",
-        "state", "Ṽ", "p", "q", "r_T", "z_T", "Γ1 regimes (s0)", "Γ2 regimes (s0)", "admissible", "stable"
+        "{:<10} {:>6}{} {:>10} {:>10} {:>8} {:>8}  {:<32} {:<32} {:<10} {}\n",
+        "state",
+        "Ṽ",
+        if seen { format!(" {:>8}", "V_sil/V0") } else { String::new() },
+        "p",
+        "q",
+        "r_T",
+        "z_T",
+        "Γ1 regimes (s0)",
+        "Γ2 regimes (s0)",
+        "admissible",
+        "stable"
     );
     for s in &summary.states {
         let regimes = |cap: &str| -> String {
@@ -213,12 +228,13 @@ pub fn table(summary: &Summary) -> String {
                 .join(" ")
         };
         out += &format!(
-            "{:<10} {:>6.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {:<32} {:<32} {:<10} {}\n",
+            "{:<10} {:>6.digits$}{} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {:<32} {:<32} {:<10} {}\n",
             match s.kind {
                 StateKind::Reference => "reference",
                 StateKind::Current => "current",
             },
             s.volume_ratio,
+            if seen { format!(" {:>8.4}", s.scalars.silhouette_volume) } else { String::new() },
             s.scalars.p,
             s.scalars.q,
             s.scalars.triple_line.r,
