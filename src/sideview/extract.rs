@@ -981,7 +981,10 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
     let extent = |pts: &[Edge]| pts.iter().map(|e| (e.x - ex.axis_x).abs()).fold(0.0, f64::max);
     let (outline, corners) = (extent(&ex.outline), extent(&ex.cut_points));
     let half = if corners > outline + 2.0 { corners } else { outline };
-    // A floating drop's bottom lies below the surface: no row under it.
+    // A floating drop's bottom lies below the surface beside it: the first
+    // column's row is sought above it. The trace then follows the surface
+    // wherever it goes, below that row too where it falls to the wall
+    // beside a drop mostly in air.
     let bottom = (ex.outline.iter().map(|e| e.y).fold(0.0, f64::max) as i64).min(h as i64 - 4);
     let mut out = Vec::new();
     // The first column's row: the strongest step between the 6 rows above
@@ -1021,7 +1024,7 @@ pub fn meniscus_line(img: &GrayImage, ex: &Extraction) -> Vec<Edge> {
         while x >= 2 && x + 2 < w as i64 {
             let xu = x as u32;
             let (mut best, mut by) = (f32::NEG_INFINITY, y);
-            for yy in (y - reach).max(3)..=(y + reach).min(bottom) {
+            for yy in (y - reach).max(3)..=(y + reach).min(h as i64 - 4) {
                 let g = strength(xu, yy);
                 if g > best {
                     (best, by) = (g, yy);

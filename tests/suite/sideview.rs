@@ -427,11 +427,35 @@ fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
     // the lip and followed it for 50 columns (64 px rms off the surface in
     // `compare`); started at the strongest step (6 rows either side) it
     // lies on the surface a level camera sees, across the frame.
-    let dir = tempdir("lip");
     let text = "gamma1 = 1.9112\ngamma2 = 2.2008\nbond = 0.072\ndensity_ratio = 0.962\nwall_angle = 0.0991\n\
                 container_radius = 5.0\noil_depth = 1.5\nyoung = 18.0\npoisson = 0.5\nvolume_ratios = [0.5]\n\
                 elements = 100\n";
-    let config = dir.join("lip.toml");
+    let (sides, rms_px) = traced_surface("lip", text);
+    assert!(sides.iter().all(|&n| n > 300), "{sides:?} surface points");
+    assert!(rms_px < 0.5, "the surface {rms_px:.1} px rms off");
+}
+
+#[test]
+fn the_oil_surface_is_traced_where_it_falls_below_the_drops_bottom() {
+    // A random scan's reference at Ṽ = 0.5: a drop mostly in air with a
+    // flat bottom at the triple line, in a container of radius 2ℓ whose
+    // wall the oil meets at θw = −0.30. The surface falls from the drop
+    // towards the wall, below the drop's bottom row, where the trace was
+    // cut off: 36 and 45 points, 1.8 px rms off in `compare`.
+    let text = "gamma1 = 1.9531\ngamma2 = 2.5662\nbond = 0.236\ndensity_ratio = 1.967\nwall_angle = -0.2965\n\
+                container_radius = 2.0\noil_depth = 2.0\nyoung = 18.0\npoisson = 0.5\nvolume_ratios = [0.5]\n\
+                elements = 100\n";
+    let (sides, rms_px) = traced_surface("falling", text);
+    assert!(sides.iter().all(|&n| n > 300), "{sides:?} surface points");
+    assert!(rms_px < 0.5, "the surface {rms_px:.1} px rms off");
+}
+
+/// The configuration `text` (its last state at Ṽ = 0.5) solved, rendered
+/// (blur 1 px, noise 3), extracted and compared: the oil-surface points
+/// per side and their rms height above the predicted visible surface, px.
+fn traced_surface(name: &str, text: &str) -> ([usize; 2], f64) {
+    let dir = tempdir(name);
+    let config = dir.join("case.toml");
     std::fs::write(&config, text).unwrap();
     let problem = Problem::from_file(&config).unwrap();
     let predicted = dir.join("predicted");
@@ -449,11 +473,10 @@ fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
     let px = truth.scale / ell;
     let sides = ["left", "right"].map(|s| profile.meniscus.iter().filter(|p| p.side == s).count());
     println!(
-        "{sides:?} surface points, {:.3} px rms from the visible surface (outline {:.3} px)",
+        "{name}: {sides:?} surface points, {:.3} px rms from the visible surface (outline {:.3} px)",
         c.meniscus_rms_mm * px,
         c.rms_mm * px
     );
-    assert!(sides.iter().all(|&n| n > 300), "{sides:?} surface points");
-    assert!(c.meniscus_rms_mm * px < 0.5, "the surface {:.1} px rms off", c.meniscus_rms_mm * px);
     std::fs::remove_dir_all(&dir).unwrap();
+    (sides, c.meniscus_rms_mm * px)
 }
