@@ -493,6 +493,15 @@ mod tests {
         Profile { points, meniscus: Vec::new(), volume_mm3: None }
     }
 
+    impl PredictedState {
+        /// Put the state at `profile`'s Ṽ (ℓ = 2 mm), its side view's too
+        /// (the lens hides nothing).
+        fn at_volume_of(&mut self, profile: &Profile) {
+            self.volume_ratio = profile.volume() / 8.0;
+            self.silhouette_volume_ratio = self.volume_ratio;
+        }
+    }
+
     #[test]
     fn the_offset_starts_where_the_tops_or_bottoms_align_not_in_the_nearest_basin() {
         // A profile spanning z ∈ [−1, 1] against an outline spanning
@@ -514,8 +523,7 @@ mod tests {
         // half the drop's height, as at a flat top flush with the surface).
         for lift in [0.013, -0.9, 1.3] {
             let profile = photo(&state, lift);
-            state.volume_ratio = profile.volume() / 8.0;
-            state.silhouette_volume_ratio = state.volume_ratio;
+            state.at_volume_of(&profile);
             let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
             println!("offset {:.6e} mm ({lift}), rms {:.2e} mm", c.offset_mm, c.rms_mm);
             // The points lie on the state's polylines: no misfit but round-off.
@@ -526,8 +534,7 @@ mod tests {
         let mut other = lens();
         other.caps[1].iter_mut().for_each(|q| q.z *= 1.1);
         let taller = photo(&other, 0.0);
-        state.volume_ratio = taller.volume() / 8.0;
-        state.silhouette_volume_ratio = state.volume_ratio;
+        state.at_volume_of(&taller);
         let c = compare_profile(&taller, Path::new("p.csv"), None, 2.0, &[state.clone()]).unwrap().0;
         println!(
             "a lens 10 % taller below: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
@@ -543,8 +550,7 @@ mod tests {
             .filter(|q| q.r > 0.3)
             .for_each(|q| q.r += 0.05 * (std::f64::consts::PI * (q.r - 0.3) / 0.7).sin());
         let flank = photo(&bulged, 0.0);
-        state.volume_ratio = flank.volume() / 8.0;
-        state.silhouette_volume_ratio = state.volume_ratio;
+        state.at_volume_of(&flank);
         let c = compare_profile(&flank, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
         println!(
             "Γ2's flank bulged: rms {:.2e} mm (Γ1 {:.2e}, Γ2 {:.2e})",
@@ -562,8 +568,7 @@ mod tests {
         let mut state = lens();
         state.meniscus = (0..=80).map(|k| 3.0 - 2.0 * k as f64 / 80.0).map(|r| Point::new(r, z3(r))).collect();
         let mut profile = photo(&state, 0.013);
-        state.volume_ratio = profile.volume() / 8.0;
-        state.silhouette_volume_ratio = state.volume_ratio;
+        state.at_volume_of(&profile);
         // The frame's surface points (mm, ℓ = 2) at what the camera sees.
         let seen = |r: f64| visible_meniscus_height(&state.meniscus, r);
         let surface = |lift: f64| -> Vec<ProfilePoint> {
@@ -608,8 +613,7 @@ mod tests {
             p.curve = "exposed".into();
             moved += 1;
         }
-        state.volume_ratio = profile.volume() / 8.0;
-        state.silhouette_volume_ratio = state.volume_ratio;
+        state.at_volume_of(&profile);
         let c = compare_profile(&profile, Path::new("p.csv"), None, 2.0, &[state]).unwrap().0;
         println!("{moved} points relabelled: rms {:.2e} mm", c.rms_mm);
         assert!(moved >= 4 && c.rms_mm < 1e-12, "{moved} relabelled, rms {}", c.rms_mm);
