@@ -312,16 +312,15 @@ pub fn render(
     let state = match want {
         None => StateOutput::new(StateKind::Reference, &reference.model, &reference.x, &ref_shape, 0),
         Some(v) => {
-            if !problem.volume_ratios.contains(&v) {
+            let Some(index) = problem.volume_ratios.iter().position(|r| *r == v) else {
                 return Err(RunError::Unsupported(format!(
                     "--volume-ratio {v}: not among the configuration's volume_ratios {:?}",
                     problem.volume_ratios
                 )));
-            }
+            };
             let mut found = None;
-            let index = problem.volume_ratios.iter().position(|r| *r == v);
             let result = evaporate(problem, &reference, |s| {
-                if s.index.is_some() && s.index == index {
+                if s.index == Some(index) {
                     found = Some(StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, 0));
                 }
             });

@@ -191,20 +191,11 @@ pub fn render(shape: &Shape, flat: (f64, f64), opts: &RenderOptions) -> (GrayIma
     if opts.noise > 0.0 {
         imageproc::noise::gaussian_noise_mut(&mut gray, 0.0, opts.noise, opts.seed);
     }
-    let volume = {
-        // Solid of revolution of the meridian polygon (Pappus, exact for P1).
-        let mut v = 0.0;
-        for k in 0..poly.len() {
-            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-            v += std::f64::consts::PI / 3.0 * (a.r * a.r + a.r * b.r + b.r * b.r) * (a.z - b.z);
-        }
-        v.abs()
-    };
     let truth = Truth {
         scale: s,
         axis_x,
         triple_y: y_of(triple.z),
-        volume,
+        volume: shape.drop_volume(),
         silhouette_volume: shape.silhouette_volume(),
         height: ztop - zbot,
         width: 2.0 * max_half,
