@@ -306,6 +306,20 @@ fn render_then_extract_a_sequence() {
     assert!(err.contains("no image could be measured"), "{err}");
 }
 
+/// `floatdrop compare` of `profiles` against the `predicted` run with the
+/// fit's `fit_json`, into `out`: compare.csv's rows, split at commas.
+fn compare_rows(profiles: &[&Path], fit_json: &Path, predicted: &Path, out: &Path) -> Vec<Vec<String>> {
+    let mut args = vec!["compare"];
+    args.extend(profiles.iter().map(|p| p.to_str().unwrap()));
+    args.extend(["--fit", fit_json.to_str().unwrap(), "--predicted", predicted.to_str().unwrap()]);
+    args.extend(["--out", out.to_str().unwrap()]);
+    let (code, stdout, err) = floatdrop(&args);
+    assert_eq!(code, 0, "{err}");
+    println!("{stdout}{err}");
+    let csv = std::fs::read_to_string(out.join("compare.csv")).unwrap();
+    csv.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect()
+}
+
 #[test]
 fn render_extract_fit_then_solve_the_fitted_configuration() {
     // SPEC §7's chain through the binary: a side view of the worked
@@ -370,16 +384,8 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     // The prediction against both frames: sub-pixel where the fitted γ2
     // predicts them, pixels off where the start's γ2 = 1.8 would have.
     let later_profile = ex.join("later.png.profile.csv");
-    let compare = |predicted: &Path, name: &str| -> Vec<Vec<String>> {
-        let cmp = dir.join(name);
-        let (p0, p1) = (profile.to_str().unwrap(), later_profile.to_str().unwrap());
-        let fit_json = out.join("fit.json");
-        let args = ["compare", p0, p1, "--fit", fit_json.to_str().unwrap(), "--predicted", predicted.to_str().unwrap()];
-        let (code, stdout, err) = floatdrop(&[&args[..], &["--out", cmp.to_str().unwrap()]].concat());
-        assert_eq!(code, 0, "{err}");
-        println!("{stdout}{err}");
-        let csv = std::fs::read_to_string(cmp.join("compare.csv")).unwrap();
-        csv.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect()
+    let compare = |predicted: &Path, name: &str| {
+        compare_rows(&[&profile, &later_profile], &out.join("fit.json"), predicted, &dir.join(name))
     };
     let rows = compare(&dir.join("pred"), "cmp");
     let rms_px = |row: &Vec<String>| row[10].parse::<f64>().unwrap();
@@ -464,17 +470,9 @@ fn a_frame_whose_dimple_the_side_view_hides_is_predicted_by_its_silhouette() {
     let (code, _, err) =
         floatdrop(&["solve", fit.join("fitted.toml").to_str().unwrap(), "--out", pred.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
-    let cmp = dir.join("cmp");
     let profiles = [ex.join("ref.png.profile.csv"), ex.join("dimpled.png.profile.csv")];
-    let (q0, q1) = (profiles[0].to_str().unwrap(), profiles[1].to_str().unwrap());
-    let fit_json = fit.join("fit.json");
-    let args = ["compare", q0, q1, "--fit", fit_json.to_str().unwrap(), "--predicted", pred.to_str().unwrap()];
-    let (code, stdout, err) = floatdrop(&[&args[..], &["--out", cmp.to_str().unwrap()]].concat());
-    assert_eq!(code, 0, "{err}");
-    println!("{stdout}");
-    let csv = std::fs::read_to_string(cmp.join("compare.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
-    let num = |row: &Vec<&str>, k: usize| row[k].parse::<f64>().unwrap();
+    let rows = compare_rows(&[&profiles[0], &profiles[1]], &fit.join("fit.json"), &pred, &dir.join("cmp"));
+    let num = |row: &Vec<String>, k: usize| row[k].parse::<f64>().unwrap();
     let dimpled = &rows[1];
     println!("dimpled frame: measured Ṽ {}, state Ṽ {}, rms {} px", dimpled[3], dimpled[4], dimpled[10]);
     assert!(rows.iter().all(|r| r[1] == "ok" && num(r, 10) < 0.2), "{rows:?}");
