@@ -28,12 +28,40 @@ pub fn sci(v: &[f64]) -> String {
     format!("[{}]", items.join(", "))
 }
 
-/// A fresh, empty directory named after the test.
-pub fn tempdir(name: &str) -> std::path::PathBuf {
+/// A fresh, empty directory named after the test, removed when the test
+/// passes and kept (its path printed) when it panics, for inspection.
+pub struct TempDir(std::path::PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for TempDir {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A [`TempDir`] under the system's temporary directory, unique to this
+/// process and `name`.
+pub fn tempdir(name: &str) -> TempDir {
     let dir = std::env::temp_dir().join(format!("floatdrop-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    TempDir(dir)
 }
 
 /// Run the `floatdrop` binary: exit code, stdout, stderr.

@@ -6,9 +6,8 @@ use floatdrop::sideview::extract::{ExtractOptions, Geometry, extract};
 use floatdrop::sideview::render::{RenderOptions, Truth};
 use floatdrop::sideview::{Profile, extract_batch};
 use image::GrayImage;
-use std::path::PathBuf;
 
-fn tempdir(name: &str) -> PathBuf {
+fn tempdir(name: &str) -> crate::common::TempDir {
     crate::common::tempdir(&format!("sideview-{name}"))
 }
 

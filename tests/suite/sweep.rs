@@ -6,7 +6,7 @@ use floatdrop::sweep::spec::{Sweep, paper_c_wall_angles};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-fn tempdir(name: &str) -> PathBuf {
+fn tempdir(name: &str) -> crate::common::TempDir {
     crate::common::tempdir(&format!("sweep-{name}"))
 }
 
