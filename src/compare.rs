@@ -322,7 +322,7 @@ pub fn compare_all(
             Ok((c, profile, state)) => {
                 let stem = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
                 let stem = stem.trim_end_matches(".csv").trim_end_matches(".profile");
-                let seen = if (c.state_silhouette_volume_ratio - c.state_volume_ratio).abs() > 1e-4 {
+                let seen = if crate::geometry::side_view_hides(c.state_volume_ratio, c.state_silhouette_volume_ratio) {
                     format!(" (its side view's {:.4})", c.state_silhouette_volume_ratio)
                 } else {
                     String::new()

@@ -283,6 +283,14 @@ impl Shape {
     }
 }
 
+/// Whether a side view hides part of a drop: its silhouette volume exceeds
+/// the drop's volume by more than 1e-4 of it (the silhouette of a drop cut
+/// by every height in one disc equals its volume to round-off). Either
+/// volumes or both divided by V0.
+pub fn side_view_hides(volume: f64, silhouette_volume: f64) -> bool {
+    silhouette_volume > (1.0 + 1e-4) * volume.abs()
+}
+
 /// The outline a side view shows of the drop bounded by the polylines
 /// `caps` (Γ1 and Γ2): from the axis along the bottom, up the largest
 /// radius R(z) of the caps at each height, and back to the axis along the

@@ -459,7 +459,7 @@ fn draw_overlay<DB: DrawingBackend>(
     // Where the side view hides part of the caps (a dimple under its rim's
     // lid), the outline the points were measured to, dashed.
     let drop = Shape { curves: [caps[0].clone(), caps[1].clone(), Vec::new()] };
-    if drop.silhouette_volume() > (1.0 + 1e-9) * drop.drop_volume().abs() {
+    if crate::geometry::side_view_hides(drop.drop_volume(), drop.silhouette_volume()) {
         let orange = RGBColor(255, 127, 14);
         let outline = crate::geometry::silhouette_outline(&drop.curves[..2]);
         for sign in [-1.0, 1.0] {
