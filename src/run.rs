@@ -205,8 +205,20 @@ pub fn table(summary: &Summary) -> String {
     let seen = summary.parameters.silhouette_volumes;
     // The Ṽ found for a side view's volume is not a round number.
     let digits = if seen { 4 } else { 3 };
+    let regimes = |s: &crate::output::StateRecord, cap: &str| -> String {
+        s.regimes[cap]
+            .iter()
+            .map(|iv| format!("{}[{:.2},{:.2}]", short(iv.regime.name()), iv.s0_start, iv.s0_end))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let caps: Vec<[String; 2]> = summary.states.iter().map(|s| [regimes(s, "gamma1"), regimes(s, "gamma2")]).collect();
+    // Each regime column as wide as its longest entry, so the columns after
+    // it stay aligned when a cap has three or more intervals.
+    let width = |k: usize| caps.iter().map(|c| c[k].chars().count()).fold(32, usize::max);
+    let (w1, w2) = (width(0), width(1));
     let mut out = format!(
-        "{:<10} {:>6}{} {:>10} {:>10} {:>8} {:>8}  {:<32} {:<32} {:<10} {}\n",
+        "{:<10} {:>6}{} {:>10} {:>10} {:>8} {:>8}  {:<w1$} {:<w2$} {:<10} {}\n",
         "state",
         "Ṽ",
         if seen { format!(" {:>8}", "V_sil/V0") } else { String::new() },
@@ -219,16 +231,9 @@ pub fn table(summary: &Summary) -> String {
         "admissible",
         "stable"
     );
-    for s in &summary.states {
-        let regimes = |cap: &str| -> String {
-            s.regimes[cap]
-                .iter()
-                .map(|iv| format!("{}[{:.2},{:.2}]", short(iv.regime.name()), iv.s0_start, iv.s0_end))
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
+    for (s, [r1, r2]) in summary.states.iter().zip(&caps) {
         out += &format!(
-            "{:<10} {:>6.digits$}{} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {:<32} {:<32} {:<10} {}\n",
+            "{:<10} {:>6.digits$}{} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {r1:<w1$} {r2:<w2$} {:<10} {}\n",
             match s.kind {
                 StateKind::Reference => "reference",
                 StateKind::Current => "current",
@@ -239,8 +244,6 @@ pub fn table(summary: &Summary) -> String {
             s.scalars.q,
             s.scalars.triple_line.r,
             s.scalars.triple_line.z,
-            regimes("gamma1"),
-            regimes("gamma2"),
             if s.admissible { "yes" } else { "NO (curves cross)" },
             match s.unstable_modes {
                 Some(0) => "yes".to_string(),

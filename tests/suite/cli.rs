@@ -185,18 +185,28 @@ fn solve_writes_summary_nodes_elements_and_figures() {
         "coarse.toml",
         &[
             ("elements = [200, 200, 200]", "elements = 60"),
-            ("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.8]"),
+            ("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = [0.8, 0.75]"),
         ],
     );
     let out = dir.join("out");
     let (code, stdout, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     assert!(stdout.contains("reference") && stdout.contains("0.800"), "{stdout}");
+    // The table's columns stay aligned when Γ2 has three regime intervals
+    // (crumpled, meridional wrinkling, taut at Ṽ = 0.75).
+    let rows: Vec<Vec<char>> =
+        stdout.lines().filter(|l| !l.starts_with("wrote")).map(|l| l.chars().collect()).collect();
+    let column = rows[0].iter().collect::<String>().find("admissible").unwrap();
+    let column = rows[0].iter().collect::<String>()[..column].chars().count();
+    assert!(rows[3].iter().collect::<String>().contains("crumpled"), "{stdout}");
+    for row in &rows[1..] {
+        assert_eq!(row[column..column + 3].iter().collect::<String>(), "yes", "{stdout}");
+    }
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "complete");
     let states = summary["states"].as_array().unwrap();
-    assert_eq!(states.len(), 2);
+    assert_eq!(states.len(), 3);
     for key in [
         "p",
         "q",
