@@ -2,7 +2,9 @@
 //! with the container's wall and floor, the reference state in blue and the
 //! current state coloured by membrane regime (taut black, crumpled light
 //! blue, circumferential wrinkling orange, meridional wrinkling red; SPEC
-//! §6), crossings marked; and the tension profiles τs(s0), τθ(s0) of Γ1, Γ2.
+//! §6), crossings marked; a close-up of a state's triple line (a window
+//! of the meridian plane, curves clipped to it); and the tension profiles
+//! τs(s0), τθ(s0) of Γ1, Γ2.
 //!
 //! Text uses an embedded DejaVu Sans subset (`assets/`), registered with
 //! plotters' ab_glyph backend, so figures render identically on a machine
@@ -150,13 +152,57 @@ fn z_range(states: &[ProfileState]) -> (f64, f64) {
     (0.0, zmax * 1.08 + 0.05)
 }
 
-/// A window of the meridian plane: |r| ≤ r_max, z0 ≤ z ≤ z1.
+/// A window of the meridian plane: r0 ≤ r ≤ r1, z0 ≤ z ≤ z1 (the mirrored
+/// half r < 0 is drawn where the window reaches it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
-    /// Half-width.
-    pub r_max: f64,
+    /// Radius range.
+    pub r: (f64, f64),
     /// Height range.
     pub z: (f64, f64),
+}
+
+impl View {
+    /// The window |r| ≤ r_max, z0 ≤ z ≤ z1.
+    pub fn symmetric(r_max: f64, z: (f64, f64)) -> Self {
+        Self { r: (-r_max, r_max), z }
+    }
+
+    /// The parts of the polyline `pts` inside the window, each segment cut
+    /// at the window's edges (Liang–Barsky): consecutive inside pieces form
+    /// one run.
+    pub fn clip(&self, pts: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+        let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+        let mut open = false;
+        for w in pts.windows(2) {
+            let ((ar, az), (br, bz)) = (w[0], w[1]);
+            let (dr, dz) = (br - ar, bz - az);
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            for (p, q) in [(-dr, ar - self.r.0), (dr, self.r.1 - ar), (-dz, az - self.z.0), (dz, self.z.1 - az)] {
+                if p == 0.0 {
+                    if q < 0.0 {
+                        t1 = -1.0;
+                    }
+                } else if p < 0.0 {
+                    t0 = t0.max(q / p);
+                } else {
+                    t1 = t1.min(q / p);
+                }
+            }
+            // Outside, or touching the window in a point only.
+            if t0 >= t1 {
+                open = false;
+                continue;
+            }
+            let at = |t: f64| (ar + t * dr, az + t * dz);
+            if !(open && t0 == 0.0) {
+                runs.push(vec![at(t0)]);
+            }
+            runs.last_mut().expect("a run is open").push(at(t1));
+            open = t1 == 1.0;
+        }
+        runs
+    }
 }
 
 /// Draw profiles into `area` (used by the single-state figure and by the
@@ -172,25 +218,31 @@ pub fn draw_profiles<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
-    let view = view.unwrap_or_else(|| View { r_max: container_radius * 1.02, z: z_range(states) });
-    let (z0, z1) = view.z;
+    let view = view.unwrap_or_else(|| View::symmetric(container_radius * 1.02, z_range(states)));
+    let ((r0, r1), (z0, z1)) = (view.r, view.z);
     let r = container_radius;
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", if legend { 22 } else { 16 }))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(48)
-        .build_cartesian_2d(-view.r_max..view.r_max, z0..z1)
+        .build_cartesian_2d(r0..r1, z0..z1)
         .map_err(|x| e(&x))?;
     chart.configure_mesh().x_desc("r").y_desc("z").label_style(("sans-serif", 14)).draw().map_err(|x| e(&x))?;
-    if view.r_max >= r && z0 <= 0.0 {
+    if r1 >= r && -r0 >= r && z0 <= 0.0 {
         // Container: floor and wall.
         let wall = ShapeStyle::from(&CONTAINER).stroke_width(2);
         chart.draw_series(LineSeries::new([(-r, z1), (-r, 0.0), (r, 0.0), (r, z1)], wall)).map_err(|x| e(&x))?;
     }
-    let mirrored = |pts: &[Point]| -> [Vec<(f64, f64)>; 2] {
-        [pts.iter().map(|p| (p.r, p.z)).collect(), pts.iter().map(|p| (-p.r, p.z)).collect()]
+    // Both halves of a curve, clipped to the window (plotters would clamp
+    // what lies outside onto the window's edges).
+    let mirrored = |pts: &[Point]| -> Vec<Vec<(f64, f64)>> {
+        [1.0, -1.0]
+            .into_iter()
+            .flat_map(|sign| view.clip(&pts.iter().map(|p| (sign * p.r, p.z)).collect::<Vec<_>>()))
+            .collect()
     };
+    let inside = |(r, z): (f64, f64)| (r0..=r1).contains(&r) && (z0..=z1).contains(&z);
     let mut labelled = std::collections::HashSet::new();
     for s in states {
         if let Some(reference) = &s.reference {
@@ -207,7 +259,7 @@ pub fn draw_profiles<DB: DrawingBackend>(
                 }
             }
         }
-        for side in mirrored(&clip_to(&s.shape.curves[MENISCUS], view.r_max)) {
+        for side in mirrored(&s.shape.curves[MENISCUS]) {
             chart
                 .draw_series(LineSeries::new(side, ShapeStyle::from(&MENISCUS_COLOUR).stroke_width(2)))
                 .map_err(|x| e(&x))?;
@@ -217,10 +269,9 @@ pub fn draw_profiles<DB: DrawingBackend>(
             for e_idx in 0..pts.len() - 1 {
                 let regime = s.regimes.as_ref().map(|r| r[c][e_idx]);
                 let colour = regime.map_or(REFERENCE, regime_colour);
-                for sign in [1.0, -1.0] {
-                    let seg = [(sign * pts[e_idx].r, pts[e_idx].z), (sign * pts[e_idx + 1].r, pts[e_idx + 1].z)];
+                for side in mirrored(&pts[e_idx..e_idx + 2]) {
                     let series = chart
-                        .draw_series(LineSeries::new(seg, ShapeStyle::from(&colour).stroke_width(3)))
+                        .draw_series(LineSeries::new(side, ShapeStyle::from(&colour).stroke_width(3)))
                         .map_err(|x| e(&x))?;
                     if let Some(reg) = regime
                         && legend
@@ -235,8 +286,8 @@ pub fn draw_profiles<DB: DrawingBackend>(
             }
         }
         for p in &s.contacts {
-            for sign in [1.0, -1.0] {
-                chart.draw_series([Circle::new((sign * p.r, p.z), 3, CONTACT.filled())]).map_err(|x| e(&x))?;
+            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| inside(q)) {
+                chart.draw_series([Circle::new(at, 3, CONTACT.filled())]).map_err(|x| e(&x))?;
             }
         }
         if legend && !s.contacts.is_empty() && labelled.insert("contact") {
@@ -247,8 +298,8 @@ pub fn draw_profiles<DB: DrawingBackend>(
                 .legend(|(x, y)| Circle::new((x + 9, y), 3, CONTACT.filled()));
         }
         for p in &s.crossings {
-            for sign in [1.0, -1.0] {
-                chart.draw_series([Cross::new((sign * p.r, p.z), 7, RED.stroke_width(2))]).map_err(|x| e(&x))?;
+            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| inside(q)) {
+                chart.draw_series([Cross::new(at, 7, RED.stroke_width(2))]).map_err(|x| e(&x))?;
             }
         }
         if legend && !s.crossings.is_empty() && labelled.insert("crossing") {
@@ -263,26 +314,6 @@ pub fn draw_profiles<DB: DrawingBackend>(
         draw_legend(&mut chart, 14, Some(SeriesLabelPosition::UpperRight))?;
     }
     Ok(())
-}
-
-/// The part of a curve with r ≤ r_max (the meniscus runs from the wall
-/// inwards: cut where it enters the window).
-fn clip_to(pts: &[Point], r_max: f64) -> Vec<Point> {
-    let mut out = Vec::new();
-    for w in pts.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        if a.r > r_max && b.r <= r_max {
-            let t = (a.r - r_max) / (a.r - b.r);
-            out.push(Point::new(r_max, a.z + t * (b.z - a.z)));
-        }
-        if a.r <= r_max && out.is_empty() {
-            out.push(a);
-        }
-        if b.r <= r_max {
-            out.push(b);
-        }
-    }
-    out
 }
 
 /// Pixel size for equal axes: width 1200, height from the data's aspect.
@@ -303,6 +334,30 @@ pub fn profile(base: &Path, states: &[ProfileState], container_radius: f64, titl
         size,
         |a| draw_profiles(a, states, container_radius, title, true, None),
         |a| draw_profiles(a, states, container_radius, title, true, None),
+    )
+}
+
+/// Close-up `base.svg`/`base.png` of one state's triple line, where the
+/// slack submerged cap wrinkles, folds and presses on the other curves: a
+/// square window centred on the triple point (r_T, z_T) holding every
+/// contact point and crossing with a quarter of their extent to spare, at
+/// least 0.12 r_T across each way and at most r_T (equal axes).
+pub fn triple_line(base: &Path, state: &ProfileState, title: &str) -> Result<(), OutputError> {
+    let t = *state.shape.curves[EXPOSED].last().expect("Γ1 has nodes");
+    let extent = state
+        .contacts
+        .iter()
+        .chain(&state.crossings)
+        .map(|p| (p.r.abs() - t.r).abs().max((p.z - t.z).abs()))
+        .fold(0.0, f64::max);
+    let h = (1.25 * extent).max(0.12 * t.r).min(t.r);
+    let view = View { r: (t.r - h, t.r + h), z: (t.z - h, t.z + h) };
+    let states = std::slice::from_ref(state);
+    render_both(
+        base,
+        (660, 690),
+        |a| draw_profiles(a, states, f64::INFINITY, title, true, Some(view)),
+        |a| draw_profiles(a, states, f64::INFINITY, title, true, Some(view)),
     )
 }
 
@@ -474,4 +529,26 @@ fn draw_overlay<DB: DrawingBackend>(
     }
     draw_legend(&mut chart, 13, Some(SeriesLabelPosition::UpperRight))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_window_keeps_the_parts_of_a_polyline_inside_it_cut_at_its_edges() {
+        let view = View { r: (0.0, 1.0), z: (0.0, 1.0) };
+        // In, out through the right edge, past the corner (1, 1) outside,
+        // back in through the top, along the inside, out through the
+        // bottom, and along below the window.
+        let pts = [(0.5, 0.5), (1.5, 0.5), (0.5, 1.5), (0.5, 0.75), (0.25, 0.75), (0.25, -1.0), (2.0, -1.0)];
+        let want = vec![vec![(0.5, 0.5), (1.0, 0.5)], vec![(0.5, 1.0), (0.5, 0.75), (0.25, 0.75), (0.25, 0.0)]];
+        let runs = view.clip(&pts);
+        let close = |a: &[(f64, f64)], b: &[(f64, f64)]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(p, q)| (p.0 - q.0).abs() < 1e-15 && (p.1 - q.1).abs() < 1e-15)
+        };
+        assert!(runs.len() == want.len() && runs.iter().zip(&want).all(|(r, w)| close(r, w)), "{runs:?}");
+        // A polyline inside is one run, unchanged.
+        assert_eq!(view.clip(&pts[3..5]), vec![pts[3..5].to_vec()]);
+    }
 }

@@ -285,9 +285,12 @@ impl StateOutput {
                 }
             };
             let base = out.join(&dir).join("profile");
-            figures::profile(&base, &[fig], container_radius, &title)?;
+            figures::profile(&base, std::slice::from_ref(&fig), container_radius, &title)?;
             self.record.files.insert("profile", rel("profile.svg"));
             if let Some(els) = &self.elements {
+                let close = format!("{title}: triple line");
+                figures::triple_line(&out.join(&dir).join("triple_line"), &fig, &close)?;
+                self.record.files.insert("triple_line", rel("triple_line.svg"));
                 figures::tensions(&out.join(&dir).join("tensions"), &[(self.record.volume_ratio, els)])?;
                 self.record.files.insert("tensions", rel("tensions.svg"));
             }

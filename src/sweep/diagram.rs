@@ -127,9 +127,9 @@ fn panel_grid(sweep: &Sweep, records: &[PointRecord], base: &Path) -> Result<(),
         (rmax, zlo, zhi, radius) = (1.0, 0.0, 1.0, 3.0);
     }
     let pad = 0.15 * (zhi - zlo).max(rmax);
-    let view = View { r_max: (1.4 * rmax).min(radius), z: (zlo - pad, zhi + pad) };
+    let view = View::symmetric((1.4 * rmax).min(radius), (zlo - pad, zhi + pad));
     let pw = if cols.len() > 5 { 300u32 } else { 420 };
-    let ph = ((pw - 60) as f64 * (view.z.1 - view.z.0) / (2.0 * view.r_max)) as u32 + 80;
+    let ph = ((pw - 60) as f64 * (view.z.1 - view.z.0) / (view.r.1 - view.r.0)) as u32 + 80;
     let ph = ph.clamp(200, 600);
     let legend_h = 72u32;
     let size = (pw * cols.len() as u32, ph * rows.len() as u32 + legend_h + 36);

@@ -237,11 +237,14 @@ fn solve_writes_summary_nodes_elements_and_figures() {
         "v0.8000/nodes.csv",
         "v0.8000/elements.csv",
         "v0.8000/tensions.png",
+        "v0.8000/triple_line.svg",
+        "v0.8000/triple_line.png",
         "profiles.png",
         "tensions.svg",
     ] {
         assert!(out.join(file).is_file(), "{file} not written");
     }
+    assert_eq!(states[1]["files"]["triple_line"], "v0.8000/triple_line.svg");
     let elements = std::fs::read_to_string(out.join("v0.8000/elements.csv")).unwrap();
     assert!(elements.starts_with("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime,contact_pressure\n"));
     assert_eq!(elements.lines().count(), 1 + 2 * 60);
