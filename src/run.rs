@@ -96,7 +96,8 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
         &reference.x,
         &ref_shape,
         reference.stats.newton_iterations,
-    );
+    )
+    .with_units(problem.dimensional.as_ref());
     ref_out.write(out, problem.output.figures, params.container_radius)?;
     summary.states.push(ref_out.record.clone());
     summary.write(out)?;
@@ -114,7 +115,8 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
                 s.x,
                 &ref_shape,
                 s.stats.newton_iterations - last_iterations,
-            );
+            )
+            .with_units(problem.dimensional.as_ref());
             last_iterations = s.stats.newton_iterations;
             if s.index.is_none() {
                 // Where a stopped path got to: written aside, for diagnosis.

@@ -2,7 +2,10 @@
 //! reference drop volume V0 in µL, lengths in mm, g = 9.81 m/s². Scales:
 //! ℓ = V0^(1/3), tension γ3 (oil–air), so
 //!
-//! γα = γα,dim/γ3,  E = E_dim/γ3,  Bo = ℓ² ρ_ℓ g/γ3,  D = ρ_d/ρ_ℓ,  R = R_dim/ℓ,  h = h_dim/ℓ.
+//! γα = γα,dim/γ3,  E = E_dim/γ3,  Bo = ℓ² ρ_ℓ g/γ3,  D = ρ_d/ρ_ℓ,  R = R_dim/ℓ,  h = h_dim/ℓ,
+//!
+//! and back: lengths × ℓ, volumes × ℓ³, pressures × γ3/ℓ, tensions × γ3,
+//! energies × γ3 ℓ² ([`InUnits`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -65,6 +68,58 @@ impl Dimensional {
             oil_depth: Some(self.oil_depth / l_mm),
             young: self.young.as_ref().map(|y| y.map(|e| e / g3)),
             poisson: self.poisson,
+        }
+    }
+}
+
+/// A state's scalars in the units of the `[dimensional]` input: pressures
+/// in Pa (γ3/ℓ with γ3 in mN/m and ℓ in mm), lengths in mm, volumes in µL
+/// (mm³), the energy in nJ (γ3 ℓ²).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct InUnits {
+    /// Drop pressure p relative to air at z = 0, Pa.
+    pub p_pa: f64,
+    /// Oil pressure q relative to air at z = 0, Pa.
+    pub q_pa: f64,
+    /// Triple-line radius, mm.
+    pub triple_line_r_mm: f64,
+    /// Triple-line height above the floor, mm.
+    pub triple_line_z_mm: f64,
+    /// Top apex height, mm.
+    pub apex_top_mm: f64,
+    /// Bottom apex height, mm.
+    pub apex_bottom_mm: f64,
+    /// Meniscus height on the wall, mm.
+    pub wall_height_mm: f64,
+    /// Drop volume, µL.
+    pub drop_volume_ul: f64,
+    /// Oil volume, µL.
+    pub oil_volume_ul: f64,
+    /// Side-view silhouette volume, µL.
+    pub silhouette_volume_ul: f64,
+    /// Energy, nJ.
+    pub energy_nj: f64,
+}
+
+impl Dimensional {
+    /// The scalars `s` (non-dimensional) in this input's units.
+    pub fn in_units(&self, s: &crate::state::Summary) -> InUnits {
+        let l_mm = self.length_scale() * 1e3;
+        let g3 = self.tension_oil_air;
+        let v = l_mm.powi(3);
+        InUnits {
+            p_pa: s.p * g3 / l_mm,
+            q_pa: s.q * g3 / l_mm,
+            triple_line_r_mm: s.triple_line.r * l_mm,
+            triple_line_z_mm: s.triple_line.z * l_mm,
+            apex_top_mm: s.apex_top * l_mm,
+            apex_bottom_mm: s.apex_bottom * l_mm,
+            wall_height_mm: s.wall_height * l_mm,
+            drop_volume_ul: s.drop_volume * v,
+            oil_volume_ul: s.oil_volume * v,
+            silhouette_volume_ul: s.silhouette_volume * v,
+            // mN/m × mm² = 1e-9 J.
+            energy_nj: s.energy * g3 * l_mm * l_mm,
         }
     }
 }

@@ -172,6 +172,10 @@ pub struct StateRecord {
     pub unstable_modes: Option<usize>,
     /// Contact report (null when the run has no non-penetration).
     pub contact: Option<crate::state::ContactReport>,
+    /// The scalars in the units of a `[dimensional]` input (absent
+    /// without one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub in_units: Option<crate::config::units::InUnits>,
     /// Regime intervals per cap (in s0).
     pub regimes: BTreeMap<&'static str, Vec<RegimeInterval>>,
     /// Area fraction of each regime per cap.
@@ -243,11 +247,19 @@ impl StateOutput {
             crossings,
             unstable_modes: state::unstable_modes(model, x),
             contact: contact.map(|c| c.0),
+            in_units: None,
             regimes,
             area_fraction,
             files: BTreeMap::new(),
         };
         Self { record, shape, reference: reference.clone(), elements }
+    }
+
+    /// The record with its scalars also in the units of `dimensional`
+    /// (a run from a `[dimensional]` table).
+    pub fn with_units(mut self, dimensional: Option<&Dimensional>) -> Self {
+        self.record.in_units = dimensional.map(|d| d.in_units(&self.record.scalars));
+        self
     }
 
     /// Name of this state's subdirectory.

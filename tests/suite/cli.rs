@@ -40,6 +40,78 @@ fn bench_refuses_zero_contact_draws() {
     assert!(err.contains("--draws"), "the error must name the option: {err}");
 }
 
+/// The worked example as measured, a 5 µL water drop (1000 kg/m³, γ1 =
+/// 55 mN/m) on Fomblin (1900 kg/m³, γ3 = 22 mN/m), γ2 = 39.6 mN/m, with the
+/// drop volume `volume` µL and the oil depth `depth` mm.
+fn measured_config(volume: f64, depth: f64, volume_ratios: &str) -> String {
+    format!(
+        "volume_ratios = {volume_ratios}\nelements = 200\n[dimensional]\ntension_drop_air = 55.0\n\
+         tension_drop_oil = 39.6\ntension_oil_air = 22.0\nyoung = 400.0\npoisson = 0.5\ndensity_drop = 1000.0\n\
+         density_oil = 1900.0\nvolume = {volume}\ncontainer_radius = 5.13\noil_depth = {depth}\nwall_angle = -0.1257\n"
+    )
+}
+
+/// Solve `text` (a configuration) in `dir/name`; the summary.json.
+fn solved(dir: &Path, name: &str, text: &str) -> serde_json::Value {
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    let out = dir.join(name);
+    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_dimensional_run_reports_its_states_in_its_own_units() {
+    let dir = tempdir!();
+    let summary = solved(&dir, "measured", &measured_config(5.0, 3.42, "[0.75]"));
+    let at = |s: &serde_json::Value, k: usize, key: &str| {
+        let v = &s["states"][k]["in_units"];
+        v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"))
+    };
+    // The volumes are the drop's: 5 µL, then 3/4 of it.
+    assert!((at(&summary, 0, "drop_volume_ul") - 5.0).abs() < 1e-9);
+    assert!((at(&summary, 1, "drop_volume_ul") - 3.75).abs() < 1e-9);
+    // Vertical force balance in SI: the floor's pressure q carries the
+    // liquids' weight less the wall's pull, q πR² = g (ρ_ℓ V_ℓ + ρ_d V_d) −
+    // 2πR γ3 sin θw (SPEC §4) — to round-off in the reference state, to the
+    // net vertical part of the membrane's reference-consistency load, O(h²),
+    // in the current one (2.0e-7, 5.0e-8, 1.3e-8 of the weight at N = 100,
+    // 200, 400).
+    let (radius, g) = (5.13e-3, floatdrop::config::units::GRAVITY);
+    for (k, tolerance) in [(0, 1e-12), (1, 1e-6)] {
+        let weight =
+            g * (1900.0 * at(&summary, k, "oil_volume_ul") + 1000.0 * at(&summary, k, "drop_volume_ul")) * 1e-9;
+        let pull = 2.0 * std::f64::consts::PI * radius * 22e-3 * (-0.1257f64).sin();
+        let floor = at(&summary, k, "q_pa") * std::f64::consts::PI * radius * radius;
+        let imbalance = (floor - (weight - pull)) / weight;
+        println!("state {k}: floor force − (weight − pull) = {imbalance:.2e} of the weight");
+        assert!(imbalance.abs() < tolerance, "{floor} N against {} N", weight - pull);
+    }
+    // The multipliers are the energy's derivatives in SI (nJ/µL = Pa): p by
+    // the drop volume, q by the oil's (the depth over the container's
+    // area), central differences of the reference state's energy.
+    let energy = |volume: f64, depth: f64| {
+        let name = format!("v{volume}-h{depth}");
+        at(&solved(&dir, &name, &measured_config(volume, depth, "[]")), 0, "energy_nj")
+    };
+    let (dv, dh) = (1e-3, 1e-3);
+    let p = (energy(5.0 + dv, 3.42) - energy(5.0 - dv, 3.42)) / (2.0 * dv);
+    let oil = std::f64::consts::PI * 5.13 * 5.13 * 2.0 * dh;
+    let q = (energy(5.0, 3.42 + dh) - energy(5.0, 3.42 - dh)) / oil;
+    let (p_pa, q_pa) = (at(&summary, 0, "p_pa"), at(&summary, 0, "q_pa"));
+    println!("p = {p_pa:.6} Pa, dE/dV_d = {p:.6}; q = {q_pa:.6} Pa, dE/dV_ℓ = {q:.6}");
+    assert!((p / p_pa - 1.0).abs() < 1e-6 && (q / q_pa - 1.0).abs() < 1e-6);
+    // A run without a [dimensional] table has no such block.
+    let plain = config(&dir, "plain.toml", &[("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = []")]);
+    let out = dir.join("plain");
+    let (code, _, err) = floatdrop(&["solve", plain.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["states"][0].get("in_units").is_none());
+}
+
 #[test]
 fn paper_table_tensions_violate_neumann() {
     let dir = tempdir!();
