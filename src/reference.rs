@@ -149,12 +149,23 @@ const CAREFUL_STEPS: usize = 16;
 /// that is not a minimum is run again with at least 16 (`CAREFUL_STEPS`)
 /// steps per continuation; its result is taken where it is a minimum, or
 /// where it finds the fold the direct route jumped past (the drop sinks).
+/// A fold the direct route reports is confirmed by the careful route, whose
+/// state or fold is the answer: a buoyant drop (D = 0.63) in a container of
+/// radius 13.8 had its first Bo step converge where the tangent points
+/// back, a "fold" at Bo* = −0.03.
 pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
-    let (direct, modes) = route(params, opts, &opts.continuation)?;
+    let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
+    let (direct, modes) = match route(params, opts, &opts.continuation) {
+        // A fold found by a big step may be another branch's: confirmed by
+        // the careful route, whose own fold (or state) is the answer.
+        Err(ReferenceError::NoFloatingEquilibrium { .. }) if opts.continuation.arclength_steps < CAREFUL_STEPS => {
+            return route(params, opts, &careful).map(|(state, _)| state);
+        }
+        r => r?,
+    };
     if modes == Some(0) {
         return Ok(direct);
     }
-    let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
     match route(params, opts, &careful) {
         Ok((mut state, Some(0))) => {
             state.stats.absorb(&direct.stats);

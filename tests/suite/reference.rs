@@ -384,6 +384,34 @@ fn a_route_that_lands_on_a_saddle_is_retried_in_smaller_steps_and_ends_on_the_mi
 }
 
 #[test]
+fn a_fold_that_a_big_continuation_step_jumped_to_is_confirmed_by_the_careful_route() {
+    // A buoyant drop (D = 0.635) in a wide container, R = 13.8 (found by a
+    // random scan of [dimensional] inputs, a 1.1 µL drop): the direct
+    // route's first Bo step from 0 converged where the branch's tangent
+    // points back, and the drop was declared sunk at "Bo* = −0.0305". The
+    // careful route reaches Bo = 1.01 on a floating minimum on every mesh.
+    use floatdrop::solver::stability::unstable_modes;
+    let p = Parameters {
+        gamma1: 2.3116,
+        container_radius: 13.806,
+        oil_depth: 5.7236,
+        ..params(1.8781, 1.0082, -0.1117, 0.63466)
+    };
+    let mut ps = Vec::new();
+    for n in [50, 100, 200] {
+        let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap_or_else(|e| panic!("N = {n}: {e}"));
+        let (sm, modes) = (summary(&s.model, &s.x), unstable_modes(&s.model, &s.x));
+        println!("N = {n}: p = {:.6}, r_T = {:.4}, unstable modes {modes:?}", sm.p, sm.triple_line.r);
+        assert_eq!(modes, Some(0), "N = {n}: the reference must be a minimum");
+        assert!(crossings(&s.shape()).is_empty());
+        ps.push(sm.p);
+    }
+    let steps: Vec<f64> = ps.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    println!("p changes under refinement {}", sci(&steps));
+    assert!(steps[1] < 0.5 * steps[0], "p jumps between meshes: {steps:?}");
+}
+
+#[test]
 fn the_careful_route_ends_where_the_direct_one_does_on_a_mild_branch() {
     // The retry's route (at least 16 pseudo-arclength steps per
     // continuation) is a route to the same state where the direct one is
