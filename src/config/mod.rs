@@ -560,14 +560,24 @@ fn check_parameters(p: &Parameters, dim: Option<&Dimensional>) -> Result<(), Str
             }
             let nu = p.poisson.unwrap_or(0.0);
             if ek / (1.0 + nu) <= gk {
+                // Named in the units the values were given in.
+                let (e_in, g_in, unit, tension) = match dim {
+                    Some(d) => {
+                        let e = d.young.as_ref().map_or(*ek, |y| y.pair()[k]);
+                        let (g, name) =
+                            [(d.tension_drop_air, "tension_drop_air"), (d.tension_drop_oil, "tension_drop_oil")][k];
+                        (e, g, " mN/m", name)
+                    }
+                    None => (*ek, gk, "", ["gamma1", "gamma2"][k]),
+                };
                 return Err(format!(
-                    "young = {}, poisson = {} on Γ{}: membrane convexity violated, E/(1+ν) = {} ≤ γ{} = {} (the relaxed energy would have no crumpled state)",
-                    Num(*ek),
+                    "{}young = {}{unit}, poisson = {} on Γ{}: membrane convexity violated, E/(1+ν) = {:.4}{unit} ≤ {tension} = {}{unit} (the relaxed energy would have no crumpled state)",
+                    table(dim),
+                    Num(e_in),
                     Num(nu),
                     k + 1,
-                    Num(ek / (1.0 + nu)),
-                    k + 1,
-                    Num(gk)
+                    e_in / (1.0 + nu),
+                    Num(g_in)
                 ));
             }
         }

@@ -137,6 +137,13 @@ fn dimensional_values_are_named_in_their_own_units() {
         ("young = 400.0", "young = -5.0", "[dimensional] young = -5 mN/m"),
         ("poisson = 0.5", "poisson = 1.5", "[dimensional] poisson = 1.5"),
         ("wall_angle = -0.1257", "wall_angle = 2.0", "[dimensional] wall_angle = 2"),
+        // The convexity rule E/(1+ν) > γ in mN/m, not in units of γ3.
+        (
+            "young = 400.0",
+            "young = 60.0",
+            "[dimensional] young = 60 mN/m, poisson = 0.5 on Γ1: membrane convexity violated, \
+             E/(1+ν) = 40.0000 mN/m ≤ tension_drop_air = 55 mN/m",
+        ),
     ] {
         let path = dir.join("dim.toml");
         std::fs::write(&path, table.replace(old, new)).unwrap();
