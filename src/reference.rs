@@ -149,24 +149,48 @@ const CAREFUL_STEPS: usize = 16;
 /// that is not a minimum is run again with at least 16 (`CAREFUL_STEPS`)
 /// steps per continuation; its result is taken where it is a minimum, or
 /// where it finds the fold the direct route jumped past (the drop sinks).
-/// A fold the direct route reports is confirmed by the careful route, whose
-/// state or fold is the answer: a buoyant drop (D = 0.63) in a container of
-/// radius 13.8 had its first Bo step converge where the tangent points
-/// back, a "fold" at Bo* = −0.03.
+/// A fold (or a failure) of the direct route is confirmed before a drop is
+/// declared sunk: a wide container's bath has a soft longest mode, whose
+/// stiffness (j₁/R)² + Bo vanishes at Bo ≈ −(j₁/R)² next to the Bo = 0
+/// start, and the direct and careful routes' first Bo steps converged past
+/// that turn, "folds" at Bo* = −0.003 … −0.03 (25 of 100 random sets with
+/// R = 6 … 44, every one with D < 1 among them). So the Bo ladder on a flat
+/// bath (`Order::BondLadder`) is tried, whose minimum is the answer; then
+/// the careful route, whose state or fold ahead of the start is; a fold
+/// behind the start, or a failure, gives way to the ladder's fold ahead.
 pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
     let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
-    let (direct, modes) = match route(params, opts, &opts.continuation) {
-        // A fold found by a big step may be another branch's: confirmed by
-        // the careful route, whose own fold (or state) is the answer.
-        Err(ReferenceError::NoFloatingEquilibrium { .. }) if opts.continuation.arclength_steps < CAREFUL_STEPS => {
-            return route(params, opts, &careful).map(|(state, _)| state);
+    let (direct, modes) = match route(params, opts, &opts.continuation, Order::WallAngleFirst) {
+        // A fold found by a big step may be another branch's, or the wide
+        // bath's turn at Bo < 0 next to the Bo = 0 start: confirmed by the
+        // Bo ladder on a flat bath (its minimum is the answer), then by the
+        // careful route (its state, or its fold ahead of the start; a fold
+        // behind the start gives way to the ladder's ahead of it).
+        Err(ReferenceError::NoFloatingEquilibrium { .. } | ReferenceError::Solver { .. })
+            if opts.continuation.arclength_steps < CAREFUL_STEPS =>
+        {
+            let ladder = route(params, opts, &opts.continuation, Order::BondLadder);
+            if let Ok((state, Some(0))) = ladder {
+                return Ok(state);
+            }
+            return match (route(params, opts, &careful, Order::WallAngleFirst), ladder) {
+                (
+                    Err(ReferenceError::NoFloatingEquilibrium { critical: behind }),
+                    Err(ahead @ ReferenceError::NoFloatingEquilibrium { critical }),
+                ) if behind <= 0.0 && critical > 0.0 => Err(ahead),
+                (
+                    Err(ReferenceError::Solver { .. }),
+                    Err(ahead @ ReferenceError::NoFloatingEquilibrium { critical }),
+                ) if critical > 0.0 => Err(ahead),
+                (r, _) => r.map(|(state, _)| state),
+            };
         }
         r => r?,
     };
     if modes == Some(0) {
         return Ok(direct);
     }
-    match route(params, opts, &careful) {
+    match route(params, opts, &careful, Order::WallAngleFirst) {
         Ok((mut state, Some(0))) => {
             state.stats.absorb(&direct.stats);
             Ok(state)
@@ -176,12 +200,31 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
     }
 }
 
-/// The route of [`solve`] with `settings` for its continuations: the
-/// state and its unstable modes (counted with the route's last factors).
+/// The order of a route's two continuations from the Bo = 0, θw = 0 lens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Order {
+    /// θw at Bo = 0, then Bo: the default. At Bo = 0 the wall angle bends
+    /// the whole bath into a spherical cap (sag ≈ R θw/2), which gravity
+    /// then flattens.
+    WallAngleFirst,
+    /// Bo on the flat bath (θw = 0) in legs that double it, from below
+    /// 1/R² to the target, then θw, which at that Bo only bends the bath
+    /// within a capillary length of the wall. The route for a wide
+    /// container: its bath's longest mode has the stiffness (j₁/R)² + Bo
+    /// (j₁ ≈ 3.83), so the first order starts next to its turn at
+    /// Bo ≈ −(j₁/R)², and a step in Bo much larger than Bo + (j₁/R)²
+    /// overshoots a response that changes on that scale.
+    BondLadder,
+}
+
+/// The route of [`solve`] with `settings` for its continuations, in
+/// `order`: the state and its unstable modes (counted with the route's
+/// last factors).
 fn route(
     params: &Parameters,
     opts: &ReferenceOptions,
     settings: &ContinuationSettings,
+    order: Order,
 ) -> Result<(ReferenceState, Option<usize>), ReferenceError> {
     let target = physics(params, opts.drop_volume);
     let lens = Lens::new(params.gamma1, params.gamma2, opts.drop_volume, params.container_radius, params.oil_volume());
@@ -209,13 +252,30 @@ fn route(
     let mut cont = Continuation::new(&model, settings.clone());
     cont.solve(&mut model, &mut x)
         .map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
-    let x = cont
-        .arclength_to(&mut model, Parameter::WallAngle, target.wall_angle, x)
-        .map_err(|e| ReferenceError::Solver { stage: "continuation in the wall angle at Bo = 0", source: e.into() })?;
-    let x = cont.arclength_to(&mut model, Parameter::Bond, target.bond, x).map_err(|e| match e {
-        ContinuationError::Fold { critical, .. } => ReferenceError::NoFloatingEquilibrium { critical },
-        e => ReferenceError::Solver { stage: "continuation in the Bond number", source: e.into() },
-    })?;
+    let in_wall_angle = |cont: &mut Continuation, model: &mut Model, x, stage| {
+        cont.arclength_to(model, Parameter::WallAngle, target.wall_angle, x)
+            .map_err(|e| ReferenceError::Solver { stage, source: e.into() })
+    };
+    let in_bond = |cont: &mut Continuation, model: &mut Model, x, bond| {
+        cont.arclength_to(model, Parameter::Bond, bond, x).map_err(|e| match e {
+            ContinuationError::Fold { critical, .. } => ReferenceError::NoFloatingEquilibrium { critical },
+            e => ReferenceError::Solver { stage: "continuation in the Bond number", source: e.into() },
+        })
+    };
+    let x = match order {
+        Order::WallAngleFirst => {
+            let x = in_wall_angle(&mut cont, &mut model, x, "continuation in the wall angle at Bo = 0")?;
+            in_bond(&mut cont, &mut model, x, target.bond)?
+        }
+        Order::BondLadder => {
+            let legs = (target.bond * params.container_radius.powi(2)).log2().ceil().max(0.0) as i32;
+            let mut x = x;
+            for k in (0..=legs).rev() {
+                x = in_bond(&mut cont, &mut model, x, target.bond * 0.5f64.powi(k))?;
+            }
+            in_wall_angle(&mut cont, &mut model, x, "continuation in the wall angle at the target Bo")?
+        }
+    };
     let modes = cont.modes_at(&model, &x).map(|m| m.count);
     let stats = cont.stats.clone();
     let state = ReferenceState { model, x, stats };

@@ -384,31 +384,55 @@ fn a_route_that_lands_on_a_saddle_is_retried_in_smaller_steps_and_ends_on_the_mi
 }
 
 #[test]
-fn a_fold_that_a_big_continuation_step_jumped_to_is_confirmed_by_the_careful_route() {
-    // A buoyant drop (D = 0.635) in a wide container, R = 13.8 (found by a
-    // random scan of [dimensional] inputs, a 1.1 µL drop): the direct
-    // route's first Bo step from 0 converged where the branch's tangent
-    // points back, and the drop was declared sunk at "Bo* = −0.0305". The
-    // careful route reaches Bo = 1.01 on a floating minimum on every mesh.
+fn drops_in_wide_containers_are_not_declared_sunk_by_the_baths_soft_mode() {
+    // Found by random scans: in a wide container the bath's longest mode is
+    // soft at Bo = 0 and turns at Bo ≈ −(3.83/R)², and the direct route's
+    // first Bo step converged past that turn — buoyant drops were declared
+    // sunk at "Bo* = −0.0305" (R = 13.8, D = 0.635, a 1.1 µL drop of a
+    // [dimensional] scan) or −0.0034 (R = 41.6, D = 0.23), and one route
+    // stopped with Γ1 across the axis at Bo = −0.0095 (R = 37.8). Each floats
+    // on a minimum; the first converges under refinement (one branch).
+    use floatdrop::reference::ReferenceError;
     use floatdrop::solver::stability::unstable_modes;
-    let p = Parameters {
-        gamma1: 2.3116,
-        container_radius: 13.806,
-        oil_depth: 5.7236,
-        ..params(1.8781, 1.0082, -0.1117, 0.63466)
+    let wide = |gamma1: f64, gamma2: f64, bond: f64, density_ratio: f64, wall_angle: f64, radius: f64, depth: f64| {
+        Parameters {
+            gamma1,
+            container_radius: radius,
+            oil_depth: depth,
+            ..params(gamma2, bond, wall_angle, density_ratio)
+        }
     };
-    let mut ps = Vec::new();
-    for n in [50, 100, 200] {
-        let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap_or_else(|e| panic!("N = {n}: {e}"));
+    let floating = |p: &Parameters, n: usize| {
+        let s = solve(p, &ReferenceOptions::new([n; 3]))
+            .unwrap_or_else(|e| panic!("R = {}, N = {n}: {e}", p.container_radius));
         let (sm, modes) = (summary(&s.model, &s.x), unstable_modes(&s.model, &s.x));
-        println!("N = {n}: p = {:.6}, r_T = {:.4}, unstable modes {modes:?}", sm.p, sm.triple_line.r);
-        assert_eq!(modes, Some(0), "N = {n}: the reference must be a minimum");
+        println!(
+            "R = {}, N = {n}: p = {:.6}, r_T = {:.4}, unstable modes {modes:?}",
+            p.container_radius, sm.p, sm.triple_line.r
+        );
+        assert_eq!(modes, Some(0), "R = {}, N = {n}: the reference must be a minimum", p.container_radius);
         assert!(crossings(&s.shape()).is_empty());
-        ps.push(sm.p);
-    }
+        sm.p
+    };
+    let first = wide(2.3116, 1.8781, 1.0082, 0.63466, -0.1117, 13.806, 5.7236);
+    let ps: Vec<f64> = [50, 100, 200].iter().map(|&n| floating(&first, n)).collect();
     let steps: Vec<f64> = ps.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
     println!("p changes under refinement {}", sci(&steps));
     assert!(steps[1] < 0.5 * steps[0], "p jumps between meshes: {steps:?}");
+    floating(&wide(2.6116, 2.9856, 1.5286, 0.2323, 0.1257, 41.616, 1.816), 100);
+    floating(&wide(1.4784, 2.3041, 0.5399, 1.3257, -0.0661, 37.815, 1.421), 100);
+    // A heavy drop (D = 1.41) of that scan does sink, at the same Bo* ahead
+    // of the start on two meshes (the other routes' "folds" lay behind it).
+    let heavy = wide(1.5120, 0.5655, 1.8636, 1.4110, 0.2284, 26.199, 4.980);
+    let critical: Vec<f64> = [50, 100]
+        .iter()
+        .map(|&n| match solve(&heavy, &ReferenceOptions::new([n; 3])) {
+            Err(ReferenceError::NoFloatingEquilibrium { critical }) => critical,
+            r => panic!("N = {n}: the heavy drop must sink, got {:?}", r.map(|s| summary(&s.model, &s.x).p)),
+        })
+        .collect();
+    println!("heavy drop: Bo* = {critical:?}");
+    assert!(critical.iter().all(|&c| c > 0.0 && c < heavy.bond) && (critical[0] - critical[1]).abs() < 1e-2);
 }
 
 #[test]
