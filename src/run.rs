@@ -17,6 +17,19 @@ pub enum RunError {
     /// No reference state.
     #[error(transparent)]
     Reference(#[from] ReferenceError),
+    /// No reference state of a `[dimensional]` input: the reason, whose
+    /// values are non-dimensional, with the scales that convert them.
+    #[error(
+        "{source} (non-dimensional: lengths in units of ℓ = V0^(1/3) = {length_mm:.4} mm, Bo = ℓ²ρ_ℓg/γ3 = {bond:.4})"
+    )]
+    ReferenceScaled {
+        /// Why.
+        source: ReferenceError,
+        /// ℓ in mm.
+        length_mm: f64,
+        /// The input's Bond number.
+        bond: f64,
+    },
     /// The evaporation path stopped; the states before it are written.
     #[error("evaporation path stopped after {done} of {requested} states: {source}")]
     Evaporation {
@@ -85,8 +98,14 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
     let reference = match reference::solve(params, &reference_options(problem)) {
         Ok(r) => r,
         Err(e) => {
+            let e = match &problem.dimensional {
+                Some(d) => {
+                    RunError::ReferenceScaled { source: e, length_mm: d.length_scale() * 1e3, bond: params.bond }
+                }
+                None => e.into(),
+            };
             fail(&mut summary, e.to_string())?;
-            return Err(e.into());
+            return Err(e);
         }
     };
     let ref_shape = reference.shape();

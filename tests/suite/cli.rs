@@ -150,6 +150,17 @@ fn dimensional_values_are_named_in_their_own_units() {
         let err = rejected(&path);
         assert!(err.contains(named), "{err}");
     }
+    // A drop five times as dense as water sinks; the reason's values are
+    // non-dimensional, so the error names the scales that convert them.
+    let path = dir.join("sinks.toml");
+    std::fs::write(&path, table.replace("density_drop = 1000.0", "density_drop = 5000.0")).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("the drop sinks") && err.contains("ℓ = V0^(1/3) = 1.7100 mm, Bo = ℓ²ρ_ℓg/γ3 = 2.4773"),
+        "{err}"
+    );
 }
 
 #[test]
