@@ -24,7 +24,7 @@ pub enum RunError {
     )]
     ReferenceScaled {
         /// Why.
-        source: ReferenceError,
+        source: Box<ReferenceError>,
         /// ℓ in mm.
         length_mm: f64,
         /// The input's Bond number.
@@ -99,9 +99,11 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
         Ok(r) => r,
         Err(e) => {
             let e = match &problem.dimensional {
-                Some(d) => {
-                    RunError::ReferenceScaled { source: e, length_mm: d.length_scale() * 1e3, bond: params.bond }
-                }
+                Some(d) => RunError::ReferenceScaled {
+                    source: Box::new(e),
+                    length_mm: d.length_scale() * 1e3,
+                    bond: params.bond,
+                },
                 None => e.into(),
             };
             fail(&mut summary, e.to_string())?;
