@@ -188,6 +188,9 @@ pub enum Parameter {
     WallAngle,
     /// Prescribed drop volume V̄_d (Ṽ in the current state).
     DropVolume,
+    /// Prescribed oil volume V̄_ℓ (a reference route that starts in a
+    /// deeper bath).
+    OilVolume,
     /// log10 of the relaxation smoothing ε (lowering the regularisation of
     /// a membrane state).
     LogSmoothing,
@@ -201,6 +204,7 @@ impl std::fmt::Display for Parameter {
             Parameter::Bond => "the Bond number Bo",
             Parameter::WallAngle => "the wall angle θw",
             Parameter::DropVolume => "the drop volume Ṽ",
+            Parameter::OilVolume => "the oil volume V_ℓ",
             Parameter::LogSmoothing => "log10 ε",
             Parameter::LogPinning => "log10 η",
         })
@@ -214,6 +218,7 @@ impl Physics {
             Parameter::Bond => self.bond,
             Parameter::WallAngle => self.wall_angle,
             Parameter::DropVolume => self.drop_volume,
+            Parameter::OilVolume => self.oil_volume,
             Parameter::LogSmoothing => self.smoothing.log10(),
             Parameter::LogPinning => self.pinning.log10(),
         }
@@ -225,6 +230,7 @@ impl Physics {
             Parameter::Bond => self.bond = value,
             Parameter::WallAngle => self.wall_angle = value,
             Parameter::DropVolume => self.drop_volume = value,
+            Parameter::OilVolume => self.oil_volume = value,
             Parameter::LogSmoothing => self.smoothing = 10f64.powf(value),
             Parameter::LogPinning => self.pinning = 10f64.powf(value),
         }
@@ -1447,6 +1453,7 @@ impl Model {
         out.fill(0.0);
         match param {
             Parameter::DropVolume => out[self.layout.p_index()] = 1.0,
+            Parameter::OilVolume => out[self.layout.q_index()] = 1.0,
             Parameter::LogSmoothing | Parameter::LogPinning => {
                 // Central difference in log10 ε or log10 η.
                 let h = 1e-4;
@@ -1596,7 +1603,7 @@ mod tests {
                 assert!(err < 1e-5, "J[{i}][{j}] = {} but finite differences give {fd}", dense[i][j]);
             }
         }
-        for param in [Parameter::Bond, Parameter::WallAngle, Parameter::DropVolume] {
+        for param in [Parameter::Bond, Parameter::WallAngle, Parameter::DropVolume, Parameter::OilVolume] {
             let mut d = vec![0.0; n];
             model.parameter_derivative(&model.physics, param, x, &mut d);
             let h = 1e-6;

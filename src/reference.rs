@@ -236,13 +236,24 @@ fn route(
             at: at_start.into(),
         });
     }
-    if lens.apex_bottom() <= 0.0 {
-        return Err(ReferenceError::TouchesFloor { z: lens.apex_bottom(), at: at_start.into() });
-    }
+    // A lens deeper than the bath starts in a bath deep enough to clear the
+    // floor by a quarter of its height, drained to the oil volume last:
+    // gravity may lift a buoyant drop clear of a floor the Bo = 0 lens
+    // reaches (where it does not, the last check says it touches).
+    let clearance = 0.25 * (lens.apex_top() - lens.apex_bottom());
+    let area = std::f64::consts::PI * params.container_radius * params.container_radius;
+    let floor = lens.apex_bottom();
+    let (lens, deeper) = if floor <= 0.0 {
+        let oil = params.oil_volume() + area * (clearance - floor);
+        (Lens::new(params.gamma1, params.gamma2, opts.drop_volume, params.container_radius, oil), Some(oil))
+    } else {
+        (lens, None)
+    };
     let layout = Layout::new(opts.elements, [true; 3], params.container_radius);
     let mut start = target.clone();
     start.bond = 0.0;
     start.wall_angle = 0.0;
+    start.oil_volume = deeper.unwrap_or(target.oil_volume);
     let mut model = Model::new(layout, start, Caps::Liquid, opts.spacing.clone());
     let mut x = vec![0.0; model.layout.dim()];
     model.layout.set_shape(&lens.shape(opts.elements), &mut x);
@@ -250,8 +261,34 @@ fn route(
     model.init_means(&mut x);
 
     let mut cont = Continuation::new(&model, settings.clone());
-    cont.solve(&mut model, &mut x)
-        .map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
+    let continued = continuations(&mut cont, &mut model, x, params, &target, order, deeper.is_some());
+    // From a deeper bath only a state reached at the oil volume counts; a
+    // fold or a failure on the way is the Bo = 0 lens's floor.
+    let x = match (continued, deeper) {
+        (Ok(x), _) => x,
+        (Err(_), Some(_)) => return Err(ReferenceError::TouchesFloor { z: floor, at: at_start.into() }),
+        (Err(e), None) => return Err(e),
+    };
+    let modes = cont.modes_at(&model, &x).map(|m| m.count);
+    let stats = cont.stats.clone();
+    let state = ReferenceState { model, x, stats };
+    check_container(&state.shape(), params.container_radius, "")?;
+    Ok((state, modes))
+}
+
+/// The continuations of [`route`] from the converged Bo = 0, θw = 0 lens
+/// `x` of `model` to the target parameters, in `order`, and last, from a
+/// deeper starting bath (`drain`), in the oil volume.
+fn continuations(
+    cont: &mut Continuation,
+    model: &mut Model,
+    mut x: Vec<f64>,
+    params: &Parameters,
+    target: &Physics,
+    order: Order,
+    drain: bool,
+) -> Result<Vec<f64>, ReferenceError> {
+    cont.solve(model, &mut x).map_err(|e| ReferenceError::Solver { stage: "the Bo = 0 lens", source: e.into() })?;
     let in_wall_angle = |cont: &mut Continuation, model: &mut Model, x, stage| {
         cont.arclength_to(model, Parameter::WallAngle, target.wall_angle, x)
             .map_err(|e| ReferenceError::Solver { stage, source: e.into() })
@@ -264,23 +301,24 @@ fn route(
     };
     let x = match order {
         Order::WallAngleFirst => {
-            let x = in_wall_angle(&mut cont, &mut model, x, "continuation in the wall angle at Bo = 0")?;
-            in_bond(&mut cont, &mut model, x, target.bond)?
+            let x = in_wall_angle(cont, model, x, "continuation in the wall angle at Bo = 0")?;
+            in_bond(cont, model, x, target.bond)?
         }
         Order::BondLadder => {
             let legs = (target.bond * params.container_radius.powi(2)).log2().ceil().max(0.0) as i32;
-            let mut x = x;
             for k in (0..=legs).rev() {
-                x = in_bond(&mut cont, &mut model, x, target.bond * 0.5f64.powi(k))?;
+                x = in_bond(cont, model, x, target.bond * 0.5f64.powi(k))?;
             }
-            in_wall_angle(&mut cont, &mut model, x, "continuation in the wall angle at the target Bo")?
+            in_wall_angle(cont, model, x, "continuation in the wall angle at the target Bo")?
         }
     };
-    let modes = cont.modes_at(&model, &x).map(|m| m.count);
-    let stats = cont.stats.clone();
-    let state = ReferenceState { model, x, stats };
-    check_container(&state.shape(), params.container_radius, "")?;
-    Ok((state, modes))
+    if !drain {
+        return Ok(x);
+    }
+    cont.arclength_to(model, Parameter::OilVolume, target.oil_volume, x).map_err(|e| ReferenceError::Solver {
+        stage: "draining the deeper starting bath to the oil volume",
+        source: e.into(),
+    })
 }
 
 /// The reference state of `reference`'s model on a mesh of `elements` per

@@ -436,6 +436,48 @@ fn drops_in_wide_containers_are_not_declared_sunk_by_the_baths_soft_mode() {
 }
 
 #[test]
+fn a_buoyant_drop_deeper_than_its_bath_at_bo_0_floats_clear_of_the_floor_under_gravity() {
+    // A random scan of narrow, shallow containers (h = 0.78): the Bo = 0
+    // lens reaches 0.11 below the floor, so the route, which starts there,
+    // refused it; but the drop is buoyant (D = 0.37) and at Bo = 3.65 floats
+    // clear. The route now starts in a bath deep enough for the lens and
+    // drains it to the oil volume last. A heavy drop (D = 2.4) whose lens
+    // reaches the floor is still refused, at its start.
+    use floatdrop::reference::ReferenceError;
+    use floatdrop::solver::stability::unstable_modes;
+    let shallow =
+        |gamma1: f64, gamma2: f64, bond: f64, density_ratio: f64, wall_angle: f64, radius: f64, depth: f64| {
+            Parameters {
+                gamma1,
+                container_radius: radius,
+                oil_depth: depth,
+                ..params(gamma2, bond, wall_angle, density_ratio)
+            }
+        };
+    let p = shallow(2.3903, 1.5610, 3.6475, 0.3663, 0.1662, 1.282, 0.778);
+    let lens = Lens::new(p.gamma1, p.gamma2, 1.0, p.container_radius, p.oil_volume());
+    assert!(lens.apex_bottom() < -0.1, "the Bo = 0 lens must reach below the floor: {}", lens.apex_bottom());
+    let mut ps = Vec::new();
+    for n in [50, 100, 200] {
+        let s = solve(&p, &ReferenceOptions::new([n; 3])).unwrap_or_else(|e| panic!("N = {n}: {e}"));
+        let sm = summary(&s.model, &s.x);
+        println!("N = {n}: p = {:.6}, bottom apex {:.4}, oil volume {:.6}", sm.p, sm.apex_bottom, sm.oil_volume);
+        assert_eq!(unstable_modes(&s.model, &s.x), Some(0));
+        assert!(sm.apex_bottom > 0.1, "N = {n}: the drop must float clear of the floor");
+        assert!((sm.oil_volume - p.oil_volume()).abs() < 1e-10, "N = {n}: the bath is not drained");
+        ps.push(sm.p);
+    }
+    let steps: Vec<f64> = ps.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    println!("p changes under refinement {}", sci(&steps));
+    assert!(steps[1] < 0.5 * steps[0], "p jumps between meshes: {steps:?}");
+    let heavy = shallow(2.6069, 1.7220, 2.5100, 2.4041, 0.4774, 1.007, 0.556);
+    match solve(&heavy, &ReferenceOptions::new([100; 3])) {
+        Err(ReferenceError::TouchesFloor { at, .. }) => assert!(at.contains("Bo = 0 lens"), "{at}"),
+        r => panic!("the heavy drop must touch the floor, got {:?}", r.map(|s| summary(&s.model, &s.x).p)),
+    }
+}
+
+#[test]
 fn the_careful_route_ends_where_the_direct_one_does_on_a_mild_branch() {
     // The retry's route (at least 16 pseudo-arclength steps per
     // continuation) is a route to the same state where the direct one is
