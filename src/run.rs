@@ -221,9 +221,10 @@ fn progress_bar(show: bool, n: usize) -> indicatif::ProgressBar {
     bar
 }
 
-/// A short text table of the states (Ṽ, p, q, triple line, regimes per
-/// cap; with `silhouette_volumes` also each side view's V_sil/V0, the
-/// volume asked for).
+/// A short text table of the states (Ṽ, p, q, triple line — in Pa and mm
+/// for a `[dimensional]` input —, regimes per cap; with
+/// `silhouette_volumes` also each side view's V_sil/V0, the volume asked
+/// for).
 pub fn table(summary: &Summary) -> String {
     let seen = summary.parameters.silhouette_volumes;
     // The Ṽ found for a side view's volume is not a round number.
@@ -240,21 +241,29 @@ pub fn table(summary: &Summary) -> String {
     // it stay aligned when a cap has three or more intervals.
     let width = |k: usize| caps.iter().map(|c| c[k].chars().count()).fold(32, usize::max);
     let (w1, w2) = (width(0), width(1));
+    // A [dimensional] run's pressures and triple line in its own units.
+    let units = summary.parameters.dimensional.is_some();
+    let [p, q, r, z] = if units { ["p [Pa]", "q [Pa]", "r_T [mm]", "z_T [mm]"] } else { ["p", "q", "r_T", "z_T"] };
     let mut out = format!(
         "{:<10} {:>6}{} {:>10} {:>10} {:>8} {:>8}  {:<w1$} {:<w2$} {:<10} {}\n",
         "state",
         "Ṽ",
         if seen { format!(" {:>8}", "V_sil/V0") } else { String::new() },
-        "p",
-        "q",
-        "r_T",
-        "z_T",
+        p,
+        q,
+        r,
+        z,
         "Γ1 regimes (s0)",
         "Γ2 regimes (s0)",
         "admissible",
         "stable"
     );
     for (s, [r1, r2]) in summary.states.iter().zip(&caps) {
+        let sc = &s.scalars;
+        let [p, q, r, z] = match (&s.in_units, units) {
+            (Some(u), true) => [u.p_pa, u.q_pa, u.triple_line_r_mm, u.triple_line_z_mm],
+            _ => [sc.p, sc.q, sc.triple_line.r, sc.triple_line.z],
+        };
         out += &format!(
             "{:<10} {:>6.digits$}{} {:>10.5} {:>10.5} {:>8.4} {:>8.4}  {r1:<w1$} {r2:<w2$} {:<10} {}\n",
             match s.kind {
@@ -262,11 +271,11 @@ pub fn table(summary: &Summary) -> String {
                 StateKind::Current => "current",
             },
             s.volume_ratio,
-            if seen { format!(" {:>8.4}", s.scalars.silhouette_volume) } else { String::new() },
-            s.scalars.p,
-            s.scalars.q,
-            s.scalars.triple_line.r,
-            s.scalars.triple_line.z,
+            if seen { format!(" {:>8.4}", sc.silhouette_volume) } else { String::new() },
+            p,
+            q,
+            r,
+            z,
             if s.admissible { "yes" } else { "NO (curves cross)" },
             match s.unstable_modes {
                 Some(0) => "yes".to_string(),

@@ -51,24 +51,29 @@ fn measured_config(volume: f64, depth: f64, volume_ratios: &str) -> String {
     )
 }
 
-/// Solve `text` (a configuration) in `dir/name`; the summary.json.
-fn solved(dir: &Path, name: &str, text: &str) -> serde_json::Value {
+/// Solve `text` (a configuration) in `dir/name`: the summary.json and the
+/// printed table.
+fn solved(dir: &Path, name: &str, text: &str) -> (serde_json::Value, String) {
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
     let out = dir.join(name);
-    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (code, stdout, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    (serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap(), stdout)
 }
 
 #[test]
 fn a_dimensional_run_reports_its_states_in_its_own_units() {
     let dir = tempdir!();
-    let summary = solved(&dir, "measured", &measured_config(5.0, 3.42, "[0.75]"));
+    let (summary, table) = solved(&dir, "measured", &measured_config(5.0, 3.42, "[0.75]"));
     let at = |s: &serde_json::Value, k: usize, key: &str| {
         let v = &s["states"][k]["in_units"];
         v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"))
     };
+    // The printed table gives the pressures and the triple line in Pa, mm.
+    assert!(table.contains("p [Pa]") && table.contains("r_T [mm]"), "{table}");
+    let reference_row = table.lines().find(|l| l.starts_with("reference")).unwrap();
+    assert!(reference_row.contains(&format!("{:.5}", at(&summary, 0, "p_pa"))), "{table}");
     // The volumes are the drop's: 5 µL, then 3/4 of it.
     assert!((at(&summary, 0, "drop_volume_ul") - 5.0).abs() < 1e-9);
     assert!((at(&summary, 1, "drop_volume_ul") - 3.75).abs() < 1e-9);
@@ -93,7 +98,7 @@ fn a_dimensional_run_reports_its_states_in_its_own_units() {
     // area), central differences of the reference state's energy.
     let energy = |volume: f64, depth: f64| {
         let name = format!("v{volume}-h{depth}");
-        at(&solved(&dir, &name, &measured_config(volume, depth, "[]")), 0, "energy_nj")
+        at(&solved(&dir, &name, &measured_config(volume, depth, "[]")).0, 0, "energy_nj")
     };
     let (dv, dh) = (1e-3, 1e-3);
     let p = (energy(5.0 + dv, 3.42) - energy(5.0 - dv, 3.42)) / (2.0 * dv);
