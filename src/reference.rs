@@ -154,7 +154,7 @@ const CAREFUL_STEPS: usize = 16;
 /// stiffness (j₁/R)² + Bo vanishes at Bo ≈ −(j₁/R)² next to the Bo = 0
 /// start, and the direct and careful routes' first Bo steps converged past
 /// that turn, "folds" at Bo* = −0.003 … −0.03 (25 of 100 random sets with
-/// R = 6 … 44, every one with D < 1 among them). So the Bo ladder on a flat
+/// R = 6 … 44 stopped, every buoyant drop among them). So the Bo ladder on a flat
 /// bath (`Order::BondLadder`) is tried, whose minimum is the answer; then
 /// the careful route, whose state or fold ahead of the start is; a fold
 /// behind the start, or a failure, gives way to the ladder's fold ahead.
@@ -173,15 +173,16 @@ pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceSt
             if let Ok((state, Some(0))) = ladder {
                 return Ok(state);
             }
-            return match (route(params, opts, &careful, Order::WallAngleFirst), ladder) {
-                (
-                    Err(ReferenceError::NoFloatingEquilibrium { critical: behind }),
-                    Err(ahead @ ReferenceError::NoFloatingEquilibrium { critical }),
-                ) if behind <= 0.0 && critical > 0.0 => Err(ahead),
-                (
-                    Err(ReferenceError::Solver { .. }),
-                    Err(ahead @ ReferenceError::NoFloatingEquilibrium { critical }),
-                ) if critical > 0.0 => Err(ahead),
+            let careful_route = route(params, opts, &careful, Order::WallAngleFirst);
+            let gives_way = match &careful_route {
+                Err(ReferenceError::NoFloatingEquilibrium { critical }) => *critical <= 0.0,
+                Err(ReferenceError::Solver { .. }) => true,
+                _ => false,
+            };
+            return match (careful_route, ladder) {
+                (_, Err(ahead @ ReferenceError::NoFloatingEquilibrium { critical })) if gives_way && critical > 0.0 => {
+                    Err(ahead)
+                }
                 (r, _) => r.map(|(state, _)| state),
             };
         }
