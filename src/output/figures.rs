@@ -168,6 +168,11 @@ impl View {
         Self { r: (-r_max, r_max), z }
     }
 
+    /// Whether the point (r, z) lies in the window (edges included).
+    pub fn contains(&self, (r, z): (f64, f64)) -> bool {
+        (self.r.0..=self.r.1).contains(&r) && (self.z.0..=self.z.1).contains(&z)
+    }
+
     /// The parts of the polyline `pts` inside the window, each segment cut
     /// at the window's edges (Liang–Barsky): consecutive inside pieces form
     /// one run.
@@ -242,7 +247,6 @@ pub fn draw_profiles<DB: DrawingBackend>(
             .flat_map(|sign| view.clip(&pts.iter().map(|p| (sign * p.r, p.z)).collect::<Vec<_>>()))
             .collect()
     };
-    let inside = |(r, z): (f64, f64)| (r0..=r1).contains(&r) && (z0..=z1).contains(&z);
     let mut labelled = std::collections::HashSet::new();
     for s in states {
         if let Some(reference) = &s.reference {
@@ -286,7 +290,7 @@ pub fn draw_profiles<DB: DrawingBackend>(
             }
         }
         for p in &s.contacts {
-            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| inside(q)) {
+            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| view.contains(q)) {
                 chart.draw_series([Circle::new(at, 3, CONTACT.filled())]).map_err(|x| e(&x))?;
             }
         }
@@ -298,7 +302,7 @@ pub fn draw_profiles<DB: DrawingBackend>(
                 .legend(|(x, y)| Circle::new((x + 9, y), 3, CONTACT.filled()));
         }
         for p in &s.crossings {
-            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| inside(q)) {
+            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| view.contains(q)) {
                 chart.draw_series([Cross::new(at, 7, RED.stroke_width(2))]).map_err(|x| e(&x))?;
             }
         }
