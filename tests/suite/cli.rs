@@ -108,12 +108,9 @@ fn a_dimensional_run_reports_its_states_in_its_own_units() {
     println!("p = {p_pa:.6} Pa, dE/dV_d = {p:.6}; q = {q_pa:.6} Pa, dE/dV_ℓ = {q:.6}");
     assert!((p / p_pa - 1.0).abs() < 1e-6 && (q / q_pa - 1.0).abs() < 1e-6);
     // A run without a [dimensional] table has no such block.
-    let plain = config(&dir, "plain.toml", &[("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = []")]);
-    let out = dir.join("plain");
-    let (code, _, err) = floatdrop(&["solve", plain.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    assert_eq!(code, 0, "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let plain = floatdrop::config::WORKED_EXAMPLE.replace("volume_ratios = [0.84, 0.82, 0.75]", "volume_ratios = []");
+    assert!(plain.contains("volume_ratios = []"));
+    let (summary, _) = solved(&dir, "plain", &plain);
     assert!(summary["states"][0].get("in_units").is_none());
 }
 
