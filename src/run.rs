@@ -48,6 +48,21 @@ pub enum RunError {
     Unsupported(String),
 }
 
+impl RunError {
+    /// Why `problem` has no reference state: `e`, with the scales of its
+    /// non-dimensional values for a `[dimensional]` input.
+    pub fn no_reference(problem: &Problem, e: ReferenceError) -> Self {
+        match &problem.dimensional {
+            Some(d) => RunError::ReferenceScaled {
+                source: Box::new(e),
+                length_mm: d.length_scale() * 1e3,
+                bond: problem.parameters.bond,
+            },
+            None => e.into(),
+        }
+    }
+}
+
 /// Continuation settings from the problem's `[solver]` table.
 pub fn continuation_settings(problem: &Problem) -> ContinuationSettings {
     let s = &problem.solver;
@@ -98,14 +113,7 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
     let reference = match reference::solve(params, &reference_options(problem)) {
         Ok(r) => r,
         Err(e) => {
-            let e = match &problem.dimensional {
-                Some(d) => RunError::ReferenceScaled {
-                    source: Box::new(e),
-                    length_mm: d.length_scale() * 1e3,
-                    bond: params.bond,
-                },
-                None => e.into(),
-            };
+            let e = RunError::no_reference(problem, e);
             fail(&mut summary, e.to_string())?;
             return Err(e);
         }

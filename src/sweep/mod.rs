@@ -324,11 +324,15 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
     };
     rec.row.insert("contact".into(), problem.contact.into());
     let params = &problem.parameters;
+    if let Some(d) = &problem.dimensional {
+        rec.row.insert("length_scale_mm".into(), (d.length_scale() * 1e3).into());
+        rec.row.insert("bond_number".into(), params.bond.into());
+    }
     let reference = match reference::solve(params, &reference_options(&problem)) {
         Ok(r) => r,
         Err(e) => {
             rec.status = Status::NoFloatingState;
-            rec.reason = Some(e.to_string());
+            rec.reason = Some(crate::run::RunError::no_reference(&problem, e).to_string());
             return finish(rec);
         }
     };
@@ -340,7 +344,10 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
         &problem.volume_ratios,
         &evaporation_options(&problem),
         |s| {
-            last = Some(StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, s.stats.newton_iterations));
+            last = Some(
+                StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, s.stats.newton_iterations)
+                    .with_units(problem.dimensional.as_ref()),
+            );
         },
     );
     rec.status = match &result {
@@ -381,6 +388,12 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     row.insert("q".into(), r.scalars.q.into());
     row.insert("triple_r".into(), r.scalars.triple_line.r.into());
     row.insert("triple_z".into(), r.scalars.triple_line.z.into());
+    if let Some(u) = &r.in_units {
+        row.insert("p_pa".into(), u.p_pa.into());
+        row.insert("q_pa".into(), u.q_pa.into());
+        row.insert("triple_r_mm".into(), u.triple_line_r_mm.into());
+        row.insert("triple_z_mm".into(), u.triple_line_z_mm.into());
+    }
     for cap in ["gamma1", "gamma2"] {
         for regime in crate::energy::membrane::Regime::ALL {
             let f = r.area_fraction.get(cap).and_then(|m| m.get(regime.name())).copied().unwrap_or(0.0);
@@ -395,24 +408,21 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     }
 }
 
-/// Columns of `table.csv` after the axes.
-pub fn table_columns() -> Vec<String> {
-    let mut cols: Vec<String> = [
-        "status",
-        "converged",
-        "admissible",
-        "unstable_modes",
-        "contact",
-        "contact_active",
-        "volume_ratio",
-        "p",
-        "q",
-        "triple_r",
-        "triple_z",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+/// Columns of `table.csv` after the axes; a sweep of `[dimensional]`
+/// inputs (`dimensional`) adds each point's scales ℓ (mm) and Bo, and its
+/// pressures (Pa) and triple line (mm) in those units — the non-dimensional
+/// values of points with different volumes are in different units.
+pub fn table_columns(dimensional: bool) -> Vec<String> {
+    let mut cols: Vec<&str> =
+        vec!["status", "converged", "admissible", "unstable_modes", "contact", "contact_active", "volume_ratio"];
+    if dimensional {
+        cols.extend(["length_scale_mm", "bond_number"]);
+    }
+    cols.extend(["p", "q", "triple_r", "triple_z"]);
+    if dimensional {
+        cols.extend(["p_pa", "q_pa", "triple_r_mm", "triple_z_mm"]);
+    }
+    let mut cols: Vec<String> = cols.iter().map(|s| s.to_string()).collect();
     for cap in ["gamma1", "gamma2"] {
         for regime in crate::energy::membrane::Regime::ALL {
             cols.push(format!("{cap}_{}_fraction", regime.name()));
@@ -448,7 +458,7 @@ pub fn table(sweep: &Sweep, records: &[PointRecord]) -> String {
     let axes: Vec<String> = sweep.axes.iter().map(|a| a.key.clone()).collect();
     let mut cols = vec!["index".to_string()];
     cols.extend(axes);
-    cols.extend(table_columns());
+    cols.extend(table_columns(sweep.is_dimensional()));
     let mut out = cols.join(",") + "\n";
     for rec in records {
         let cells: Vec<String> = cols.iter().map(|c| csv_cell(rec.row.get(c))).collect();

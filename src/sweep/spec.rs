@@ -225,6 +225,12 @@ impl Sweep {
             .collect()
     }
 
+    /// The points are `[dimensional]` inputs (the base has the table, or
+    /// an axis sets one of its keys).
+    pub fn is_dimensional(&self) -> bool {
+        self.config.contains_key("dimensional") || self.axes.iter().any(|a| a.key.starts_with("dimensional."))
+    }
+
     /// The validated configuration of a point.
     pub fn problem(&self, point: &Point) -> Result<Problem, ConfigError> {
         let mut t = self.config.clone();

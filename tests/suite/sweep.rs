@@ -210,3 +210,60 @@ fn failed_points_are_recorded_with_their_reason_and_the_sweep_goes_on() {
     assert!(out.join("diagram.png").is_file() && out.join("regime_map.png").is_file());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_sweep_of_measured_inputs_tabulates_every_point_in_its_own_units() {
+    // Over the drop volume every point has its own length scale ℓ = V0^(1/3),
+    // so its non-dimensional p, q and triple line are in different units:
+    // the table adds ℓ, Bo and the pressures (Pa) and triple line (mm).
+    let dir = tempdir("dimensional");
+    let text = "target = 0.7\n[config]\nelements = 40\n[config.dimensional]\ntension_drop_air = 55\n\
+                tension_drop_oil = 32\ntension_oil_air = 30\nyoung = 500\npoisson = 0.5\ndensity_drop = 1000\n\
+                density_oil = 900\nvolume = 5\ncontainer_radius = 10\noil_depth = 4\nwall_angle = -0.1\n\
+                [axes]\n\"dimensional.volume\" = [2, 10]\n\"dimensional.density_drop\" = [1000, 3000]\n";
+    let out = dir.join("out");
+    run_sweep(&write(&dir, "measured.toml", text), &out, &[]);
+    let t = table(&out);
+    let header: Vec<&str> = t.lines().next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = t.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let cell = |row: &[&str], key: &str| -> f64 {
+        let k = header.iter().position(|h| *h == key).unwrap_or_else(|| panic!("no column {key}: {header:?}"));
+        row[k].parse().unwrap_or_else(|_| panic!("{key} = {:?}", row[k]))
+    };
+    assert_eq!(rows.len(), 4);
+    for row in &rows {
+        let volume = cell(row, "dimensional.volume");
+        assert!((cell(row, "length_scale_mm") - volume.cbrt()).abs() < 1e-9, "10 decimals in the table");
+        let status = row[header.iter().position(|h| *h == "status").unwrap()];
+        if cell(row, "dimensional.density_drop") == 3000.0 {
+            // The heavy drop sinks; its reason names the scales of its Bo*.
+            assert_eq!(status, "no_floating_state");
+            let scale = format!("ℓ = V0^(1/3) = {:.4} mm", volume.cbrt());
+            assert!(row.join(",").contains(&scale), "{row:?}");
+            continue;
+        }
+        assert_eq!(status, "complete");
+        // Vertical force balance in SI at each point's own scale: the floor's
+        // pressure carries the liquids' weight less the wall's pull,
+        // q πR² = g (ρ_ℓ V_ℓ + ρ_d Ṽ V0) − 2πR γ3 sin θw (R = 10 mm, h = 4 mm).
+        let (radius, area) = (10e-3, std::f64::consts::PI * 1e-4);
+        let weight = floatdrop::config::units::GRAVITY * (900.0 * area * 4e-3 + 1000.0 * 0.7 * volume * 1e-9);
+        let pull = 2.0 * std::f64::consts::PI * radius * 30e-3 * (-0.1f64).sin();
+        let imbalance = (cell(row, "q_pa") * area - (weight - pull)) / weight;
+        println!(
+            "V0 = {volume} µL: q = {} Pa (q = {} in γ3/ℓ), imbalance {imbalance:.1e}",
+            cell(row, "q_pa"),
+            cell(row, "q")
+        );
+        assert!(imbalance.abs() < 1e-6, "{row:?}");
+        assert!((cell(row, "triple_r_mm") - cell(row, "triple_r") * volume.cbrt()).abs() < 1e-9);
+    }
+    // The non-dimensional q of the two volumes differ by ≈ 70 %, the floor's
+    // pressure in Pa by ≈ 0.5 % (the drop's weight).
+    let (small, large) = (&rows[0], &rows[2]);
+    assert!(
+        cell(large, "q") / cell(small, "q") > 1.5 && (cell(large, "q_pa") / cell(small, "q_pa") - 1.0).abs() < 0.01
+    );
+    // A non-dimensional sweep has none of these columns.
+    assert!(!floatdrop::sweep::table_columns(false).iter().any(|c| c.ends_with("_pa") || c.ends_with("_mm")));
+}
