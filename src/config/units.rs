@@ -72,6 +72,23 @@ impl Dimensional {
     }
 }
 
+/// The scales back to the units of a `[dimensional]` input: lengths × ℓ,
+/// tensions × γ3, pressures × γ3/ℓ (mN/m over mm is Pa).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scales {
+    /// ℓ = V0^(1/3), mm.
+    pub length_mm: f64,
+    /// γ3, mN/m.
+    pub tension_mn_per_m: f64,
+}
+
+impl Scales {
+    /// The pressure scale γ3/ℓ, Pa.
+    pub fn pressure_pa(&self) -> f64 {
+        self.tension_mn_per_m / self.length_mm
+    }
+}
+
 /// A state's scalars in the units of the `[dimensional]` input: pressures
 /// in Pa (γ3/ℓ with γ3 in mN/m and ℓ in mm), lengths in mm, volumes in µL
 /// (mm³), the energy in nJ (γ3 ℓ²).
@@ -102,14 +119,19 @@ pub struct InUnits {
 }
 
 impl Dimensional {
+    /// This input's scales ℓ and γ3.
+    pub fn scales(&self) -> Scales {
+        Scales { length_mm: self.length_scale() * 1e3, tension_mn_per_m: self.tension_oil_air }
+    }
+
     /// The scalars `s` (non-dimensional) in this input's units.
     pub fn in_units(&self, s: &crate::state::Summary) -> InUnits {
-        let l_mm = self.length_scale() * 1e3;
-        let g3 = self.tension_oil_air;
+        let scales = self.scales();
+        let (l_mm, g3) = (scales.length_mm, scales.tension_mn_per_m);
         let v = l_mm.powi(3);
         InUnits {
-            p_pa: s.p * g3 / l_mm,
-            q_pa: s.q * g3 / l_mm,
+            p_pa: s.p * scales.pressure_pa(),
+            q_pa: s.q * scales.pressure_pa(),
             triple_line_r_mm: s.triple_line.r * l_mm,
             triple_line_z_mm: s.triple_line.z * l_mm,
             apex_top_mm: s.apex_top * l_mm,

@@ -8,6 +8,7 @@
 pub mod figures;
 
 use crate::assembly::Model;
+use crate::config::units::Scales;
 use crate::config::{Dimensional, Problem};
 use crate::energy::membrane::Regime;
 use crate::geometry::{CURVE_NAMES, Shape};
@@ -194,6 +195,8 @@ pub struct StateOutput {
     pub reference: Shape,
     /// Element states of the caps (current states).
     pub elements: Option<[Vec<ElementState>; 2]>,
+    /// The scales of a `[dimensional]` input, for the CSVs' columns in its units.
+    pub scales: Option<crate::config::units::Scales>,
 }
 
 impl StateOutput {
@@ -252,13 +255,15 @@ impl StateOutput {
             area_fraction,
             files: BTreeMap::new(),
         };
-        Self { record, shape, reference: reference.clone(), elements }
+        Self { record, shape, reference: reference.clone(), elements, scales: None }
     }
 
-    /// The record with its scalars also in the units of `dimensional`
+    /// The record with its scalars, and the CSVs with their lengths,
+    /// tensions and contact pressures, also in the units of `dimensional`
     /// (a run from a `[dimensional]` table).
     pub fn with_units(mut self, dimensional: Option<&Dimensional>) -> Self {
         self.record.in_units = dimensional.map(|d| d.in_units(&self.record.scalars));
+        self.scales = dimensional.map(Dimensional::scales);
         self
     }
 
@@ -281,10 +286,10 @@ impl StateOutput {
     pub fn write_as(&mut self, out: &Path, dir: &str, figures: bool, container_radius: f64) -> Result<(), OutputError> {
         let dir = dir.to_string();
         let rel = |name: &str| format!("{dir}/{name}");
-        write_file(&out.join(rel("nodes.csv")), nodes_csv(&self.shape, &self.reference).as_bytes())?;
+        write_file(&out.join(rel("nodes.csv")), nodes_csv(&self.shape, &self.reference, self.scales).as_bytes())?;
         self.record.files.insert("nodes", rel("nodes.csv"));
         if let Some(els) = &self.elements {
-            write_file(&out.join(rel("elements.csv")), elements_csv(els).as_bytes())?;
+            write_file(&out.join(rel("elements.csv")), elements_csv(els, self.scales).as_bytes())?;
             self.record.files.insert("elements", rel("elements.csv"));
         }
         if figures {
@@ -317,26 +322,36 @@ fn fractions(f: [f64; 4]) -> AreaFraction {
 
 /// nodes.csv: curve, s0, r, z, r0, z0 (s0 the normalised reference arc
 /// length; for Γ3, whose nodes are not material, the reference meniscus node
-/// of the same index).
-pub fn nodes_csv(shape: &Shape, reference: &Shape) -> String {
-    let mut out = String::from("curve,s0,r,z,r0,z0\n");
+/// of the same index); with the `scales` of a `[dimensional]` input also
+/// r_mm, z_mm, r0_mm, z0_mm.
+pub fn nodes_csv(shape: &Shape, reference: &Shape, scales: Option<Scales>) -> String {
+    let mut out = String::from("curve,s0,r,z,r0,z0");
+    out += if scales.is_some() { ",r_mm,z_mm,r0_mm,z0_mm\n" } else { "\n" };
     for c in 0..3 {
         let s0 = state::reference_arclength(&reference.curves[c]);
         for (i, (p, p0)) in shape.curves[c].iter().zip(&reference.curves[c]).enumerate() {
-            out += &format!("{},{:.12},{:.12},{:.12},{:.12},{:.12}\n", CURVE_NAMES[c], s0[i], p.r, p.z, p0.r, p0.z);
+            out += &format!("{},{:.12},{:.12},{:.12},{:.12},{:.12}", CURVE_NAMES[c], s0[i], p.r, p.z, p0.r, p0.z);
+            if let Some(u) = scales {
+                let l = u.length_mm;
+                out += &format!(",{:.12},{:.12},{:.12},{:.12}", p.r * l, p.z * l, p0.r * l, p0.z * l);
+            }
+            out += "\n";
         }
     }
     out
 }
 
 /// elements.csv: curve, s0_mid, lambda_s, lambda_theta, tau_s, tau_theta,
-/// regime, contact_pressure.
-pub fn elements_csv(elements: &[Vec<ElementState>; 2]) -> String {
-    let mut out = String::from("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime,contact_pressure\n");
+/// regime, contact_pressure (tensions in units of γ3, the pressure of γ3/ℓ);
+/// with the `scales` of a `[dimensional]` input also tau_s_mn_per_m,
+/// tau_theta_mn_per_m, contact_pressure_pa.
+pub fn elements_csv(elements: &[Vec<ElementState>; 2], scales: Option<Scales>) -> String {
+    let mut out = String::from("curve,s0_mid,lambda_s,lambda_theta,tau_s,tau_theta,regime,contact_pressure");
+    out += if scales.is_some() { ",tau_s_mn_per_m,tau_theta_mn_per_m,contact_pressure_pa\n" } else { "\n" };
     for (c, els) in elements.iter().enumerate() {
         for e in els {
             out += &format!(
-                "{},{:.12},{:.12},{:.12},{:.12e},{:.12e},{},{:.6e}\n",
+                "{},{:.12},{:.12},{:.12},{:.12e},{:.12e},{},{:.6e}",
                 CURVE_NAMES[c],
                 e.s0_mid,
                 e.lambda_s,
@@ -346,6 +361,16 @@ pub fn elements_csv(elements: &[Vec<ElementState>; 2]) -> String {
                 e.regime.name(),
                 e.contact_pressure
             );
+            if let Some(u) = scales {
+                let g = u.tension_mn_per_m;
+                out += &format!(
+                    ",{:.12e},{:.12e},{:.6e}",
+                    e.tau_s * g,
+                    e.tau_theta * g,
+                    e.contact_pressure * u.pressure_pa()
+                );
+            }
+            out += "\n";
         }
     }
     out

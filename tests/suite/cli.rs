@@ -115,6 +115,55 @@ fn a_dimensional_run_reports_its_states_in_its_own_units() {
 }
 
 #[test]
+fn a_dimensional_runs_csvs_carry_lengths_tensions_and_pressures_in_its_units() {
+    // The membrane forms stress-free on the reference state, so at Ṽ = 1 its
+    // tensions are the surface tensions as given (55 and 39.6 mN/m, up to
+    // the pinning's O(η) load); the meniscus meets the wall at R = 5.13 mm.
+    let dir = tempdir!();
+    let text = measured_config(5.0, 3.42, "[1.0]").replace("elements = 200", "elements = 100");
+    let (summary, _) = solved(&dir, "formed", &text);
+    let rows = |key: &str| -> (Vec<String>, Vec<Vec<String>>) {
+        let file = dir.join("formed").join(summary["states"][1]["files"][key].as_str().unwrap());
+        let text = std::fs::read_to_string(file).unwrap();
+        let mut lines = text.lines().map(|l| l.split(',').map(String::from).collect::<Vec<_>>());
+        (lines.next().unwrap(), lines.collect())
+    };
+    let column =
+        |header: &[String], key: &str| header.iter().position(|h| h == key).unwrap_or_else(|| panic!("no {key}"));
+    let (header, elements) = rows("elements");
+    for (cap, tension) in [("gamma1", 55.0), ("gamma2", 39.6)] {
+        for key in ["tau_s_mn_per_m", "tau_theta_mn_per_m"] {
+            let worst = elements
+                .iter()
+                .filter(|e| e[0] == cap)
+                .map(|e| (e[column(&header, key)].parse::<f64>().unwrap() / tension - 1.0).abs())
+                .fold(0.0, f64::max);
+            println!("{cap} {key}: largest relative departure from {tension} mN/m {worst:.1e}");
+            assert!(worst < 1e-5, "{cap} {key}: {worst}");
+        }
+    }
+    // The contact pressure is converted by the pressure scale γ3/ℓ (Pa).
+    let (p, p_pa) =
+        (summary["states"][1]["p"].as_f64().unwrap(), summary["states"][1]["in_units"]["p_pa"].as_f64().unwrap());
+    for e in &elements {
+        let (dimless, pa): (f64, f64) = (
+            e[column(&header, "contact_pressure")].parse().unwrap(),
+            e[column(&header, "contact_pressure_pa")].parse().unwrap(),
+        );
+        assert!((pa - dimless * p_pa / p).abs() <= 1e-6 * pa.abs().max(1e-12));
+    }
+    let (header, nodes) = rows("nodes");
+    let mm = |n: &[String], key: &str| n[column(&header, key)].parse::<f64>().unwrap();
+    // Γ3 runs from the wall to the triple line.
+    let wall = nodes.iter().find(|n| n[0] == "gamma3").unwrap();
+    assert!((mm(wall, "r_mm") - 5.13).abs() < 1e-9 && (mm(wall, "r0_mm") - 5.13).abs() < 1e-9, "{wall:?}");
+    let triple = nodes.iter().rfind(|n| n[0] == "gamma1").unwrap();
+    let units = &summary["states"][1]["in_units"];
+    assert!((mm(triple, "r_mm") - units["triple_line_r_mm"].as_f64().unwrap()).abs() < 1e-9);
+    assert!((mm(triple, "z_mm") - units["triple_line_z_mm"].as_f64().unwrap()).abs() < 1e-9);
+}
+
+#[test]
 fn paper_table_tensions_violate_neumann() {
     let dir = tempdir!();
     let path = dir.join("paper.toml");
