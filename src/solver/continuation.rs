@@ -414,6 +414,17 @@ fn stage_progressed(model: &Model, good: &[f64], e: &NewtonError) -> bool {
     model.evaluate(good, &mut f, None).is_ok_and(|_| reached < 0.1 * model.residual_norm(&f))
 }
 
+/// A lowering ([`Continuation::lower`]) that stopped.
+struct Stop {
+    /// Why its last stage failed.
+    source: NewtonError,
+    /// The smallest value of the regularisation reached (the state's).
+    reached: f64,
+    /// Pseudo-arclength in the regularisation found its branch folding
+    /// back: no state of this branch lies beyond.
+    folds: bool,
+}
+
 /// The retries of one membrane path ([`PERTURBATIONS`]).
 struct Retries {
     used: usize,
@@ -423,6 +434,13 @@ struct Retries {
 }
 
 impl Retries {
+    /// Leave out the round-off retries still left ([`PERTURBATION_FACTORS`]
+    /// 1 + 1e-9): the next retry takes another path.
+    fn skip_round_off(&mut self) {
+        let round_off = PERTURBATION_FACTORS.iter().take_while(|&&f| f < 1.0 + 1e-6).count();
+        self.used = self.used.max(round_off);
+    }
+
     /// Perturb the path pinning of `model` for one more retry, counted in
     /// `stats`: the factor applied, `None` when none is left (or the path
     /// has no pinning above the model's).
@@ -1125,7 +1143,15 @@ impl Continuation {
                     let mut lowered = self.lower(model, &mut xr, reg, from, to, companion);
                     // Which regularisation a retry's failure is in, and its target.
                     let mut failed = (reg, to);
-                    while lowered.is_err() {
+                    while let Err(stop) = &lowered {
+                        // A lowering whose branch folds back ends there
+                        // whatever the last digits: the retry takes another
+                        // path at once (the round-off retries would follow
+                        // it to the same fold, two thirds of a 23 s run of a
+                        // random scan).
+                        if stop.folds {
+                            retries.skip_round_off();
+                        }
                         let Some(factor) = retries.perturb(model, &mut self.stats) else { break };
                         // Re-solve the stop with the path pinning perturbed
                         // and lower again from there (ε first, then η).
@@ -1137,7 +1163,7 @@ impl Continuation {
                         if let Err(e) = self.solve(model, &mut xr) {
                             // Report the path state, at the path values now in the model.
                             xr.copy_from_slice(x);
-                            lowered = Err((e, path_smoothing));
+                            lowered = Err(Stop { source: e, reached: path_smoothing, folds: false });
                             break;
                         }
                         let companion = pinning_companion(final_pinning);
@@ -1148,7 +1174,7 @@ impl Continuation {
                             lowered = self.lower(model, &mut xr, &PINNING, from, final_pinning, None);
                         }
                     }
-                    if let Err((source, reached)) = lowered {
+                    if let Err(Stop { source, reached, .. }) = lowered {
                         // Keep the most regularisation-free state, with its parameters.
                         *x = xr;
                         return Err(ContinuationError::Sharpen {
@@ -1333,7 +1359,7 @@ impl Continuation {
         from: f64,
         to: f64,
         companion: Option<Companion>,
-    ) -> Result<Report, (NewtonError, f64)> {
+    ) -> Result<Report, Stop> {
         let (name, set) = (reg.name, reg.set);
         let mut total = Report::default();
         let mut settings = self.settings.newton.clone();
@@ -1348,6 +1374,8 @@ impl Continuation {
         // The previous stage's state and value, for the predictor.
         let mut before: Option<(Vec<f64>, f64)> = None;
         let mut switches = 0;
+        // Whether pseudo-arclength found the branch folding back.
+        let mut folds = false;
         // Whether a failed big stage has been retried, and the factor of the
         // next stage's target (1 but for a retry).
         let (mut retried, mut nudge) = (false, 1.0);
@@ -1491,7 +1519,8 @@ impl Continuation {
                                     set(model, to);
                                     return Ok(total);
                                 }
-                                Err(_) => {
+                                Err(e) => {
+                                    folds |= matches!(e, ContinuationError::Fold { .. });
                                     if let Some((xl, t)) = self.last_branch_point.take() {
                                         let v = 10f64.powf(t);
                                         if v < value {
@@ -1509,7 +1538,7 @@ impl Continuation {
                                 }
                             }
                         }
-                        return Err((e, value));
+                        return Err(Stop { source: e, reached: value, folds });
                     }
                 }
             }

@@ -209,6 +209,47 @@ fn a_path_that_stops_is_retried_with_a_perturbed_path_pinning() {
 }
 
 #[test]
+fn a_lowering_whose_branch_folds_back_is_retried_on_another_path_at_once() {
+    // Found by a random scan of wide containers (R = 5.85, D = 1.01, γ2 > γ1,
+    // N = 200): at Ṽ = 0.4 the exposed cap Γ1 folds onto itself next to the
+    // triple line, and the lowering of ε from the path's 1e-3 stalls near
+    // 2.7e-5, where pseudo-arclength in log ε finds its branch folding back
+    // (log10 ε = −4.5604). The two round-off retries (path η × (1 + 1e-9))
+    // followed it to the same fold (16942 Newton iterations, 11 s); the
+    // retry on another path (η × 3) is taken at once and reaches the same
+    // state.
+    use floatdrop::config::Parameters;
+    let p = Parameters {
+        gamma1: 2.2675,
+        gamma2: 2.9358,
+        bond: 2.2970,
+        density_ratio: 1.0077,
+        wall_angle: 0.1889,
+        container_radius: 5.848,
+        oil_depth: 5.356,
+        young: Some([46.973, 46.973]),
+        poisson: Some(0.5),
+    };
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let mut last = None;
+    let stats = evaporate(&reference, laws(&p), &[0.4], &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            let report = state::contact_report(s.model, s.x).map(|(r, _)| r);
+            last = Some((s.model.layout.shape(s.x), state::unstable_modes(s.model, s.x), report));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("{} Newton iterations, {} retries", stats.newton_iterations, stats.retries);
+    assert_eq!(stats.retries, 1, "a folding lowering is retried once, on another path");
+    let (shape, modes, report) = last.expect("the state at Ṽ = 0.4");
+    assert_eq!(brute_force_crossings(&shape), 0);
+    assert_eq!(modes, Some(0), "the state is not a minimum");
+    // The fold the retry passes: Γ1 in contact with itself.
+    let report = report.expect("contact on");
+    assert!(report.intervals["gamma1"].iter().any(|i| i.with.contains(&"self")), "{:?}", report.intervals);
+}
+
+#[test]
 fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
     // At this point of the 40 × 40 sweep (γ2 = 1.9295, Bo = 0.8462,
     // N = 100) the last stage of the η lowering at Ṽ = 0.4 (to 1e-6) runs
