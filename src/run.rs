@@ -205,11 +205,12 @@ fn overview(
         panels.remove(0);
     }
     let [profiles, tension_figure] = crate::output::OVERVIEW_FIGURES;
-    figures::profile(&out.join(profiles), &panels, problem.parameters.container_radius, "profiles")?;
+    let scales = problem.dimensional.as_ref().map(crate::config::Dimensional::scales);
+    figures::profile(&out.join(profiles), &panels, problem.parameters.container_radius, "profiles", scales)?;
     let tensions: Vec<(f64, &[Vec<crate::state::ElementState>; 2])> =
         currents.iter().filter_map(|s| s.elements.as_ref().map(|e| (s.record.volume_ratio, e))).collect();
     if !tensions.is_empty() {
-        figures::tensions(&out.join(tension_figure), &tensions)?;
+        figures::tensions(&out.join(tension_figure), &tensions, scales)?;
     }
     Ok(())
 }

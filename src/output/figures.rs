@@ -4,13 +4,15 @@
 //! blue, circumferential wrinkling orange, meridional wrinkling red; SPEC
 //! §6), crossings marked; a close-up of a state's triple line (a window
 //! of the meridian plane, curves clipped to it); and the tension profiles
-//! τs(s0), τθ(s0) of Γ1, Γ2.
+//! τs(s0), τθ(s0) of Γ1, Γ2. Lengths are in units of ℓ and tensions of
+//! γ3, or, for a `[dimensional]` run, in mm and mN/m.
 //!
 //! Text uses an embedded DejaVu Sans subset (`assets/`), registered with
 //! plotters' ab_glyph backend, so figures render identically on a machine
 //! without fonts.
 
 use super::{OutputError, StateOutput, write_file};
+use crate::config::units::Scales;
 use crate::energy::membrane::Regime;
 use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape};
 use crate::state::ElementState;
@@ -96,6 +98,35 @@ impl ProfileState {
                 })
                 .unwrap_or_default(),
         }
+    }
+}
+
+impl ProfileState {
+    /// This panel with every length × `l` (a `[dimensional]` run's figures
+    /// in mm).
+    pub fn scaled(&self, l: f64) -> Self {
+        let pts = |v: &[Point]| v.iter().map(|p| Point::new(p.r * l, p.z * l)).collect::<Vec<_>>();
+        let shape = |s: &Shape| Shape { curves: std::array::from_fn(|c| pts(&s.curves[c])) };
+        Self {
+            shape: shape(&self.shape),
+            reference: self.reference.as_ref().map(shape),
+            regimes: self.regimes.clone(),
+            crossings: pts(&self.crossings),
+            contacts: pts(&self.contacts),
+        }
+    }
+}
+
+/// The panels `states` and the `radius` in the units of `scales` (unchanged
+/// without), with the length unit's name for the axes.
+fn in_units(
+    states: &[ProfileState],
+    radius: f64,
+    scales: Option<Scales>,
+) -> (Vec<ProfileState>, f64, Option<&'static str>) {
+    match scales {
+        Some(u) => (states.iter().map(|s| s.scaled(u.length_mm)).collect(), radius * u.length_mm, Some("mm")),
+        None => (states.to_vec(), radius, None),
     }
 }
 
@@ -213,6 +244,7 @@ impl View {
 /// Draw profiles into `area` (used by the single-state figure and by the
 /// sweep panels). Without a `view`: the whole container, with its wall and
 /// floor; a view narrower than the container omits them (a zoom on the drop).
+/// The axes name the `length_unit` of the data where it has one.
 pub fn draw_profiles<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     states: &[ProfileState],
@@ -220,6 +252,7 @@ pub fn draw_profiles<DB: DrawingBackend>(
     title: &str,
     legend: bool,
     view: Option<View>,
+    length_unit: Option<&str>,
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
@@ -233,7 +266,11 @@ pub fn draw_profiles<DB: DrawingBackend>(
         .y_label_area_size(48)
         .build_cartesian_2d(r0..r1, z0..z1)
         .map_err(|x| e(&x))?;
-    chart.configure_mesh().x_desc("r").y_desc("z").label_style(("sans-serif", 14)).draw().map_err(|x| e(&x))?;
+    let (x_desc, y_desc) = match length_unit {
+        Some(u) => (format!("r ({u})"), format!("z ({u})")),
+        None => ("r".to_string(), "z".to_string()),
+    };
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).label_style(("sans-serif", 14)).draw().map_err(|x| e(&x))?;
     if r1 >= r && -r0 >= r && z0 <= 0.0 {
         // Container: floor and wall.
         let wall = ShapeStyle::from(&CONTAINER).stroke_width(2);
@@ -330,14 +367,22 @@ fn profile_size(states: &[ProfileState], container_radius: f64) -> (u32, u32) {
     (w, h.clamp(240, 1600))
 }
 
-/// Profile figure `base.svg`/`base.png` of one or more states.
-pub fn profile(base: &Path, states: &[ProfileState], container_radius: f64, title: &str) -> Result<(), OutputError> {
-    let size = profile_size(states, container_radius);
+/// Profile figure `base.svg`/`base.png` of one or more states (in mm with
+/// the `scales` of a `[dimensional]` run).
+pub fn profile(
+    base: &Path,
+    states: &[ProfileState],
+    container_radius: f64,
+    title: &str,
+    scales: Option<Scales>,
+) -> Result<(), OutputError> {
+    let (states, radius, unit) = in_units(states, container_radius, scales);
+    let size = profile_size(&states, radius);
     render_both(
         base,
         size,
-        |a| draw_profiles(a, states, container_radius, title, true, None),
-        |a| draw_profiles(a, states, container_radius, title, true, None),
+        |a| draw_profiles(a, &states, radius, title, true, None, unit),
+        |a| draw_profiles(a, &states, radius, title, true, None, unit),
     )
 }
 
@@ -345,8 +390,11 @@ pub fn profile(base: &Path, states: &[ProfileState], container_radius: f64, titl
 /// slack submerged cap wrinkles, folds and presses on the other curves: a
 /// square window centred on the triple point (r_T, z_T) holding every
 /// contact point and crossing with a quarter of their extent to spare, at
-/// least 0.12 r_T across each way and at most r_T (equal axes).
-pub fn triple_line(base: &Path, state: &ProfileState, title: &str) -> Result<(), OutputError> {
+/// least 0.12 r_T across each way and at most r_T (equal axes; in mm with
+/// the `scales` of a `[dimensional]` run).
+pub fn triple_line(base: &Path, state: &ProfileState, title: &str, scales: Option<Scales>) -> Result<(), OutputError> {
+    let (states, _, unit) = in_units(std::slice::from_ref(state), 0.0, scales);
+    let state = &states[0];
     let t = *state.shape.curves[EXPOSED].last().expect("Γ1 has nodes");
     let extent = state
         .contacts
@@ -356,24 +404,41 @@ pub fn triple_line(base: &Path, state: &ProfileState, title: &str) -> Result<(),
         .fold(0.0, f64::max);
     let h = (1.25 * extent).max(0.12 * t.r).min(t.r);
     let view = View { r: (t.r - h, t.r + h), z: (t.z - h, t.z + h) };
-    let states = std::slice::from_ref(state);
     render_both(
         base,
         (660, 690),
-        |a| draw_profiles(a, states, f64::INFINITY, title, true, Some(view)),
-        |a| draw_profiles(a, states, f64::INFINITY, title, true, Some(view)),
+        |a| draw_profiles(a, &states, f64::INFINITY, title, true, Some(view), unit),
+        |a| draw_profiles(a, &states, f64::INFINITY, title, true, Some(view), unit),
     )
 }
 
 /// Tension profiles τs(s0), τθ(s0) on Γ1 and Γ2 for each (Ṽ, elements),
-/// the paper's stress figure: one panel per cap, τs solid, τθ dashed.
-pub fn tensions(base: &Path, states: &[(f64, &[Vec<ElementState>; 2])]) -> Result<(), OutputError> {
-    render_both(base, (1200, 520), |a| draw_tensions(a, states), |a| draw_tensions(a, states))
+/// the paper's stress figure: one panel per cap, τs solid, τθ dashed; in
+/// units of γ3, or in mN/m with the `scales` of a `[dimensional]` run.
+pub fn tensions(
+    base: &Path,
+    states: &[(f64, &[Vec<ElementState>; 2])],
+    scales: Option<Scales>,
+) -> Result<(), OutputError> {
+    let g = scales.map_or(1.0, |u| u.tension_mn_per_m);
+    let scaled: Vec<(f64, [Vec<ElementState>; 2])> = states
+        .iter()
+        .map(|(v, els)| {
+            let cap = |c: usize| {
+                els[c].iter().map(|e| ElementState { tau_s: e.tau_s * g, tau_theta: e.tau_theta * g, ..*e }).collect()
+            };
+            (*v, [cap(0), cap(1)])
+        })
+        .collect();
+    let states: Vec<(f64, &[Vec<ElementState>; 2])> = scaled.iter().map(|(v, els)| (*v, els)).collect();
+    let unit = if scales.is_some() { "tension (mN/m)" } else { "tension (units of γ3)" };
+    render_both(base, (1200, 520), |a| draw_tensions(a, &states, unit), |a| draw_tensions(a, &states, unit))
 }
 
 fn draw_tensions<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     states: &[(f64, &[Vec<ElementState>; 2])],
+    y_desc: &str,
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
     area.fill(&WHITE).map_err(|x| e(&x))?;
@@ -401,7 +466,7 @@ fn draw_tensions<DB: DrawingBackend>(
         chart
             .configure_mesh()
             .x_desc("s0 (reference arc length, axis → triple line)")
-            .y_desc("tension")
+            .y_desc(y_desc)
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(|x| e(&x))?;

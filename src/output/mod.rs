@@ -302,13 +302,13 @@ impl StateOutput {
                 }
             };
             let base = out.join(&dir).join("profile");
-            figures::profile(&base, std::slice::from_ref(&fig), container_radius, &title)?;
+            figures::profile(&base, std::slice::from_ref(&fig), container_radius, &title, self.scales)?;
             self.record.files.insert("profile", rel("profile.svg"));
             if let Some(els) = &self.elements {
                 let close = format!("{title}: triple line");
-                figures::triple_line(&out.join(&dir).join("triple_line"), &fig, &close)?;
+                figures::triple_line(&out.join(&dir).join("triple_line"), &fig, &close, self.scales)?;
                 self.record.files.insert("triple_line", rel("triple_line.svg"));
-                figures::tensions(&out.join(&dir).join("tensions"), &[(self.record.volume_ratio, els)])?;
+                figures::tensions(&out.join(&dir).join("tensions"), &[(self.record.volume_ratio, els)], self.scales)?;
                 self.record.files.insert("tensions", rel("tensions.svg"));
             }
         }

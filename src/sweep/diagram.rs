@@ -213,7 +213,7 @@ fn draw_panel<DB: DrawingBackend>(
             if let Some(k) = rec.row.get("unstable_modes").and_then(|v| v.as_u64()).filter(|k| *k > 0) {
                 title += &format!(" — SADDLE ({k} unstable)");
             }
-            draw_profiles(area, &[p.panel()], radius, &title, false, Some(view))?;
+            draw_profiles(area, &[p.panel()], radius, &title, false, Some(view), None)?;
         }
         (None, status) => {
             area.fill(&RGBColor(245, 245, 245)).map_err(|x| e(&x))?;

@@ -115,7 +115,7 @@ fn a_dimensional_run_reports_its_states_in_its_own_units() {
 }
 
 #[test]
-fn a_dimensional_runs_csvs_carry_lengths_tensions_and_pressures_in_its_units() {
+fn a_dimensional_runs_csvs_and_figures_carry_lengths_tensions_and_pressures_in_its_units() {
     // The membrane forms stress-free on the reference state, so at Ṽ = 1 its
     // tensions are the surface tensions as given (55 and 39.6 mN/m, up to
     // the pinning's O(η) load); the meniscus meets the wall at R = 5.13 mm.
@@ -161,6 +161,16 @@ fn a_dimensional_runs_csvs_carry_lengths_tensions_and_pressures_in_its_units() {
     let units = &summary["states"][1]["in_units"];
     assert!((mm(triple, "r_mm") - units["triple_line_r_mm"].as_f64().unwrap()).abs() < 1e-9);
     assert!((mm(triple, "z_mm") - units["triple_line_z_mm"].as_f64().unwrap()).abs() < 1e-9);
+    // The figures are drawn in mm and mN/m: the profile's axis reaches the
+    // wall at 5.13 mm (3.0 in units of ℓ = 1.71 mm).
+    let svg = |key: &str| {
+        let file = dir.join("formed").join(summary["states"][1]["files"][key].as_str().unwrap());
+        std::fs::read_to_string(file).unwrap()
+    };
+    let profile = svg("profile");
+    assert!(profile.contains("r (mm)") && profile.contains("z (mm)") && profile.contains("\n5.0\n"));
+    assert!(svg("triple_line").contains("r (mm)"));
+    assert!(svg("tensions").contains("tension (mN/m)"));
 }
 
 #[test]
