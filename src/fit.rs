@@ -31,11 +31,18 @@
 //! correlated (a pixel-scale error is shared by neighbours), so they are a
 //! lower bound.
 //!
+//! A `[dimensional]` configuration (SPEC §2's units) is fitted in the same
+//! non-dimensional variables: the profile's volume is its V0 (so ℓ, and
+//! with the densities and γ3 also Bo, R and h, follow from the photo), and
+//! the free keys are named in its units — tension_drop_air = γ1 γ3,
+//! tension_drop_oil = γ2 γ3, density_drop = D ρ_ℓ, wall_angle = θw; Bo is
+//! not free there, the photo's scale fixes it ([`Free::in_units`]).
+//!
 //! Reference: Moré, in *Numerical Analysis*, LNM 630 (1978) for the
 //! scaled Levenberg–Marquardt method; del Río & Neumann, J. Colloid Interface
 //! Sci. 196, 136 (1997) for profile fitting of drops (ADSA).
 
-use crate::config::{Parameters, Problem};
+use crate::config::{Dimensional, Parameters, Problem};
 use crate::geometry::{EXPOSED, MENISCUS, Point, SUBMERGED, Shape};
 use crate::reference::{self, ReferenceOptions};
 use crate::sideview::Profile;
@@ -71,13 +78,47 @@ impl Free {
         }
     }
 
-    /// Parse a comma-separated list such as `gamma2,wall_angle`.
-    pub fn parse_list(list: &str) -> Result<Vec<Free>, String> {
+    /// Its key in a `[dimensional]` table (`None` for Bo, which a photo's
+    /// scale fixes there).
+    fn dimensional_key(self) -> Option<&'static str> {
+        match self {
+            Free::Gamma1 => Some("tension_drop_air"),
+            Free::Gamma2 => Some("tension_drop_oil"),
+            Free::DensityRatio => Some("density_drop"),
+            Free::WallAngle => Some("wall_angle"),
+            Free::Bond => None,
+        }
+    }
+
+    /// Its key in the `[dimensional]` table `d` and the factor from its
+    /// non-dimensional value to that key's units: γ3 in mN/m for the
+    /// tensions, ρ_ℓ in kg/m³ for the drop's density, 1 for θw (`None` for
+    /// Bo).
+    pub fn in_units(self, d: &Dimensional) -> Option<(&'static str, f64)> {
+        let factor = match self {
+            Free::Gamma1 | Free::Gamma2 => d.tension_oil_air,
+            Free::DensityRatio => d.density_oil,
+            Free::Bond | Free::WallAngle => 1.0,
+        };
+        self.dimensional_key().map(|k| (k, factor))
+    }
+
+    /// Its key: the configuration's, or with `dimensional` the
+    /// `[dimensional]` table's.
+    fn key(self, dimensional: bool) -> Option<&'static str> {
+        if dimensional { self.dimensional_key() } else { Some(self.name()) }
+    }
+
+    /// Parse a comma-separated list such as `gamma2,wall_angle` (with
+    /// `dimensional`, of a `[dimensional]` table's keys such as
+    /// `tension_drop_oil,wall_angle`).
+    pub fn parse_list(list: &str, dimensional: bool) -> Result<Vec<Free>, String> {
         let mut out = Vec::new();
         for key in list.split(',').map(str::trim).filter(|k| !k.is_empty()) {
-            let f = Free::ALL.into_iter().find(|f| f.name() == key).ok_or_else(|| {
-                let names: Vec<_> = Free::ALL.iter().map(|f| f.name()).collect();
-                format!("--free {list}: `{key}` is not a fittable key (one of {})", names.join(", "))
+            let f = Free::ALL.into_iter().find(|f| f.key(dimensional) == Some(key)).ok_or_else(|| {
+                let names: Vec<_> = Free::ALL.iter().filter_map(|f| f.key(dimensional)).collect();
+                let table = if dimensional { " of the [dimensional] table" } else { "" };
+                format!("--free {list}: `{key}` is not a fittable key{table} (one of {})", names.join(", "))
             })?;
             if out.contains(&f) {
                 return Err(format!("--free {list}: `{key}` given twice"));
@@ -537,8 +578,18 @@ pub fn write_outputs(
 ) -> Result<(), crate::output::OutputError> {
     use crate::output::write_file;
     let mut table: toml::Table = config_text.parse().expect("the configuration parsed before the fit");
-    for e in fit.estimates.iter().filter(|e| e.name != "offset") {
-        table.insert(e.name.clone(), toml::Value::Float(e.value));
+    let in_units = estimates_in_units(fit, &table);
+    match (&in_units, table.get_mut("dimensional").and_then(|d| d.as_table_mut())) {
+        (Some(estimates), Some(dimensional)) => {
+            for e in estimates {
+                dimensional.insert(e.name.clone(), toml::Value::Float(e.value));
+            }
+        }
+        _ => {
+            for e in fit.estimates.iter().filter(|e| e.name != "offset") {
+                table.insert(e.name.clone(), toml::Value::Float(e.value));
+            }
+        }
     }
     if let Some(ratios) = volume_ratios {
         table.insert(
@@ -554,6 +605,7 @@ pub fn write_outputs(
         env!("CARGO_PKG_VERSION"),
         fit.estimates
             .iter()
+            .chain(in_units.iter().flatten())
             .map(|e| format!("{} = {:.6} ± {:.1e}", e.name, e.value, e.standard_error))
             .collect::<Vec<_>>()
             .join(", ")
@@ -564,6 +616,7 @@ pub fn write_outputs(
         "profile": profile_file,
         "config": config_file,
         "fit": fit,
+        "in_units": in_units,
         "parameters": {
             "gamma1": fit.parameters.gamma1, "gamma2": fit.parameters.gamma2, "bond": fit.parameters.bond,
             "density_ratio": fit.parameters.density_ratio, "wall_angle": fit.parameters.wall_angle,
@@ -573,6 +626,43 @@ pub fn write_outputs(
     let text = serde_json::to_string_pretty(&json).expect("the fit serialises");
     write_file(&out.join("fit.json"), text.as_bytes())?;
     crate::output::figures::fit_overlay(&out.join("fit"), fit, profile)
+}
+
+/// The estimates of a fit of the `[dimensional]` configuration `table` in
+/// its units ([`Free::in_units`]; the offset left out), `None` for a
+/// non-dimensional one.
+pub fn estimates_in_units(fit: &Fit, table: &toml::Table) -> Option<Vec<Estimate>> {
+    let d: Dimensional = table.get("dimensional")?.clone().try_into().ok()?;
+    let estimates = fit
+        .estimates
+        .iter()
+        .filter_map(|e| {
+            let (key, factor) = Free::ALL.into_iter().find(|f| f.name() == e.name)?.in_units(&d)?;
+            Some(Estimate {
+                name: key.into(),
+                value: e.value * factor,
+                standard_error: e.standard_error * factor,
+                start: e.start * factor,
+            })
+        })
+        .collect();
+    Some(estimates)
+}
+
+/// The `[dimensional]` configuration `text` with the profile's volume of
+/// revolution as its V0 (`volume`, µL = mm³): the photo fixes ℓ, so Bo, R
+/// and h follow from it with the densities, γ3 and the container in mm.
+/// Returns the text and the configuration's own volume.
+pub fn with_profile_volume(text: &str, profile: &Profile) -> Result<(String, f64), String> {
+    let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| e.message().to_string())?;
+    let volume = profile.volume();
+    if volume.is_nan() || volume <= 0.0 {
+        return Err(format!("volume of revolution {volume} mm³: must be positive"));
+    }
+    let dimensional = table.get_mut("dimensional").and_then(|d| d.as_table_mut()).ok_or("no [dimensional] table")?;
+    let given = dimensional.get("volume").and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
+    dimensional.insert("volume".into(), toml::Value::Float(volume));
+    Ok((toml::to_string(&table).expect("a TOML table serialises"), given.unwrap_or(f64::NAN)))
 }
 
 /// The fitted caps in mm, in the profile's frame (the offset applied), for the figure.
@@ -667,10 +757,16 @@ mod tests {
 
     #[test]
     fn free_keys_parse_and_bad_ones_are_named() {
-        assert_eq!(Free::parse_list("gamma2, wall_angle").unwrap(), vec![Free::Gamma2, Free::WallAngle]);
-        let e = Free::parse_list("gamma2,young").unwrap_err();
+        assert_eq!(Free::parse_list("gamma2, wall_angle", false).unwrap(), vec![Free::Gamma2, Free::WallAngle]);
+        let e = Free::parse_list("gamma2,young", false).unwrap_err();
         assert!(e.contains("`young`") && e.contains("gamma2"), "{e}");
-        assert!(Free::parse_list("gamma2,gamma2").unwrap_err().contains("twice"));
-        assert!(Free::parse_list("").is_err());
+        assert!(Free::parse_list("gamma2,gamma2", false).unwrap_err().contains("twice"));
+        assert!(Free::parse_list("", false).is_err());
+        // A [dimensional] table's keys: its tensions, drop density and θw.
+        let keys = "tension_drop_oil,density_drop,tension_drop_air,wall_angle";
+        let all = vec![Free::Gamma2, Free::DensityRatio, Free::Gamma1, Free::WallAngle];
+        assert_eq!(Free::parse_list(keys, true).unwrap(), all);
+        let e = Free::parse_list("gamma2", true).unwrap_err();
+        assert!(e.contains("[dimensional]") && e.contains("tension_drop_oil") && !e.contains("bond"), "{e}");
     }
 }

@@ -116,12 +116,16 @@ enum Command {
     Fit {
         /// Profile CSV from `extract` (of the reference state, Ṽ = 1).
         profile: PathBuf,
-        /// Configuration (TOML, non-dimensional keys): the start and the fixed values.
+        /// Configuration (TOML): the start and the fixed values; a
+        /// [dimensional] one is fitted at the profile's volume.
         #[arg(long)]
         config: PathBuf,
-        /// Keys to fit, comma-separated (gamma1, gamma2, bond, density_ratio, wall_angle).
-        #[arg(long, default_value = "gamma2,wall_angle")]
-        free: String,
+        /// Keys to fit, comma-separated: gamma1, gamma2, bond, density_ratio,
+        /// wall_angle, or for a [dimensional] configuration
+        /// tension_drop_air, tension_drop_oil, density_drop, wall_angle
+        /// [default: gamma2,wall_angle or tension_drop_oil,wall_angle].
+        #[arg(long)]
+        free: Option<String>,
         /// Output directory (fit.json, fitted.toml, fit.svg/png).
         #[arg(long)]
         out: PathBuf,
@@ -272,20 +276,34 @@ fn run(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Fit { profile, config, free, out, volumes, outline_only } => {
-            let free = floatdrop::fit::Free::parse_list(&free).map_err(anyhow::Error::msg)?;
             let file = config.display().to_string();
             let text = std::fs::read_to_string(&config).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
-            let problem = Problem::from_toml(&text, &file)?;
-            if problem.dimensional.is_some() {
-                anyhow::bail!(
-                    "{file}: [dimensional]: fit needs the non-dimensional keys (gamma1 … oil_depth), the ones it estimates"
-                );
-            }
+            let mut problem = Problem::from_toml(&text, &file)?;
+            let dimensional = problem.dimensional.is_some();
+            let default = if dimensional { "tension_drop_oil,wall_angle" } else { "gamma2,wall_angle" };
+            let free = floatdrop::fit::Free::parse_list(free.as_deref().unwrap_or(default), dimensional)
+                .map_err(anyhow::Error::msg)?;
             let mut data = floatdrop::sideview::Profile::load(&profile).map_err(anyhow::Error::msg)?;
             if outline_only {
                 data.meniscus.clear();
             }
             let pname = profile.display().to_string();
+            // A [dimensional] input is fitted at the photo's volume: its
+            // scale fixes ℓ, and with it Bo, R and h.
+            let text = if dimensional {
+                let (at_photo, given) =
+                    floatdrop::fit::with_profile_volume(&text, &data).map_err(|e| anyhow::anyhow!("{pname}: {e}"))?;
+                problem = Problem::from_toml(&at_photo, &file)?;
+                let measured = problem.dimensional.as_ref().map_or(f64::NAN, |d| d.volume);
+                if (measured / given - 1.0).abs() > 0.01 {
+                    eprintln!(
+                        "warning: {pname}: the profile's volume {measured:.4} µL replaces the configuration's volume = {given} µL"
+                    );
+                }
+                at_photo
+            } else {
+                text
+            };
             let fit = floatdrop::fit::fit(&problem, &data, &free).map_err(|e| anyhow::anyhow!("{pname}: {e}"))?;
             let ratios = match &volumes {
                 Some(path) => Some(
@@ -298,8 +316,16 @@ fn run(command: Command) -> anyhow::Result<()> {
             if let Some(r) = &ratios {
                 sayln!("volume_ratios of the measured frames: {r:?}");
             }
-            for est in &fit.estimates {
-                sayln!("{:>14} = {:>12.6} ± {:.1e}   (start {})", est.name, est.value, est.standard_error, est.start);
+            let table: toml::Table = text.parse()?;
+            let in_units = floatdrop::fit::estimates_in_units(&fit, &table).unwrap_or_default();
+            for est in fit.estimates.iter().chain(&in_units) {
+                sayln!(
+                    "{:>16} = {:>12.6} ± {:.1e}   (start {:.6})",
+                    est.name,
+                    est.value,
+                    est.standard_error,
+                    est.start
+                );
             }
             sayln!(
                 "ℓ = {:.5} mm from the profile's volume; rms residual {:.2e} mm (max {:.2e}) over {} outline and {} oil-surface points; {} iterations",

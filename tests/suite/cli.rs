@@ -485,6 +485,59 @@ fn compare_rows(profiles: &[&Path], fit_json: &Path, predicted: &Path, out: &Pat
 }
 
 #[test]
+fn a_photo_fitted_with_measured_tensions_and_densities_gives_the_tension_in_mn_per_m() {
+    // A researcher's input: the tensions, densities and container in SI,
+    // and a side view whose scale is known. The drop's volume is the
+    // photo's (the configuration's 4 µL is replaced, with a warning), so ℓ
+    // and with it Bo, R and h follow from the photo; the fitted
+    // drop–oil tension is reported in mN/m and written into fitted.toml's
+    // [dimensional] table.
+    let dir = tempdir!();
+    let truth = measured_config(5.0, 3.42, "[]").replace("elements = 200", "elements = 100");
+    let truth = truth.replace("tension_drop_oil = 39.6", "tension_drop_oil = 42.9");
+    std::fs::write(dir.join("truth.toml"), &truth).unwrap();
+    let start = measured_config(4.0, 3.42, "[]").replace("elements = 200", "elements = 100");
+    std::fs::write(dir.join("start.toml"), &start).unwrap();
+    let image = dir.join("ref.png");
+    let path = |p: &Path| p.to_str().unwrap().to_string();
+    let (code, _, err) = floatdrop(&["render", &path(&dir.join("truth.toml")), "--out", &path(&image), "--noise", "2"]);
+    assert_eq!(code, 0, "{err}");
+    // render's 300 px per ℓ, ℓ = (5 µL)^(1/3) mm.
+    let scale = format!("{}", 5f64.cbrt() / 300.0);
+    let ex = dir.join("ex");
+    let (code, _, err) = floatdrop(&["extract", &path(&image), "--scale", &scale, "--out", &path(&ex)]);
+    assert_eq!(code, 0, "{err}");
+    let (profile, out) = (path(&ex.join("ref.png.profile.csv")), dir.join("fit"));
+    let fit_with = |free: &str| {
+        floatdrop(&["fit", &profile, "--config", &path(&dir.join("start.toml")), "--free", free, "--out", &path(&out)])
+    };
+    let (code, stdout, err) = fit_with("tension_drop_oil");
+    assert_eq!(code, 0, "{err}");
+    println!("{stdout}{err}");
+    assert!(err.contains("replaces the configuration's volume = 4 µL"), "{err}");
+    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let tension = &fit["in_units"][0];
+    assert_eq!(tension["name"], "tension_drop_oil");
+    let (value, start) = (tension["value"].as_f64().unwrap(), tension["start"].as_f64().unwrap());
+    println!("tension_drop_oil = {value} mN/m (truth 42.9, start {start})");
+    assert!((value - 42.9).abs() < 0.05 && (start - 39.6).abs() < 1e-12, "{tension}");
+    // fitted.toml is the [dimensional] input at the photo's volume, whose
+    // non-dimensional values are the fit's.
+    let fitted = floatdrop::config::Problem::from_file(&out.join("fitted.toml")).unwrap();
+    let d = fitted.dimensional.as_ref().expect("a [dimensional] table");
+    assert!((d.volume / 5.0 - 1.0).abs() < 5e-3 && (d.tension_drop_oil - value).abs() < 1e-9, "{d:?}");
+    let gamma2 = fit["fit"]["estimates"][0]["value"].as_f64().unwrap();
+    assert!((fitted.parameters.gamma2 - gamma2).abs() < 1e-12);
+    let ell = fit["fit"]["length_unit_mm"].as_f64().unwrap() * 1e-3;
+    let bond = ell * ell * 1900.0 * floatdrop::config::units::GRAVITY / 22e-3;
+    assert!((fitted.parameters.bond / bond - 1.0).abs() < 1e-9, "Bo {} against {bond}", fitted.parameters.bond);
+    // Its keys are the table's: a non-dimensional one is refused, naming them.
+    let (code, _, err) = fit_with("gamma2");
+    assert_ne!(code, 0);
+    assert!(err.lines().count() == 1 && err.contains("[dimensional]") && err.contains("tension_drop_oil"), "{err}");
+}
+
+#[test]
 fn render_extract_fit_then_solve_the_fitted_configuration() {
     // SPEC §7's chain through the binary: a side view of the worked
     // example's reference state at γ2 = 1.95, extracted, fitted from the
