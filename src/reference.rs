@@ -208,13 +208,13 @@ enum Order {
     /// the whole bath into a spherical cap (sag ≈ R θw/2), which gravity
     /// then flattens.
     WallAngleFirst,
-    /// Bo on the flat bath (θw = 0) in legs that double it, from below
-    /// 1/R² to the target, then θw, which at that Bo only bends the bath
-    /// within a capillary length of the wall. The route for a wide
-    /// container: its bath's longest mode has the stiffness (j₁/R)² + Bo
-    /// (j₁ ≈ 3.83), so the first order starts next to its turn at
-    /// Bo ≈ −(j₁/R)², and a step in Bo much larger than Bo + (j₁/R)²
-    /// overshoots a response that changes on that scale.
+    /// Bo on the flat bath (θw = 0) to a first leg below 1/R², θw there,
+    /// then Bo in legs that double it to the target (so a fold on the way
+    /// is at the drop's own θw). The route for a wide container: its
+    /// bath's longest mode has the stiffness (j₁/R)² + Bo (j₁ ≈ 3.83), so
+    /// the first order starts next to its turn at Bo ≈ −(j₁/R)², and a step
+    /// in Bo much larger than Bo + (j₁/R)² overshoots a response that
+    /// changes on that scale.
     BondLadder,
 }
 
@@ -307,10 +307,12 @@ fn continuations(
         }
         Order::BondLadder => {
             let legs = (target.bond * params.container_radius.powi(2)).log2().ceil().max(0.0) as i32;
-            for k in (0..=legs).rev() {
+            x = in_bond(cont, model, x, target.bond * 0.5f64.powi(legs))?;
+            x = in_wall_angle(cont, model, x, "continuation in the wall angle at the ladder's first Bo")?;
+            for k in (0..legs).rev() {
                 x = in_bond(cont, model, x, target.bond * 0.5f64.powi(k))?;
             }
-            in_wall_angle(cont, model, x, "continuation in the wall angle at the target Bo")?
+            x
         }
     };
     if !drain {

@@ -421,18 +421,27 @@ fn drops_in_wide_containers_are_not_declared_sunk_by_the_baths_soft_mode() {
     assert!(steps[1] < 0.5 * steps[0], "p jumps between meshes: {steps:?}");
     floating(&wide(2.6116, 2.9856, 1.5286, 0.2323, 0.1257, 41.616, 1.816), 100);
     floating(&wide(1.4784, 2.3041, 0.5399, 1.3257, -0.0661, 37.815, 1.421), 100);
-    // A heavy drop (D = 1.41) of that scan does sink, at the same Bo* ahead
-    // of the start on two meshes (the other routes' "folds" lay behind it).
+    // A heavy drop (D = 1.41) of that scan does sink, at a Bo* ahead of the
+    // start (the other routes' "folds" lay behind it) that converges under
+    // refinement.
     let heavy = wide(1.5120, 0.5655, 1.8636, 1.4110, 0.2284, 26.199, 4.980);
-    let critical: Vec<f64> = [50, 100]
-        .iter()
-        .map(|&n| match solve(&heavy, &ReferenceOptions::new([n; 3])) {
-            Err(ReferenceError::NoFloatingEquilibrium { critical }) => critical,
-            r => panic!("N = {n}: the heavy drop must sink, got {:?}", r.map(|s| summary(&s.model, &s.x).p)),
-        })
-        .collect();
+    let sinks = |p: &Parameters, n: usize| match solve(p, &ReferenceOptions::new([n; 3])) {
+        Err(ReferenceError::NoFloatingEquilibrium { critical }) => Some(critical),
+        Ok(_) => None,
+        Err(e) => panic!("Bo = {}, N = {n}: {e}", p.bond),
+    };
+    let critical: Vec<f64> =
+        [50, 100, 200].iter().map(|&n| sinks(&heavy, n).unwrap_or_else(|| panic!("N = {n}: it must sink"))).collect();
     println!("heavy drop: Bo* = {critical:?}");
-    assert!(critical.iter().all(|&c| c > 0.0 && c < heavy.bond) && (critical[0] - critical[1]).abs() < 1e-2);
+    assert!(critical.iter().all(|&c| c > 0.0 && c < heavy.bond));
+    assert!((critical[1] - critical[2]).abs() < 0.5 * (critical[0] - critical[1]).abs(), "{critical:?}");
+    // Bo* is the fold of the drop's own parameters, θw = 0.228 included:
+    // it floats just below and sinks just above. (The ladder once reported
+    // its fold on the flat bath, θw = 0: 0.2585 at N = 100, where the drop
+    // floats up to 0.2603.)
+    let at = |bond: f64| Parameters { bond, ..heavy.clone() };
+    assert_eq!(sinks(&at(critical[1] * (1.0 - 2e-3)), 100), None, "just below Bo* = {}", critical[1]);
+    assert!(sinks(&at(critical[1] * (1.0 + 2e-3)), 100).is_some(), "just above Bo* = {}", critical[1]);
 }
 
 #[test]
