@@ -34,6 +34,18 @@ pub enum ReferenceError {
         /// Critical Bond number of the fold.
         critical: f64,
     },
+    /// The Bo branch folds, but the drop reaches the floor before the fold:
+    /// it rests on the floor from `bond` on, and the fold's states lie below it.
+    #[error(
+        "no floating equilibrium beyond Bo = {bond:.4}: the drop reaches the floor there, before the branch of floating states folds back (at Bo* = {critical:.4})"
+    )]
+    FloorBeforeFold {
+        /// Bond number at which the drop's lowest point reaches the floor
+        /// (to 1e-4 relative).
+        bond: f64,
+        /// Critical Bond number of the fold beyond it.
+        critical: f64,
+    },
     /// The drop reaches the container floor.
     #[error("the drop touches the floor (lowest point z = {z:.4}){at}")]
     TouchesFloor {
@@ -158,7 +170,81 @@ const CAREFUL_STEPS: usize = 16;
 /// bath (`Order::BondLadder`) is tried, whose minimum is the answer; then
 /// the careful route, whose state or fold ahead of the start is; a fold
 /// behind the start, or a failure, gives way to the ladder's fold ahead.
+///
+/// A fold is a sinking drop's only where the states before it float: a
+/// heavy drop in a shallow bath reaches the floor first (a random scan of
+/// narrow containers: 5 of 16 "sinking" drops touched it at 0.997 Bo*),
+/// and is then reported where it does ([`ReferenceError::FloorBeforeFold`],
+/// [`floor_before_fold`]).
 pub fn solve(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
+    match solve_routes(params, opts) {
+        Err(ReferenceError::NoFloatingEquilibrium { critical }) if critical > 0.0 => {
+            Err(floor_before_fold(params, opts, critical).unwrap_or(ReferenceError::NoFloatingEquilibrium { critical }))
+        }
+        r => r,
+    }
+}
+
+/// Where the drop of `params`, whose floating branch folds at `critical`,
+/// reaches the floor before it: `None` if the state at 0.999 Bo* floats
+/// clear of it; else the Bo at which its lowest point z_min reaches the
+/// floor, by the Illinois method (regula falsi) on z_min(Bo) with a
+/// reference solve per trial, to 1e-4 relative, between 0.999 Bo* and the
+/// first of Bo*/2, Bo*/4, … (ten) at which it floats; where it floats at
+/// none, the floor at every Bo below the fold. (z_min need not be monotone:
+/// at Bo = 0 the wall angle bends a wide bath into a cap that may leave
+/// too little oil under a drop that gravity's flatter bath floats.)
+pub fn floor_before_fold(params: &Parameters, opts: &ReferenceOptions, critical: f64) -> Option<ReferenceError> {
+    // The lowest point's height at `bond` (negative below the floor); None
+    // where the state fails otherwise.
+    let z_min = |bond: f64| match solve_routes(&Parameters { bond, ..params.clone() }, opts) {
+        Ok(state) => Some(state.shape().min_height(SUBMERGED)),
+        Err(ReferenceError::TouchesFloor { z, .. }) => Some(z),
+        Err(_) => None,
+    };
+    let mut hi = critical * (1.0 - 1e-3);
+    let mut z_hi = z_min(hi).filter(|&z| z <= 0.0)?;
+    let (mut lo, mut z_lo) = (hi, z_hi);
+    for _ in 0..10 {
+        lo *= 0.5;
+        z_lo = z_min(lo)?;
+        if z_lo > 0.0 {
+            break;
+        }
+        (hi, z_hi) = (lo, z_lo);
+    }
+    if z_lo <= 0.0 {
+        let at = format!(" at every Bo tried below the floating branch's fold at Bo* = {critical:.4}");
+        return Some(ReferenceError::TouchesFloor { z: z_hi, at });
+    }
+    // Illinois: the retained end's value is halved when the same end is
+    // kept twice, so the bracket shrinks from both sides.
+    let mut side = 0;
+    for _ in 0..40 {
+        if hi - lo <= 1e-4 * hi {
+            break;
+        }
+        let mid = (lo * z_hi - hi * z_lo) / (z_hi - z_lo);
+        let Some(z) = z_min(mid) else { break };
+        if z > 0.0 {
+            (lo, z_lo) = (mid, z);
+            if side == -1 {
+                z_hi *= 0.5;
+            }
+            side = -1;
+        } else {
+            (hi, z_hi) = (mid, z);
+            if side == 1 {
+                z_lo *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    Some(ReferenceError::FloorBeforeFold { bond: 0.5 * (lo + hi), critical })
+}
+
+/// [`solve`] without the floor check of a fold.
+fn solve_routes(params: &Parameters, opts: &ReferenceOptions) -> Result<ReferenceState, ReferenceError> {
     let careful = ContinuationSettings { arclength_steps: CAREFUL_STEPS, ..opts.continuation.clone() };
     let (direct, modes) = match route(params, opts, &opts.continuation, Order::WallAngleFirst) {
         // A fold found by a big step may be another branch's, or the wide

@@ -529,3 +529,43 @@ fn a_bond_number_or_wall_angle_below_the_smallest_continuation_step_is_solved() 
     println!("θw = 1e-9: (p − p0)/θw = {s:.6}, dp/dθw ≈ {slope:.6}");
     assert!((s - slope).abs() < 1e-3 * slope.abs(), "θw = 1e-9: {s} against {slope}");
 }
+
+#[test]
+fn a_heavy_drop_that_reaches_the_floor_before_its_fold_is_refused_where_it_touches() {
+    // A random scan of narrow, shallow containers (R = 1.99, h = 1.35,
+    // D = 1.68): the branch of floating states folds at Bo* = 0.3675
+    // (N = 100), and the drop was reported sunk there, but its lowest point
+    // reaches the floor at Bo = 0.2234 — the branch's states beyond lie
+    // below the floor (5 of 16 such "sinking" drops of that scan). It is now
+    // refused at the Bo where it touches: it floats just below, touches
+    // just above, and that Bo converges under refinement.
+    use floatdrop::reference::ReferenceError;
+    let p = Parameters {
+        gamma1: 2.8904,
+        container_radius: 1.991,
+        oil_depth: 1.348,
+        ..params(2.0316, 1.8577, 0.4793, 1.6779)
+    };
+    let touches: Vec<(f64, f64)> = [50, 100]
+        .iter()
+        .map(|&n| match solve(&p, &ReferenceOptions::new([n; 3])) {
+            Err(ReferenceError::FloorBeforeFold { bond, critical }) => (bond, critical),
+            r => panic!(
+                "N = {n}: the drop must reach the floor before its fold, got {:?}",
+                r.map(|_| ()).map_err(|e| e.to_string())
+            ),
+        })
+        .collect();
+    println!("(Bo at the floor, Bo*) = {touches:?}");
+    assert!(touches.iter().all(|&(bond, critical)| 0.0 < bond && bond < critical));
+    let (bond, _) = touches[1];
+    assert!((touches[0].0 - bond).abs() < 1e-3 * bond, "{touches:?}");
+    let at = |bond: f64| solve(&Parameters { bond, ..p.clone() }, &ReferenceOptions::new([100; 3]));
+    let below = at(bond * (1.0 - 2e-3)).unwrap_or_else(|e| panic!("just below Bo = {bond}: {e}"));
+    let z = below.shape().min_height(floatdrop::geometry::SUBMERGED);
+    assert!(z > 0.0 && z < 1e-2, "just below, the drop floats just above the floor: z = {z}");
+    assert!(
+        matches!(at(bond * (1.0 + 2e-3)), Err(ReferenceError::TouchesFloor { .. })),
+        "just above Bo = {bond} the drop must touch the floor"
+    );
+}
