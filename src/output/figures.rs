@@ -604,6 +604,69 @@ fn draw_overlay<DB: DrawingBackend>(
 mod tests {
     use super::*;
 
+    /// The non-ASCII characters of the string literals in `line` (a line
+    /// of Rust; comments and char literals skipped), `in_string` whether a
+    /// literal is open at its start (and then at its end).
+    fn literal_chars(line: &str, in_string: &mut bool, out: &mut std::collections::BTreeSet<char>) {
+        let mut chars = line.chars().peekable();
+        while let Some(c) = chars.next() {
+            match (*in_string, c) {
+                (true, '\\') => {
+                    chars.next();
+                }
+                (true, '"') => *in_string = false,
+                (true, c) if !c.is_ascii() => {
+                    out.insert(c);
+                }
+                (false, '"') => *in_string = true,
+                (false, '/') if chars.peek() == Some(&'/') => return,
+                // A char literal such as '"' or '\'' (not a lifetime).
+                (false, '\'') => {
+                    let rest: String = chars.clone().take(3).collect();
+                    if rest.starts_with('\\') {
+                        chars.nth(2);
+                    } else if rest.chars().nth(1) == Some('\'') {
+                        chars.nth(1);
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn the_embedded_font_has_every_character_the_program_writes() {
+        // Figures draw the program's own strings (titles, axes, a failed
+        // sweep panel's reason): a character the subset lacks is drawn as
+        // nothing (ℓ, Ṽ and ᵀ were, in the reasons of [dimensional] sweeps).
+        let face = ttf_parser::Face::parse(FONT, 0).expect("the embedded font parses");
+        let mut chars = std::collections::BTreeSet::new();
+        let mut dirs = vec![std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/src"))];
+        while let Some(dir) = dirs.pop() {
+            for entry in std::fs::read_dir(&dir).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_dir() {
+                    dirs.push(path);
+                } else if path.extension().is_some_and(|e| e == "rs") {
+                    let mut in_string = false;
+                    for line in std::fs::read_to_string(&path).unwrap().lines() {
+                        literal_chars(line, &mut in_string, &mut chars);
+                    }
+                }
+            }
+        }
+        assert!(chars.contains(&'ℓ') && chars.contains(&'γ') && chars.len() > 20, "{chars:?}");
+        let missing: Vec<char> = chars.iter().copied().filter(|&c| face.glyph_index(c).is_none()).collect();
+        assert!(missing.is_empty(), "characters without a glyph in the embedded font: {missing:?}");
+        // The scanner itself: a literal's characters, not a comment's or a char literal's.
+        let (mut probe, mut open) = (std::collections::BTreeSet::new(), false);
+        literal_chars(r#"let q = '"'; f("ρ\"σ"); // ∂"#, &mut open, &mut probe);
+        literal_chars(r#"g("τ \"#, &mut open, &mut probe);
+        literal_chars(r#"  θ") // η"#, &mut open, &mut probe);
+        assert_eq!(probe, ['ρ', 'σ', 'τ', 'θ'].into_iter().collect());
+        assert!(!open);
+    }
+
     #[test]
     fn a_window_keeps_the_parts_of_a_polyline_inside_it_cut_at_its_edges() {
         let view = View { r: (0.0, 1.0), z: (0.0, 1.0) };

@@ -37,15 +37,45 @@ pub fn symbol(key: &str) -> &str {
         "container_radius" => "R",
         "oil_depth" => "h",
         "elements" => "N",
+        "dimensional.tension_drop_air" => "γ1",
+        "dimensional.tension_drop_oil" => "γ2",
+        "dimensional.tension_oil_air" => "γ3",
+        "dimensional.density_drop" => "ρd",
+        "dimensional.density_oil" => "ρℓ",
+        "dimensional.volume" => "V0",
+        "dimensional.young" => "E",
+        "dimensional.poisson" => "ν",
+        "dimensional.container_radius" => "R",
+        "dimensional.oil_depth" => "h",
+        "dimensional.wall_angle" => "θw",
         other => other,
     }
 }
 
-/// A value for labels: numbers to 4 significant digits, θw also in units of π.
+/// The unit of a `[dimensional]` key's values (SPEC §2), "" for the others.
+fn unit(key: &str) -> &'static str {
+    match key.strip_prefix("dimensional.") {
+        Some("tension_drop_air" | "tension_drop_oil" | "tension_oil_air" | "young") => " mN/m",
+        Some("density_drop" | "density_oil") => " kg/m³",
+        Some("volume") => " µL",
+        Some("container_radius" | "oil_depth") => " mm",
+        _ => "",
+    }
+}
+
+/// The factor that draws a point's profile (in units of its ℓ) in the
+/// sweep's length unit: ℓ in mm for a sweep of `[dimensional]` inputs,
+/// whose points' ℓ differ, else 1.
+fn length_scale(rec: &PointRecord) -> f64 {
+    rec.row.get("length_scale_mm").and_then(|v| v.as_f64()).unwrap_or(1.0)
+}
+
+/// A value for labels: numbers to 4 significant digits, θw also in units
+/// of π, a `[dimensional]` key's with its unit.
 fn label(key: &str, v: &toml::Value) -> String {
     let x = match v {
         toml::Value::Float(x) => *x,
-        toml::Value::Integer(i) => return i.to_string(),
+        toml::Value::Integer(i) => return format!("{i}{}", unit(key)),
         other => return other.to_string(),
     };
     if key == "wall_angle" && x != 0.0 {
@@ -55,7 +85,7 @@ fn label(key: &str, v: &toml::Value) -> String {
             return if k < 0 { format!("−π/{}", -k) } else { format!("π/{k}") };
         }
     }
-    format!("{}", (x * 1e4).round() / 1e4).replace('-', "−")
+    format!("{}{}", (x * 1e4).round() / 1e4, unit(key)).replace('-', "−")
 }
 
 /// Indices of at most `MAX_PANELS` evenly spread values out of `n`.
@@ -113,12 +143,13 @@ fn panel_grid(sweep: &Sweep, records: &[PointRecord], base: &Path) -> Result<(),
     let (mut rmax, mut zlo, mut zhi, mut radius) = (0.0f64, f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     for rec in records {
         if let Some(p) = &rec.profile {
-            radius = radius.max(p.container_radius);
+            let l = length_scale(rec);
+            radius = radius.max(p.container_radius * l);
             for c in p.current.curves[..2].iter().chain(&p.reference.curves[..2]) {
                 for q in c {
-                    rmax = rmax.max(q.r);
-                    zlo = zlo.min(q.z);
-                    zhi = zhi.max(q.z);
+                    rmax = rmax.max(q.r * l);
+                    zlo = zlo.min(q.z * l);
+                    zhi = zhi.max(q.z * l);
                 }
             }
         }
@@ -213,7 +244,10 @@ fn draw_panel<DB: DrawingBackend>(
             if let Some(k) = rec.row.get("unstable_modes").and_then(|v| v.as_u64()).filter(|k| *k > 0) {
                 title += &format!(" — SADDLE ({k} unstable)");
             }
-            draw_profiles(area, &[p.panel()], radius, &title, false, Some(view), None)?;
+            // A [dimensional] sweep's panels in mm: its points' ℓ differ.
+            let unit = sweep.is_dimensional().then_some("mm");
+            let panel = p.panel().scaled(length_scale(rec));
+            draw_profiles(area, &[panel], radius, &title, false, Some(view), unit)?;
         }
         (None, status) => {
             area.fill(&RGBColor(245, 245, 245)).map_err(|x| e(&x))?;

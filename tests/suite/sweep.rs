@@ -264,6 +264,10 @@ fn a_sweep_of_measured_inputs_tabulates_every_point_in_its_own_units() {
     assert!(
         cell(large, "q") / cell(small, "q") > 1.5 && (cell(large, "q_pa") / cell(small, "q_pa") - 1.0).abs() < 0.01
     );
+    // The diagram names the values in their units and draws every panel in
+    // mm (the points' ℓ differ; in units of ℓ a 2 and a 10 µL drop look alike).
+    let diagram = std::fs::read_to_string(out.join("diagram.svg")).unwrap();
+    assert!(diagram.contains("V0 = 2 µL, ρd = 1000 kg/m³") && diagram.contains("r (mm)"));
     // A non-dimensional sweep has none of these columns.
     assert!(!floatdrop::sweep::table_columns(false).iter().any(|c| c.ends_with("_pa") || c.ends_with("_mm")));
 }
