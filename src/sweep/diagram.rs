@@ -259,7 +259,15 @@ fn draw_panel<DB: DrawingBackend>(
             };
             area.draw(&Text::new(head, (10, 40), ("sans-serif", 18))).map_err(|x| e(&x))?;
             let reason = rec.reason.as_deref().unwrap_or("");
-            for (k, line) in wrap(reason, 52).iter().take(5).enumerate() {
+            // An invalid point's reason names the file and the point, which
+            // the panel's title already says.
+            let reason = match status {
+                Status::Invalid => reason.split_once("): ").map_or(reason, |(_, rule)| rule),
+                _ => reason,
+            };
+            // As many characters as the panel holds (≈ 6.8 px each at 13 px).
+            let width = ((area.dim_in_pixel().0.saturating_sub(20)) as f64 / 6.8) as usize;
+            for (k, line) in wrap(reason, width.clamp(24, 80)).iter().take(6).enumerate() {
                 area.draw(&Text::new(line.clone(), (10, 70 + 18 * k as i32), ("sans-serif", 13))).map_err(|x| e(&x))?;
             }
         }

@@ -208,6 +208,16 @@ fn failed_points_are_recorded_with_their_reason_and_the_sweep_goes_on() {
     assert!(rows[2].contains("Bo*"), "{}", rows[2]);
     assert!(rows[1].contains("gamma2"), "{}", rows[1]);
     assert!(out.join("diagram.png").is_file() && out.join("regime_map.png").is_file());
+    // The invalid panel shows its rule whole (wrapped to the panel's width),
+    // without the file and point its title already names.
+    let svg = std::fs::read_to_string(out.join("diagram.svg")).unwrap();
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("points/00001.json")).unwrap()).unwrap();
+    let reason = record["reason"].as_str().unwrap();
+    let (prefix, rule) = reason.split_once("): ").expect("a reason naming its point");
+    let last = rule.split_whitespace().last().unwrap();
+    assert!(prefix.contains("point 1 (") && !svg.contains("point 1 ("), "{reason}");
+    assert!(svg.contains(last), "{reason}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
