@@ -20,7 +20,7 @@ pub enum RunError {
     /// No reference state of a `[dimensional]` input: the reason, whose
     /// values are non-dimensional, with the scales that convert them.
     #[error(
-        "{source} (non-dimensional: lengths in units of ℓ = V0^(1/3) = {length_mm:.4} mm, Bo = ℓ²ρ_ℓg/γ3 = {bond:.4})"
+        "{source} (non-dimensional: lengths in units of ℓ = V0^(1/3) = {length_mm:.4} mm, Bo = ℓ²ρ_ℓg/γ3 = {bond:.4}{meaning})"
     )]
     ReferenceScaled {
         /// Why.
@@ -29,6 +29,9 @@ pub enum RunError {
         length_mm: f64,
         /// The input's Bond number.
         bond: f64,
+        /// What a critical Bo means in the input's terms (empty for other
+        /// reasons).
+        meaning: String,
     },
     /// The evaporation path stopped; the states before it are written.
     #[error("evaporation path stopped after {done} of {requested} states: {source}")]
@@ -53,11 +56,27 @@ impl RunError {
     /// non-dimensional values for a `[dimensional]` input.
     pub fn no_reference(problem: &Problem, e: ReferenceError) -> Self {
         match &problem.dimensional {
-            Some(d) => RunError::ReferenceScaled {
-                source: Box::new(e),
-                length_mm: d.length_scale() * 1e3,
-                bond: problem.parameters.bond,
-            },
+            Some(d) => {
+                // A critical Bo is one of this geometry (R, h in units of ℓ
+                // fixed): of both densities (or g) scaled, not of the volume.
+                let bond = problem.parameters.bond;
+                let meaning = match &e {
+                    ReferenceError::NoFloatingEquilibrium { critical } => {
+                        format!(
+                            "; at this size and container the drop floats only with both densities (or g) at most {:.4} times theirs",
+                            critical / bond
+                        )
+                    }
+                    ReferenceError::FloorBeforeFold { bond: at, .. } => {
+                        format!(
+                            "; at this size and container the drop floats clear of the floor only with both densities (or g) at most {:.4} times theirs",
+                            at / bond
+                        )
+                    }
+                    _ => String::new(),
+                };
+                RunError::ReferenceScaled { source: Box::new(e), length_mm: d.length_scale() * 1e3, bond, meaning }
+            }
             None => e.into(),
         }
     }

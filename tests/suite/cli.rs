@@ -222,6 +222,25 @@ fn dimensional_values_are_named_in_their_own_units() {
         err.contains("the drop sinks") && err.contains("ℓ = V0^(1/3) = 1.7100 mm, Bo = ℓ²ρ_ℓg/γ3 = 2.4773"),
         "{err}"
     );
+    // Bo* is one of this geometry (R, h in units of ℓ): the error says it as
+    // a factor on both densities — the drop floats just below it, sinks just above.
+    let factor: f64 = err
+        .split("at most ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|f| f.parse().ok())
+        .unwrap_or_else(|| panic!("no factor in {err}"));
+    assert!(factor > 0.0 && factor < 1.0, "{err}");
+    for (scale, floats) in [(0.99, true), (1.01, false)] {
+        let (drop, oil) = (5000.0 * factor * scale, 1900.0 * factor * scale);
+        let text = table
+            .replace("density_drop = 1000.0", &format!("density_drop = {drop}"))
+            .replace("density_oil = 1900.0", &format!("density_oil = {oil}"));
+        let path = dir.join("scaled.toml");
+        std::fs::write(&path, text).unwrap();
+        let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert_eq!(code == 0, floats, "densities × {factor} × {scale}: {err}");
+    }
 }
 
 #[test]
