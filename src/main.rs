@@ -72,7 +72,7 @@ enum Command {
         /// Output image (.png, or .jpg for JPEG artefacts).
         #[arg(long)]
         out: PathBuf,
-        /// Pixels per unit length ℓ = V0^(1/3).
+        /// Pixels per unit length ℓ = V0^(1/3) (a [dimensional] input: ℓ mm; IMAGE.json and stdout give the mm per px).
         #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
         scale: f64,
         /// Image size WIDTHxHEIGHT in px.
@@ -233,10 +233,19 @@ fn run(command: Command) -> anyhow::Result<()> {
             let mut bytes = Vec::new();
             img.write_to(&mut std::io::Cursor::new(&mut bytes), format)?;
             floatdrop::output::write_file(&out, &bytes)?;
-            let json = serde_json::json!({ "render": opts, "truth": truth, "config": problem.source });
+            let mut json = serde_json::json!({ "render": opts, "truth": truth, "config": problem.source });
+            // A [dimensional] input's image has a scale in mm: what
+            // `extract --scale` takes.
+            let mm_per_px = problem.dimensional.as_ref().map(|d| d.length_scale() * 1e3 / scale);
+            if let Some(mm) = mm_per_px {
+                json["mm_per_px"] = mm.into();
+            }
             let side = out.with_extension("json");
             floatdrop::output::write_file(&side, serde_json::to_string_pretty(&json)?.as_bytes())?;
             sayln!("wrote {} and {}", out.display(), side.display());
+            if let Some(mm) = mm_per_px {
+                sayln!("scale {mm:.9} mm per px (extract --scale {mm:.9})");
+            }
             Ok(())
         }
         Command::Extract { images, scale, out, geometry, threshold, cut_line } => {

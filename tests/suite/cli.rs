@@ -521,8 +521,13 @@ fn a_photo_fitted_with_measured_tensions_and_densities_gives_the_tension_in_mn_p
     let path = |p: &Path| p.to_str().unwrap().to_string();
     let (code, _, err) = floatdrop(&["render", &path(&dir.join("truth.toml")), "--out", &path(&image), "--noise", "2"]);
     assert_eq!(code, 0, "{err}");
-    // render's 300 px per ℓ, ℓ = (5 µL)^(1/3) mm.
-    let scale = format!("{}", 5f64.cbrt() / 300.0);
+    // render's 300 px per ℓ, ℓ = (5 µL)^(1/3) mm: the image's scale, which
+    // render records for a [dimensional] input.
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("ref.json")).unwrap()).unwrap();
+    let mm_per_px = truth["mm_per_px"].as_f64().expect("mm_per_px");
+    assert!((mm_per_px - 5f64.cbrt() / 300.0).abs() < 1e-15, "{mm_per_px}");
+    let scale = format!("{mm_per_px}");
     let ex = dir.join("ex");
     let (code, _, err) = floatdrop(&["extract", &path(&image), "--scale", &scale, "--out", &path(&ex)]);
     assert_eq!(code, 0, "{err}");
