@@ -445,7 +445,7 @@ fn draw_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, m: &Map) -> Resul
         entry(regime_colour(r), &r.name().replace('_', " "))?;
     }
     entry(RGBColor(170, 170, 170), "path stopped")?;
-    entry(RGBColor(255, 255, 255), "× no floating state")?;
+    entry(RGBColor(255, 255, 255), "× no floating state or invalid parameters")?;
     legend
         .draw(&Text::new(
             "white × on a colour: curves cross (contact = false)".to_string(),
