@@ -73,8 +73,11 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Pixels per unit length ℓ = V0^(1/3) (a [dimensional] input: ℓ mm; IMAGE.json and stdout give the mm per px).
-        #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
+        #[arg(long, default_value_t = 300.0, allow_negative_numbers = true, conflicts_with = "mm_per_px")]
         scale: f64,
+        /// The camera's millimetres per pixel instead of --scale (a [dimensional] input).
+        #[arg(long, allow_negative_numbers = true)]
+        mm_per_px: Option<f64>,
         /// Image size WIDTHxHEIGHT in px.
         #[arg(long, default_value = "1280x1024")]
         size: String,
@@ -200,10 +203,18 @@ fn run(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Sweep { sweep, out, jobs, shard, preset, merge } => run_sweep(sweep, out, jobs, shard, preset, merge),
-        Command::Render { config, out, scale, size, blur, noise, seed, volume_ratio } => {
+        Command::Render { config, out, scale, mm_per_px, size, blur, noise, seed, volume_ratio } => {
             let problem = match &config {
                 Some(path) => Problem::from_file(path)?,
                 None => Problem::worked_example(),
+            };
+            let scale = match (mm_per_px, &problem.dimensional) {
+                (None, _) => scale,
+                (Some(mm), Some(d)) if mm > 0.0 && mm.is_finite() => d.length_scale() * 1e3 / mm,
+                (Some(mm), Some(_)) => anyhow::bail!("--mm-per-px {mm}: must be a positive number"),
+                (Some(_), None) => {
+                    anyhow::bail!("--mm-per-px: needs a [dimensional] configuration (its lengths in mm); use --scale")
+                }
             };
             let (width, height) = size
                 .split_once('x')

@@ -527,6 +527,15 @@ fn a_photo_fitted_with_measured_tensions_and_densities_gives_the_tension_in_mn_p
         serde_json::from_str(&std::fs::read_to_string(dir.join("ref.json")).unwrap()).unwrap();
     let mm_per_px = truth["mm_per_px"].as_f64().expect("mm_per_px");
     assert!((mm_per_px - 5f64.cbrt() / 300.0).abs() < 1e-15, "{mm_per_px}");
+    // Or a camera's scale given in mm per px: px per ℓ follow.
+    let camera = dir.join("camera.png");
+    let (code, _, err) =
+        floatdrop(&["render", &path(&dir.join("truth.toml")), "--out", &path(&camera), "--mm-per-px", "0.006"]);
+    assert_eq!(code, 0, "{err}");
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
+    assert!((side["mm_per_px"].as_f64().unwrap() - 0.006).abs() < 1e-15);
+    assert!((side["render"]["scale"].as_f64().unwrap() - 5f64.cbrt() / 0.006).abs() < 1e-9, "{side}");
     let scale = format!("{mm_per_px}");
     let ex = dir.join("ex");
     let (code, _, err) = floatdrop(&["extract", &path(&image), "--scale", &scale, "--out", &path(&ex)]);
