@@ -10,9 +10,9 @@
 //!   directory is refused, so results of two sweeps are never mixed.
 //! - `points/NNNNN.json` — one record per grid point, written atomically when
 //!   the point finishes: its axis values, status (`complete`, `stopped`,
-//!   `no_floating_state`, `invalid`), the reason of a failure, the final
-//!   state (as in `summary.json`'s `states[]`), its table row and the
-//!   profiles for the figures. A rerun skips every point with a record, so a
+//!   `no_floating_state`, `invalid`), the reason of a failure, its
+//!   parameters and final state (as in `summary.json`'s `parameters` and
+//!   `states[]`), its table row and the profiles for the figures. A rerun skips every point with a record, so a
 //!   killed run loses only the points in flight.
 //! - `table.csv`, `diagram.svg/png` (panel grid in the paper's layout) and,
 //!   for two axes, `regime_map.svg/png` — assembled from the point records
@@ -144,6 +144,10 @@ pub struct PointRecord {
     pub reason: Option<String>,
     /// Wall time of the point, s.
     pub seconds: f64,
+    /// The point's parameters, as `summary.json`'s `parameters` (with a
+    /// `[dimensional]` input's scales); absent for an invalid point.
+    #[serde(default)]
+    pub parameters: Option<serde_json::Value>,
     /// The table row (column → value), see [`table_columns`].
     pub row: serde_json::Map<String, serde_json::Value>,
     /// The final state (or, when stopped, the last converged one) as in
@@ -296,6 +300,7 @@ fn new_record(point: &Point) -> PointRecord {
         status: Status::Invalid,
         reason: None,
         seconds: 0.0,
+        parameters: None,
         row,
         state: None,
         profile: None,
@@ -323,6 +328,7 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
         }
     };
     rec.row.insert("contact".into(), problem.contact.into());
+    rec.parameters = serde_json::to_value(crate::output::ParametersRecord::new(&problem)).ok();
     let params = &problem.parameters;
     if let Some(d) = &problem.dimensional {
         rec.row.insert("length_scale_mm".into(), (d.length_scale() * 1e3).into());

@@ -274,6 +274,13 @@ fn a_sweep_of_measured_inputs_tabulates_every_point_in_its_own_units() {
     assert!(
         cell(large, "q") / cell(small, "q") > 1.5 && (cell(large, "q_pa") / cell(small, "q_pa") - 1.0).abs() < 0.01
     );
+    // Each point's record has its parameters, as summary.json's: the
+    // non-dimensional set of its scale and the input with its scales.
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("points/00000.json")).unwrap()).unwrap();
+    let parameters = &record["parameters"];
+    assert_eq!(parameters["dimensional"]["volume"], 2.0, "{parameters}");
+    assert!((parameters["bond"].as_f64().unwrap() - cell(&rows[0], "bond_number")).abs() < 1e-9, "{parameters}");
     // The diagram names the values in their units and draws every panel in
     // mm (the points' ℓ differ; in units of ℓ a 2 and a 10 µL drop look alike).
     let diagram = std::fs::read_to_string(out.join("diagram.svg")).unwrap();
