@@ -578,7 +578,8 @@ pub fn write_outputs(
 ) -> Result<(), crate::output::OutputError> {
     use crate::output::write_file;
     let mut table: toml::Table = config_text.parse().expect("the configuration parsed before the fit");
-    let in_units = estimates_in_units(fit, &table);
+    let dimensional: Option<Dimensional> = table.get("dimensional").and_then(|d| d.clone().try_into().ok());
+    let in_units = dimensional.map(|d| estimates_in_units(fit, &d));
     match (&in_units, table.get_mut("dimensional").and_then(|d| d.as_table_mut())) {
         (Some(estimates), Some(dimensional)) => {
             for e in estimates {
@@ -628,16 +629,13 @@ pub fn write_outputs(
     crate::output::figures::fit_overlay(&out.join("fit"), fit, profile)
 }
 
-/// The estimates of a fit of the `[dimensional]` configuration `table` in
-/// its units ([`Free::in_units`]; the offset left out), `None` for a
-/// non-dimensional one.
-pub fn estimates_in_units(fit: &Fit, table: &toml::Table) -> Option<Vec<Estimate>> {
-    let d: Dimensional = table.get("dimensional")?.clone().try_into().ok()?;
-    let estimates = fit
-        .estimates
+/// The estimates of a fit of a `[dimensional]` configuration `d` in its
+/// units ([`Free::in_units`]; the offset left out).
+pub fn estimates_in_units(fit: &Fit, d: &Dimensional) -> Vec<Estimate> {
+    fit.estimates
         .iter()
         .filter_map(|e| {
-            let (key, factor) = Free::ALL.into_iter().find(|f| f.name() == e.name)?.in_units(&d)?;
+            let (key, factor) = Free::ALL.into_iter().find(|f| f.name() == e.name)?.in_units(d)?;
             Some(Estimate {
                 name: key.into(),
                 value: e.value * factor,
@@ -645,8 +643,7 @@ pub fn estimates_in_units(fit: &Fit, table: &toml::Table) -> Option<Vec<Estimate
                 start: e.start * factor,
             })
         })
-        .collect();
-    Some(estimates)
+        .collect()
 }
 
 /// The `[dimensional]` configuration `text` with the profile's volume of

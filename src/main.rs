@@ -210,7 +210,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             };
             let scale = match (mm_per_px, &problem.dimensional) {
                 (None, _) => scale,
-                (Some(mm), Some(d)) if mm > 0.0 && mm.is_finite() => d.length_scale() * 1e3 / mm,
+                (Some(mm), Some(d)) if mm > 0.0 && mm.is_finite() => d.scales().length_mm / mm,
                 (Some(mm), Some(_)) => anyhow::bail!("--mm-per-px {mm}: must be a positive number"),
                 (Some(_), None) => {
                     anyhow::bail!("--mm-per-px: needs a [dimensional] configuration (its lengths in mm); use --scale")
@@ -247,7 +247,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             let mut json = serde_json::json!({ "render": opts, "truth": truth, "config": problem.source });
             // A [dimensional] input's image has a scale in mm: what
             // `extract --scale` takes.
-            let mm_per_px = problem.dimensional.as_ref().map(|d| d.length_scale() * 1e3 / scale);
+            let mm_per_px = problem.dimensional.as_ref().map(|d| d.scales().length_mm / scale);
             if let Some(mm) = mm_per_px {
                 json["mm_per_px"] = mm.into();
             }
@@ -336,8 +336,8 @@ fn run(command: Command) -> anyhow::Result<()> {
             if let Some(r) = &ratios {
                 sayln!("volume_ratios of the measured frames: {r:?}");
             }
-            let table: toml::Table = text.parse()?;
-            let in_units = floatdrop::fit::estimates_in_units(&fit, &table).unwrap_or_default();
+            let in_units =
+                problem.dimensional.as_ref().map_or(Vec::new(), |d| floatdrop::fit::estimates_in_units(&fit, d));
             for est in fit.estimates.iter().chain(&in_units) {
                 sayln!(
                     "{:>16} = {:>12.6} ± {:.1e}   (start {:.6})",

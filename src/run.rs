@@ -60,22 +60,18 @@ impl RunError {
                 // A critical Bo is one of this geometry (R, h in units of ℓ
                 // fixed): of both densities (or g) scaled, not of the volume.
                 let bond = problem.parameters.bond;
-                let meaning = match &e {
-                    ReferenceError::NoFloatingEquilibrium { critical } => {
-                        format!(
-                            "; at this size and container the drop floats only with both densities (or g) at most {:.4} times theirs",
-                            critical / bond
-                        )
-                    }
-                    ReferenceError::FloorBeforeFold { bond: at, .. } => {
-                        format!(
-                            "; at this size and container the drop floats clear of the floor only with both densities (or g) at most {:.4} times theirs",
-                            at / bond
-                        )
-                    }
-                    _ => String::new(),
+                let floats = match &e {
+                    ReferenceError::NoFloatingEquilibrium { critical } => Some(("", critical)),
+                    ReferenceError::FloorBeforeFold { bond: at, .. } => Some((" clear of the floor", at)),
+                    _ => None,
                 };
-                RunError::ReferenceScaled { source: Box::new(e), length_mm: d.length_scale() * 1e3, bond, meaning }
+                let meaning = floats.map_or(String::new(), |(clear, at)| {
+                    format!(
+                        "; at this size and container the drop floats{clear} only with both densities (or g) at most {:.4} times theirs",
+                        at / bond
+                    )
+                });
+                RunError::ReferenceScaled { source: Box::new(e), length_mm: d.scales().length_mm, bond, meaning }
             }
             None => e.into(),
         }

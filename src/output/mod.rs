@@ -127,7 +127,7 @@ impl ParametersRecord {
             silhouette_volumes: problem.silhouette_volumes,
             dimensional: problem.dimensional.as_ref().map(|d| DimensionalRecord {
                 input: d.clone(),
-                length_scale_mm: d.length_scale() * 1e3,
+                length_scale_mm: d.scales().length_mm,
                 tension_scale_mn_per_m: d.tension_oil_air,
             }),
         }
@@ -196,7 +196,7 @@ pub struct StateOutput {
     /// Element states of the caps (current states).
     pub elements: Option<[Vec<ElementState>; 2]>,
     /// The scales of a `[dimensional]` input, for the CSVs' columns in its units.
-    pub scales: Option<crate::config::units::Scales>,
+    pub scales: Option<Scales>,
 }
 
 impl StateOutput {

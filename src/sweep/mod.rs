@@ -331,7 +331,7 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
     rec.parameters = serde_json::to_value(crate::output::ParametersRecord::new(&problem)).ok();
     let params = &problem.parameters;
     if let Some(d) = &problem.dimensional {
-        rec.row.insert("length_scale_mm".into(), (d.length_scale() * 1e3).into());
+        rec.row.insert("length_scale_mm".into(), (d.scales().length_mm).into());
         rec.row.insert("bond_number".into(), params.bond.into());
     }
     let reference = match reference::solve(params, &reference_options(&problem)) {
