@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::common::floatdrop;
+use crate::common::{floatdrop, read_json};
 
 /// A fresh, empty directory for one test (named by its line).
 macro_rules! tempdir {
@@ -59,7 +59,7 @@ fn solved(dir: &Path, name: &str, text: &str) -> (serde_json::Value, String) {
     let out = dir.join(name);
     let (code, stdout, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
-    (serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap(), stdout)
+    (read_json(&out.join("summary.json")), stdout)
 }
 
 #[test]
@@ -309,8 +309,7 @@ fn heavy_drop_past_its_fold_reports_the_critical_bond_number_and_no_shape() {
     let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_ne!(code, 0);
     assert!(err.contains("no floating equilibrium beyond Bo* = 0.6"), "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_json(&out.join("summary.json"));
     assert_eq!(summary["status"], "failed");
     assert!(summary["states"].as_array().unwrap().is_empty(), "a failed reference solve must not report a shape");
 }
@@ -372,8 +371,7 @@ fn solve_writes_summary_nodes_elements_and_figures() {
     for row in &rows[1..] {
         assert_eq!(row[column..column + 3].iter().collect::<String>(), "yes", "{stdout}");
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_json(&out.join("summary.json"));
     assert_eq!(summary["status"], "complete");
     let states = summary["states"].as_array().unwrap();
     assert_eq!(states.len(), 3);
@@ -452,8 +450,7 @@ fn render_then_extract_a_sequence() {
         let (code, _, err) = floatdrop(&args);
         assert_eq!(code, 0, "{err}");
     }
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("frame_02.json")).unwrap()).unwrap();
+    let truth = read_json(&dir.join("frame_02.json"));
     assert!(truth["truth"]["flat_bottom"].as_f64().unwrap() > 0.0);
     let out = dir.join("out");
     let scale = format!("{}", 1.0 / 150.0);
@@ -523,8 +520,7 @@ fn a_photo_fitted_with_measured_tensions_and_densities_gives_the_tension_in_mn_p
     assert_eq!(code, 0, "{err}");
     // render's 300 px per ℓ, ℓ = (5 µL)^(1/3) mm: the image's scale, which
     // render records for a [dimensional] input.
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("ref.json")).unwrap()).unwrap();
+    let truth = read_json(&dir.join("ref.json"));
     let mm_per_px = truth["mm_per_px"].as_f64().expect("mm_per_px");
     assert!((mm_per_px - 5f64.cbrt() / 300.0).abs() < 1e-15, "{mm_per_px}");
     // Or a camera's scale given in mm per px: px per ℓ follow.
@@ -532,8 +528,7 @@ fn a_photo_fitted_with_measured_tensions_and_densities_gives_the_tension_in_mn_p
     let (code, _, err) =
         floatdrop(&["render", &path(&dir.join("truth.toml")), "--out", &path(&camera), "--mm-per-px", "0.006"]);
     assert_eq!(code, 0, "{err}");
-    let side: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
+    let side = read_json(&dir.join("camera.json"));
     assert!((side["mm_per_px"].as_f64().unwrap() - 0.006).abs() < 1e-15);
     assert!((side["render"]["scale"].as_f64().unwrap() - 5f64.cbrt() / 0.006).abs() < 1e-9, "{side}");
     let scale = format!("{mm_per_px}");
@@ -548,7 +543,7 @@ fn a_photo_fitted_with_measured_tensions_and_densities_gives_the_tension_in_mn_p
     assert_eq!(code, 0, "{err}");
     println!("{stdout}{err}");
     assert!(err.contains("replaces the configuration's volume = 4 µL"), "{err}");
-    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let fit = read_json(&out.join("fit.json"));
     let tension = &fit["in_units"][0];
     assert_eq!(tension["name"], "tension_drop_oil");
     let (value, start) = (tension["value"].as_f64().unwrap(), tension["start"].as_f64().unwrap());
@@ -614,7 +609,7 @@ fn render_extract_fit_then_solve_the_fitted_configuration() {
     let (code, stdout, err) = floatdrop(&args);
     assert_eq!(code, 0, "{err}");
     println!("{stdout}");
-    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let fit = read_json(&out.join("fit.json"));
     let g2 = fit["fit"]["estimates"][0]["value"].as_f64().unwrap();
     assert!((g2 - 1.95).abs() < 2e-3, "fitted γ2 = {g2}");
     // ℓ: 300 px per ℓ (render's default) at 0.004 mm per px.

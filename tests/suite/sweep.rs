@@ -1,7 +1,7 @@
 //! `floatdrop sweep` (issue #5): grids, presets, resumption, sharding over
 //! separate processes, failed points.
 
-use crate::common::floatdrop;
+use crate::common::{floatdrop, read_json};
 use floatdrop::sweep::spec::{Sweep, paper_c_wall_angles};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -211,8 +211,7 @@ fn failed_points_are_recorded_with_their_reason_and_the_sweep_goes_on() {
     // The invalid panel shows its rule whole (wrapped to the panel's width),
     // without the file and point its title already names.
     let svg = std::fs::read_to_string(out.join("diagram.svg")).unwrap();
-    let record: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("points/00001.json")).unwrap()).unwrap();
+    let record = read_json(&out.join("points/00001.json"));
     let reason = record["reason"].as_str().unwrap();
     let (prefix, rule) = reason.split_once("): ").expect("a reason naming its point");
     let last = rule.split_whitespace().last().unwrap();
@@ -276,8 +275,7 @@ fn a_sweep_of_measured_inputs_tabulates_every_point_in_its_own_units() {
     );
     // Each point's record has its parameters, as summary.json's: the
     // non-dimensional set of its scale and the input with its scales.
-    let record: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("points/00000.json")).unwrap()).unwrap();
+    let record = read_json(&out.join("points/00000.json"));
     let parameters = &record["parameters"];
     assert_eq!(parameters["dimensional"]["volume"], 2.0, "{parameters}");
     assert!((parameters["bond"].as_f64().unwrap() - cell(&rows[0], "bond_number")).abs() < 1e-9, "{parameters}");
