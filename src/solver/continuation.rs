@@ -160,6 +160,9 @@ pub struct Stats {
     /// Big lowering stages retried after stalling at a pressed fold
     /// (`Continuation::lower`).
     pub stage_retries: usize,
+    /// Lowerings of a stop run again because it stayed a saddle
+    /// (`Continuation::relower_saddle`).
+    pub saddle_retries: usize,
     /// Rescues that converged only with the line-search filter's memory
     /// ([`NewtonSettings::remember`]).
     pub memory_rescues: usize,
@@ -185,6 +188,7 @@ impl Stats {
         self.fallbacks += other.fallbacks;
         self.stage_retries += other.stage_retries;
         self.memory_rescues += other.memory_rescues;
+        self.saddle_retries += other.saddle_retries;
     }
 }
 
@@ -391,6 +395,11 @@ const BIG_STAGE_MIN_TIME_STEP: f64 = 1.0;
 /// from the previous round's best trial, which has fewer unstable modes
 /// or lower potential, so the exit ends where no trial improves.
 pub const SADDLE_ROUNDS: usize = 8;
+
+/// Factors of the path pinning η with which a stop that stays a saddle
+/// after its exit is lowered again (`Continuation::relower_saddle`): two
+/// draws of the last digits, then another path (as [`PERTURBATION_FACTORS`]).
+pub const SADDLE_RETRY_FACTORS: [f64; 3] = [1.0 + 1e-9, 1.0 + 2e-9, 3.0];
 
 /// Relative nudge of the target of a retried big lowering stage: it
 /// changes the iterates in their last digits and nothing physical (the
@@ -1187,8 +1196,13 @@ impl Continuation {
                         });
                     }
                 }
-                // The lowering can end on a saddle of a fold's soft modes.
-                self.leave_saddle(model, &mut xr);
+                // The lowering can end on a saddle of a fold's soft modes;
+                // one its exit cannot leave is lowered again from the path
+                // state on other last digits.
+                if self.leave_saddle(model, &mut xr).is_some_and(|modes| modes > 0) {
+                    let path = (path_smoothing, retries.path_pinning);
+                    self.relower_saddle(model, x, &mut xr, path, (final_smoothing, final_pinning));
+                }
                 at_stop(k, model, &xr, &self.stats);
                 model.physics.smoothing = path_smoothing;
                 model.set_pinning(retries.path_pinning);
@@ -1315,6 +1329,49 @@ impl Continuation {
             }
         }
         super::stability::unstable_modes(model, x)
+    }
+
+    /// A stop `xr` lowered onto a saddle its exit ([`Self::leave_saddle`])
+    /// does not leave, lowered again from the path state `path_state` at the
+    /// path regularisation `path` (ε, η) with η perturbed by each of
+    /// [`SADDLE_RETRY_FACTORS`] in turn, for this stop only: the path goes
+    /// on from its own state and pinning (the later stops move only as the
+    /// contact candidates rebuilt at other states move their last digits,
+    /// onto the fold's nearby minima). Where the
+    /// lowered state settles is chaotic in the last digits of its start at
+    /// a crumpled fold under pressure (docs/method.md §5, "Deep deflation");
+    /// the first retry that ends on a minimum (after its own exit) replaces
+    /// `xr`, else the saddle is kept. The model is left at the final
+    /// regularisation `to` (ε, η). Returns whether `xr` was replaced.
+    fn relower_saddle(
+        &mut self,
+        model: &mut Model,
+        path_state: &[f64],
+        xr: &mut Vec<f64>,
+        path: (f64, f64),
+        to: (f64, f64),
+    ) -> bool {
+        for factor in SADDLE_RETRY_FACTORS {
+            self.stats.saddle_retries += 1;
+            let pinning = path.1 * factor;
+            model.physics.smoothing = path.0;
+            model.set_pinning(pinning);
+            let mut xt = path_state.to_vec();
+            self.restart(model, &xt);
+            let lowered = self.solve(model, &mut xt).is_ok()
+                && self.lower(model, &mut xt, &SMOOTHING, path.0, to.0, pinning_companion(to.1)).is_ok()
+                && self.lower(model, &mut xt, &PINNING, pinning_left(model, pinning), to.1, None).is_ok();
+            let modes = if lowered { self.leave_saddle(model, &mut xt) } else { None };
+            log(|| format!("  saddle at the stop: lowered again with path η × {factor}: {modes:?} unstable modes"));
+            if modes == Some(0) {
+                *xr = xt;
+                return true;
+            }
+        }
+        model.physics.smoothing = to.0;
+        model.set_pinning(to.1);
+        self.restart(model, xr);
+        false
     }
 
     /// One Newton correction of the volume constraints alone at `x`

@@ -284,7 +284,12 @@ fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
 /// The contact path of `p` at N = 200 through `ratios` completes, and
 /// every state it reports is intersection-free and a minimum.
 fn every_state_is_an_intersection_free_minimum(p: &floatdrop::config::Parameters, ratios: &[f64]) {
-    let reference = solve(p, &ReferenceOptions::new([200; 3])).unwrap();
+    every_state_is_an_intersection_free_minimum_at(p, ratios, 200);
+}
+
+/// [`every_state_is_an_intersection_free_minimum`] on `n` elements per curve.
+fn every_state_is_an_intersection_free_minimum_at(p: &floatdrop::config::Parameters, ratios: &[f64], n: usize) {
+    let reference = solve(p, &ReferenceOptions::new([n; 3])).unwrap();
     let mut states = Vec::new();
     evaporate(&reference, laws(p), ratios, &with_contact(0.1), |s| {
         if let Some(k) = s.index {
@@ -332,6 +337,32 @@ fn a_saddle_exit_goes_on_while_its_rounds_make_progress() {
     p.gamma1 = 2.4438;
     p.poisson = Some(0.486);
     every_state_is_an_intersection_free_minimum(&p, &[0.5, 0.3, 0.2]);
+}
+
+#[test]
+fn a_deep_stop_that_stays_a_saddle_is_lowered_again_to_a_minimum() {
+    // Two sets of a deep-deflation scan (thirty-fifth session, N = 100,
+    // stiff films, stops 0.6, 0.3, 0.15, 0.1): at Ṽ = 0.15 the lowering
+    // ends on a crumpled fold's saddle (three and one unstable modes) whose
+    // exit finds only equilibria with more modes or above it. Where a
+    // lowering settles there is chaotic in the last digits of its start:
+    // lowered again from the path state with the path η × (1 + 1e-9) the
+    // first set ends on a minimum, the second needs × (1 + 2e-9) (the first
+    // redraw ends on a one-mode saddle). Every reported state must be a
+    // minimum, intersection-free.
+    let set = |gamma: [f64; 2], bond: f64, density_ratio: f64, wall_angle: f64, radius_depth: [f64; 2], young: f64| {
+        let mut p = params(gamma[1], bond, wall_angle, density_ratio);
+        p.gamma1 = gamma[0];
+        (p.container_radius, p.oil_depth) = (radius_depth[0], radius_depth[1]);
+        p.young = Some([young; 2]);
+        p
+    };
+    let mut first = set([2.5952, 2.8705], 0.6453, 0.7529, 0.2773, [2.844, 3.983], 175.317);
+    first.poisson = Some(0.3);
+    let second = set([2.6497, 2.7986], 0.3805, 1.2308, -0.2948, [4.299, 1.742], 113.574);
+    for p in [first, second] {
+        every_state_is_an_intersection_free_minimum_at(&p, &[0.6, 0.3, 0.15], 100);
+    }
 }
 
 #[test]
