@@ -3,6 +3,7 @@
 //! converges (so a run that stops keeps what it computed) and a short table
 //! of the states.
 
+use crate::assembly::Parameter;
 use crate::config::Problem;
 use crate::evaporation::{self, EvaporationOptions};
 use crate::output::figures::{self, ProfileState};
@@ -34,7 +35,7 @@ pub enum RunError {
         meaning: String,
     },
     /// The evaporation path stopped; the states before it are written.
-    #[error("evaporation path stopped after {done} of {requested} states: {source}")]
+    #[error("evaporation path stopped after {done} of {requested} states: {source}{}", snap_through(source))]
     Evaporation {
         /// States written.
         done: usize,
@@ -49,6 +50,18 @@ pub enum RunError {
     /// A feature the configuration asks for is not available.
     #[error("{0}")]
     Unsupported(String),
+}
+
+/// What a fold of the evaporation path means for the experiment: the
+/// film snaps through (a dynamic jump to another branch, which quasi-static
+/// continuation does not follow); empty for other failures.
+fn snap_through(e: &ContinuationError) -> &'static str {
+    match e {
+        ContinuationError::Fold { parameter: Parameter::DropVolume, .. } => {
+            " — the film snaps through there: no equilibrium of this branch lies below that volume, and the quasi-static path does not follow the jump to another (the branch's last state is in last_converged/)"
+        }
+        _ => "",
+    }
 }
 
 impl RunError {

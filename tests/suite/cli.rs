@@ -315,6 +315,40 @@ fn heavy_drop_past_its_fold_reports_the_critical_bond_number_and_no_shape() {
 }
 
 #[test]
+fn an_evaporation_path_that_folds_says_the_film_snaps_through_and_keeps_the_branchs_last_state() {
+    // A soft film on a nearly sunk drop (a random scan's set, thirty-sixth
+    // session): the paper's model crosses at Ṽ = 0.6 (Γ1 through Γ3 and Γ2
+    // next to the triple line); with contact the branch of equilibria turns
+    // back in Ṽ just above 0.6 (at 0.6026 on 200 elements, 0.6058 on 400):
+    // the film snaps through, which the quasi-static path does not follow.
+    // The error must say so, and the branch's last state must be kept.
+    let dir = tempdir!();
+    let path = dir.join("fold.toml");
+    let text = "gamma1 = 1.3564\ngamma2 = 2.2668\nbond = 2.2765\ndensity_ratio = 1.2635\nwall_angle = 0.3316\n\
+                container_radius = 3.8581\noil_depth = 1.825\nyoung = 11.166\npoisson = 0.776\n\
+                volume_ratios = [0.8, 0.6]\nelements = 200\n[output]\nfigures = false\n";
+    std::fs::write(&path, text).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert_eq!(err.lines().count(), 1, "one error line expected, got:\n{err}");
+    assert!(
+        err.contains("stopped after 1 of 2 states: the branch of equilibria folds back at the drop volume"),
+        "{err}"
+    );
+    assert!(err.contains("snaps through") && err.contains("last_converged/"), "{err}");
+    let fold: f64 = err.split("Ṽ = ").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    assert!((0.6..0.61).contains(&fold), "fold at Ṽ = {fold}");
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(summary["status"], "failed");
+    assert_eq!(summary["states"].as_array().unwrap().len(), 2, "the reference and Ṽ = 0.8");
+    // The last state of the branch lies on its side of the fold, next to it.
+    let last = summary["last_converged"]["volume_ratio"].as_f64().unwrap();
+    assert!(last > fold && last - fold < 1e-4, "last state at Ṽ = {last}, fold at {fold}");
+    assert!(out.join("last_converged/nodes.csv").is_file());
+}
+
+#[test]
 fn a_rerun_into_the_same_directory_leaves_only_its_own_states() {
     let dir = tempdir!();
     let out = dir.join("out");
