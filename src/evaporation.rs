@@ -209,7 +209,8 @@ pub fn evaporate_to_silhouettes(
     let (mut spent, mut reported) = (Stats::default(), 0);
     for round in 1..=SILHOUETTE_ROUNDS {
         let mut all_hit = true;
-        let before = spent.clone();
+        // The earlier rounds' effort, not their paths' snap-throughs.
+        let before = spent.effort();
         let stats = evaporate(reference, laws, &guesses, opts, |s| {
             let mut stats = s.stats.clone();
             stats.absorb(&before);
@@ -225,6 +226,7 @@ pub fn evaporate_to_silhouettes(
                 on_state(CurrentState { stats: &stats, ..s });
             }
         });
+        spent = before;
         spent.absorb(&stats?);
         if reported == targets.len() {
             return Ok(spent);
@@ -274,7 +276,7 @@ fn evaporate_on(
             Ok(stats) => return Ok(stats),
             Err(stats) => {
                 log(|| "  two-level path failed: the path on the full mesh takes over".into());
-                spent = Stats { fallbacks: stats.fallbacks + 1, ..stats };
+                spent = Stats { fallbacks: stats.fallbacks + 1, ..stats.effort() };
             }
         }
     }

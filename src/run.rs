@@ -52,13 +52,14 @@ pub enum RunError {
     Unsupported(String),
 }
 
-/// What a fold of the evaporation path means for the experiment: the
-/// film snaps through (a dynamic jump to another branch, which quasi-static
-/// continuation does not follow); empty for other failures.
+/// What a fold of the evaporation path that stopped it means for the
+/// experiment: the film snaps through (a jump to another branch, which the
+/// path follows unless told not to or no landing converges); empty for
+/// other failures.
 fn snap_through(e: &ContinuationError) -> &'static str {
     match e {
         ContinuationError::Fold { parameter: Parameter::DropVolume, .. } => {
-            " — the film snaps through there: no equilibrium of this branch lies below that volume, and the quasi-static path does not follow the jump to another (the branch's last state is in last_converged/)"
+            " — the film snaps through there: no equilibrium of this branch lies below that volume, and the path did not follow the jump to another (solver.snap_through off, or no landing beyond the fold converged to a minimum; the branch's last state is in last_converged/)"
         }
         _ => "",
     }
@@ -100,6 +101,7 @@ pub fn continuation_settings(problem: &Problem) -> ContinuationSettings {
         max_step: s.max_volume_step,
         path_smoothing: s.path_smoothing.max(s.relaxation_smoothing),
         path_pinning: s.path_pinning.max(s.pinning),
+        snap_through: s.snap_through,
         ..ContinuationSettings::default()
     }
 }
@@ -173,7 +175,8 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
                 &ref_shape,
                 s.stats.newton_iterations - last_iterations,
             )
-            .with_units(problem.dimensional.as_ref());
+            .with_units(problem.dimensional.as_ref())
+            .with_path(s.stats);
             last_iterations = s.stats.newton_iterations;
             if s.index.is_none() {
                 // Where a stopped path got to: written aside, for diagnosis.
@@ -320,6 +323,15 @@ pub fn table(summary: &Summary) -> String {
                 None => "?".to_string(),
             }
         );
+    }
+    // The snap-throughs of the path (each state lists those before it).
+    if let Some(last) = summary.states.last() {
+        for snap in &last.snap_throughs {
+            out += &format!(
+                "the film snaps through at Ṽ = {:.6} (the branch folds back) and lands on another branch at Ṽ = {:.6}\n",
+                snap.fold, snap.landed
+            );
+        }
     }
     out
 }

@@ -128,6 +128,9 @@ pub struct SolverSettings {
     /// curve has 200 to 399, on 25 without contact up to the stop, where
     /// the full mesh switches contact on.
     pub two_level: bool,
+    /// Follow the evaporation path through a fold of its branch, where the
+    /// film snaps through to another (`false`: the path stops there).
+    pub snap_through: bool,
 }
 
 impl Default for SolverSettings {
@@ -149,6 +152,7 @@ impl Default for SolverSettings {
             initial_volume_step: e.continuation.initial_step,
             max_volume_step: e.continuation.max_step,
             two_level: e.two_level,
+            snap_through: e.continuation.snap_through,
         }
     }
 }

@@ -173,6 +173,10 @@ pub struct StateRecord {
     pub unstable_modes: Option<usize>,
     /// Contact report (null when the run has no non-penetration).
     pub contact: Option<crate::state::ContactReport>,
+    /// The folds of the branch the path passed by a snap-through on its
+    /// way from Ṽ = 1 to this state: each fold's Ṽ* and where the film
+    /// landed (empty for a path that follows one branch throughout).
+    pub snap_throughs: Vec<crate::solver::continuation::SnapThrough>,
     /// The scalars in the units of a `[dimensional]` input (absent
     /// without one).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -250,6 +254,7 @@ impl StateOutput {
             crossings,
             unstable_modes: state::unstable_modes(model, x),
             contact: contact.map(|c| c.0),
+            snap_throughs: Vec::new(),
             in_units: None,
             regimes,
             area_fraction,
@@ -264,6 +269,13 @@ impl StateOutput {
     pub fn with_units(mut self, dimensional: Option<&Dimensional>) -> Self {
         self.record.in_units = dimensional.map(|d| d.in_units(&self.record.scalars));
         self.scales = dimensional.map(Dimensional::scales);
+        self
+    }
+
+    /// The record with the path's snap-throughs up to it (from the
+    /// continuation's `stats`).
+    pub fn with_path(mut self, stats: &crate::solver::continuation::Stats) -> Self {
+        self.record.snap_throughs = stats.snaps.clone();
         self
     }
 

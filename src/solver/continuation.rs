@@ -118,6 +118,10 @@ pub struct ContinuationSettings {
     /// predictor aim at the target (the cheap route, which a reference
     /// solve retries with more steps where it ends on a saddle).
     pub arclength_steps: usize,
+    /// Follow a membrane path through a fold of its branch in the drop
+    /// volume, where the film snaps through ([`Continuation::snap_through`]);
+    /// `false` ends the path there with [`ContinuationError::Fold`].
+    pub snap_through: bool,
 }
 
 impl Default for ContinuationSettings {
@@ -136,6 +140,7 @@ impl Default for ContinuationSettings {
             contact_stage_factor: 1000.0,
             joint_final_stage: true,
             arclength_steps: 1,
+            snap_through: true,
         }
     }
 }
@@ -163,6 +168,9 @@ pub struct Stats {
     /// Lowerings of a stop run again because it stayed a saddle
     /// (`Continuation::relower_saddle`).
     pub saddle_retries: usize,
+    /// The folds the path passed by a snap-through, in order (a record of
+    /// the path, not an effort: [`Stats::effort`] leaves it out).
+    pub snaps: Vec<SnapThrough>,
     /// Rescues that converged only with the line-search filter's memory
     /// ([`NewtonSettings::remember`]).
     pub memory_rescues: usize,
@@ -189,8 +197,32 @@ impl Stats {
         self.stage_retries += other.stage_retries;
         self.memory_rescues += other.memory_rescues;
         self.saddle_retries += other.saddle_retries;
+        self.snaps.extend_from_slice(&other.snaps);
+    }
+
+    /// The effort alone, without the record of a path's snap-throughs: for
+    /// the effort of an attempt whose states are not reported (a failed
+    /// two-level path, an earlier round).
+    pub fn effort(&self) -> Stats {
+        Stats { snaps: Vec::new(), ..self.clone() }
     }
 }
+
+/// A fold of a membrane path's branch in the drop volume passed by a
+/// snap-through ([`Continuation::snap_through`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SnapThrough {
+    /// Ṽ* of the fold: no state of the branch lies beyond.
+    pub fold: f64,
+    /// Ṽ where the film landed on another branch (a minimum).
+    pub landed: f64,
+}
+
+/// Distances in Ṽ beyond a fold at which a snap-through lands, tried in
+/// turn ([`Continuation::snap_through`]): just beyond, the projected flow
+/// creeps through the fold's ghost (at 1e-3 and 2.6e-3 a soft-film fold
+/// took more than 3000 iterations, 327 at 5e-3, 33 at 0.01, 78 at 0.03).
+pub const SNAP_JUMPS: [f64; 2] = [0.01, 0.03];
 
 /// Why a continuation ended short of its target.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -1024,8 +1056,12 @@ impl Continuation {
         model.set_pinning(path_pinning);
         // Failures are retried with the path pinning perturbed ([`Retries::perturb`]).
         let mut retries = Retries { used: 0, path_pinning, final_pinning };
+        // The direction of the path (Ṽ falls as the drop evaporates): a fold
+        // met going back to a stop a snap-through landed beyond is not
+        // followed (the other branch's own turn: hysteresis).
+        let evaporating = stops.first().map_or(0.0, |&s| (s - model.physics.get(param)).signum());
         for (k, &stop) in stops.iter().enumerate() {
-            let mut arc_tried = false;
+            let (mut arc_tried, mut snapped) = (false, false);
             loop {
                 let t = model.physics.get(param);
                 if t == stop {
@@ -1117,6 +1153,26 @@ impl Continuation {
                                     previous = None;
                                     step = settings.initial_step;
                                     continue;
+                                }
+                                Err(ContinuationError::Fold { critical, .. })
+                                    if settings.snap_through
+                                        && !snapped
+                                        && param == Parameter::DropVolume
+                                        && dir == evaporating
+                                        && matches!(model.caps, Caps::Membrane { .. }) =>
+                                {
+                                    // The film snaps through: the path goes on from where it
+                                    // lands (back to this stop if it landed beyond it).
+                                    let from = self.last_branch_point.take().unwrap_or_else(|| (x.clone(), t));
+                                    snapped = true;
+                                    if let Some((xs, landed)) = self.snap_through(model, param, critical, from) {
+                                        self.stats.snaps.push(SnapThrough { fold: critical, landed });
+                                        *x = xs;
+                                        (previous, step, arc_tried) = (None, settings.initial_step, false);
+                                        continue;
+                                    }
+                                    model.physics.set(param, t);
+                                    return Err(ContinuationError::Fold { parameter: param, critical });
                                 }
                                 Err(fold @ ContinuationError::Fold { .. }) => return Err(fold),
                                 Err(_) => {}
@@ -1372,6 +1428,55 @@ impl Continuation {
         model.set_pinning(to.1);
         self.restart(model, xr);
         false
+    }
+
+    /// Follow the film through a fold of its branch at Ṽ* = `critical`
+    /// (approached from the branch's last point `from`, state and
+    /// parameter): beyond the fold no state of the branch exists, and the
+    /// film jumps to another — a snap-through, which a quasi-static path
+    /// cannot follow along the branch. The parameter is set [`SNAP_JUMPS`]
+    /// beyond the fold and the state relaxed by a gradient flow with exact
+    /// constraint rows ([`NewtonSettings::exact_constraints`]: the relaxed
+    /// rows' pseudo-time steps need not descend the merit, and their flow
+    /// stalls next to a fold), as long as a rescue; the first landing that
+    /// converges to a minimum (no unstable mode) is returned with its
+    /// parameter value. `None` (the model at `from`'s parameter) where none
+    /// does.
+    pub fn snap_through(
+        &mut self,
+        model: &mut Model,
+        param: Parameter,
+        critical: f64,
+        (start, t): (Vec<f64>, f64),
+    ) -> Option<(Vec<f64>, f64)> {
+        let dir = (critical - t).signum();
+        let flow = NewtonSettings {
+            exact_constraints: true,
+            initial_time_step: self.settings.newton.fallback_time_step,
+            max_iterations: self.settings.rescue_iterations,
+            ..self.settings.newton.clone()
+        };
+        // Never beyond half the way to zero volume.
+        for jump in SNAP_JUMPS.map(|j| j.min(0.5 * critical.abs())) {
+            let landing = critical + dir * jump;
+            let mut x = start.clone();
+            model.physics.set(param, landing);
+            self.restart(model, &x);
+            let r = self.solve_with(model, &mut x, &flow);
+            let modes = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &x));
+            log(|| {
+                format!(
+                    "  snap-through at {param} = {critical:.6} to {landing:.6}: {:?}, {modes:?} unstable modes",
+                    r.as_ref().map(|r| r.iterations)
+                )
+            });
+            if modes == Some(0) {
+                return Some((x, landing));
+            }
+        }
+        model.physics.set(param, t);
+        self.restart(model, &start);
+        None
     }
 
     /// One Newton correction of the volume constraints alone at `x`

@@ -144,6 +144,13 @@ pub struct NewtonSettings {
     /// iterations.
     #[serde(skip)]
     pub remember: bool,
+    /// Keep the linearised constraint rows exact in pseudo-time steps (the
+    /// factored matrix relaxes them; the Woodbury formula removes that, m
+    /// more solves for m constraints): a small step is then the gradient
+    /// flow projected onto the constraints, a descent of the merit, which
+    /// the relaxed rows' steps need not be. For following a snap-through.
+    #[serde(skip)]
+    pub exact_constraints: bool,
 }
 
 impl Default for NewtonSettings {
@@ -157,6 +164,7 @@ impl Default for NewtonSettings {
             descent_only: false,
             min_time_step: 1e-10,
             remember: false,
+            exact_constraints: false,
         }
     }
 }
@@ -353,13 +361,30 @@ impl Newton {
                 self.trial_cleared = true;
                 solved
             });
+            let exact = settings.exact_constraints && dt.is_finite();
+            let solved = match solved {
+                Ok(()) if exact => {
+                    let mut dx = std::mem::take(&mut self.dx);
+                    let r = self.unrelax(sys, dt, &mut dx);
+                    self.dx = dx;
+                    r.ok_or(LinearError::Singular(self.dx.len()))
+                }
+                r => r,
+            };
             let accepted = match solved {
                 Err(LinearError::Backend(e)) => return Err(NewtonError::Linear(LinearError::Backend(e))),
                 Err(e) => {
                     last_reason = e.to_string();
                     None
                 }
-                Ok(()) => match self.line_search(sys, x, dt, &past, settings, &mut last_reason) {
+                Ok(()) => match self.line_search(
+                    sys,
+                    x,
+                    if exact { f64::INFINITY } else { dt },
+                    &past,
+                    settings,
+                    &mut last_reason,
+                ) {
                     Ok(accepted) => accepted,
                     Err(()) => return Err(NewtonError::Blocked { iteration: it, residual: res }),
                 },
@@ -522,24 +547,10 @@ impl Newton {
         let cons = sys.multipliers();
         constraint_rhs(&self.f_trial, cons, &mut self.soc);
         self.lu.solve(&mut self.soc).ok()?;
-        let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
-        if relax > 0.0 {
-            // (A + relax·UUᵀ)⁻¹ r = y − Z (I/relax + UᵀZ)⁻¹ Uᵀy with
-            // y = A⁻¹r, Z = A⁻¹U, U the multipliers' unit columns.
-            let m = cons.len();
-            let mut z = vec![vec![0.0; x.len()]; m];
-            for (zj, &k) in z.iter_mut().zip(cons) {
-                zj[k] = 1.0;
-                self.lu.solve(zj).ok()?;
-            }
-            let capacitance =
-                nalgebra::DMatrix::from_fn(m, m, |i, j| z[j][cons[i]] + if i == j { 1.0 / relax } else { 0.0 });
-            let uy = nalgebra::DVector::from_iterator(m, cons.iter().map(|&k| self.soc[k]));
-            let w = capacitance.lu().solve(&uy)?;
-            for (zj, wj) in z.iter().zip(w.iter()) {
-                self.soc.iter_mut().zip(zj).for_each(|(s, z)| *s -= wj * z);
-            }
-        }
+        let mut soc = std::mem::take(&mut self.soc);
+        let unrelaxed = self.unrelax(sys, dt, &mut soc);
+        self.soc = soc;
+        unrelaxed?;
         self.soc.iter_mut().zip(&self.dx).for_each(|(s, d)| *s += alpha * d);
         if sys.step_limit(x, &self.soc) < 1.0 {
             return None;
@@ -548,6 +559,32 @@ impl Newton {
             *t = xi + si;
         }
         sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)).ok()
+    }
+
+    /// `y` = A⁻¹r solved with the factors of a pseudo-time step at `dt`,
+    /// which relax the constraint rows by −(w/Δt) on the multipliers'
+    /// diagonal, turned into (A + (w/Δt)·UUᵀ)⁻¹ r, the solution with the
+    /// exact rows (U the multipliers' unit columns): y − Z (I Δt/w + UᵀZ)⁻¹
+    /// Uᵀy with Z = A⁻¹U (Woodbury; m solves). Nothing to do at Δt = ∞.
+    fn unrelax(&mut self, sys: &impl System, dt: f64, y: &mut [f64]) -> Option<()> {
+        let cons = sys.multipliers();
+        let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
+        if relax > 0.0 {
+            let m = cons.len();
+            let mut z = vec![vec![0.0; y.len()]; m];
+            for (zj, &k) in z.iter_mut().zip(cons) {
+                zj[k] = 1.0;
+                self.lu.solve(zj).ok()?;
+            }
+            let capacitance =
+                nalgebra::DMatrix::from_fn(m, m, |i, j| z[j][cons[i]] + if i == j { 1.0 / relax } else { 0.0 });
+            let uy = nalgebra::DVector::from_iterator(m, cons.iter().map(|&k| y[k]));
+            let w = capacitance.lu().solve(&uy)?;
+            for (zj, wj) in z.iter().zip(w.iter()) {
+                y.iter_mut().zip(zj).for_each(|(s, z)| *s -= wj * z);
+            }
+        }
+        Some(())
     }
 
     /// The Newton correction of the constraints alone at `x`: s with
@@ -949,6 +986,58 @@ mod tests {
         newton.lu.solve(&mut relaxed).unwrap();
         let partial = (exact * nalgebra::Vector3::from_column_slice(&relaxed))[2];
         assert!((partial + f_c).abs() > 1e-3 * f_c.abs(), "{partial} against {}", -f_c);
+    }
+
+    #[test]
+    fn an_exact_constraint_step_solves_the_unrelaxed_rows_and_descends_the_merit() {
+        // Off the circle (|z| = 1.1, the constraint violated) a pseudo-time
+        // step with exact constraint rows must solve (J + M/Δt) δ = −F with
+        // the row of c unrelaxed — the linearised violation removed in one
+        // step — which the relaxed rows' step does not; and the first
+        // iterate of a solve with `exact_constraints` is that step (or a
+        // fraction of it) and lowers the ℓ1 merit.
+        let sys = Maratos::new(1.0);
+        let dt = 0.05;
+        let z0 = [1.1 * 0.7f64.cos(), 1.1 * 0.7f64.sin(), 0.5];
+        let f0 = Maratos::residual(&z0);
+        let mut exact = Maratos::jacobian(&z0);
+        exact[(0, 0)] += 1.0 / dt;
+        exact[(1, 1)] += 1.0 / dt;
+        let step = exact.lu().solve(&-nalgebra::Vector3::from(f0)).unwrap();
+        let mut newton = Newton::new(&sys);
+        let mut mat = vec![0.0; sys.pattern.nnz()];
+        sys.evaluate(&z0, &mut newton.f, Some(&mut mat)).unwrap();
+        sys.add_metric(&mut mat, 1.0 / dt);
+        newton.lu.factor(&mat).unwrap();
+        let mut relaxed: Vec<f64> = f0.iter().map(|f| -f).collect();
+        newton.lu.solve(&mut relaxed).unwrap();
+        let mut unrelaxed = relaxed.clone();
+        newton.unrelax(&sys, dt, &mut unrelaxed).unwrap();
+        for (a, b) in unrelaxed.iter().zip(step.iter()) {
+            assert!((a - b).abs() < 1e-12, "{unrelaxed:?} against {step:?}");
+        }
+        let row = |d: &[f64]| (exact * nalgebra::Vector3::from_column_slice(d))[2];
+        assert!((row(&unrelaxed) + f0[2]).abs() < 1e-12, "exact row {} against {}", row(&unrelaxed), -f0[2]);
+        assert!((row(&relaxed) + f0[2]).abs() > 1e-2 * f0[2].abs(), "the relaxed step removes the violation too");
+        // One iteration of a solve at that Δt.
+        let settings = NewtonSettings {
+            exact_constraints: true,
+            initial_time_step: dt,
+            max_iterations: 1,
+            tolerance: 1e-300,
+            ..NewtonSettings::default()
+        };
+        let mut z = z0.to_vec();
+        assert!(newton.solve(&sys, &mut z, &settings).is_err());
+        let moved: Vec<f64> = z.iter().zip(&z0).map(|(a, b)| a - b).collect();
+        let alpha = moved[0] / step[0];
+        assert!(alpha > 0.0 && alpha <= 1.0 + 1e-12, "α = {alpha}");
+        for (m, d) in moved.iter().zip(step.iter()) {
+            assert!((m - alpha * d).abs() < 1e-12, "{moved:?} is not α·{step:?}");
+        }
+        let mu = 2.0 * (z0[2] + step[2]).abs() + 1.0;
+        let merit = |z: &[f64]| Maratos::potential(z) + mu * Maratos::residual(z)[2].abs();
+        assert!(merit(&z) < merit(&z0), "merit {} not below {}", merit(&z), merit(&z0));
     }
 
     /// A semismooth two-cycle: minimise Π(u) + w²/2 subject to w = 0

@@ -352,7 +352,8 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
         |s| {
             last = Some(
                 StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, s.stats.newton_iterations)
-                    .with_units(problem.dimensional.as_ref()),
+                    .with_units(problem.dimensional.as_ref())
+                    .with_path(s.stats),
             );
         },
     );
@@ -394,6 +395,8 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     row.insert("q".into(), r.scalars.q.into());
     row.insert("triple_r".into(), r.scalars.triple_line.r.into());
     row.insert("triple_z".into(), r.scalars.triple_line.z.into());
+    let folds: Vec<String> = r.snap_throughs.iter().map(|s| format!("{:.6}", s.fold)).collect();
+    row.insert("snap_throughs".into(), folds.join(";").into());
     if let Some(u) = &r.in_units {
         row.insert("p_pa".into(), u.p_pa.into());
         row.insert("q_pa".into(), u.q_pa.into());
@@ -428,6 +431,7 @@ pub fn table_columns(dimensional: bool) -> Vec<String> {
     if dimensional {
         cols.extend(["p_pa", "q_pa", "triple_r_mm", "triple_z_mm"]);
     }
+    cols.push("snap_throughs");
     let mut cols: Vec<String> = cols.iter().map(|s| s.to_string()).collect();
     for cap in ["gamma1", "gamma2"] {
         for regime in crate::energy::membrane::Regime::ALL {

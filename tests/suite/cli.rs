@@ -315,36 +315,68 @@ fn heavy_drop_past_its_fold_reports_the_critical_bond_number_and_no_shape() {
 }
 
 #[test]
-fn an_evaporation_path_that_folds_says_the_film_snaps_through_and_keeps_the_branchs_last_state() {
+fn an_evaporation_path_through_a_fold_follows_the_film_as_it_snaps_through() {
     // A soft film on a nearly sunk drop (a random scan's set, thirty-sixth
     // session): the paper's model crosses at Ṽ = 0.6 (Γ1 through Γ3 and Γ2
     // next to the triple line); with contact the branch of equilibria turns
-    // back in Ṽ just above 0.6 (at 0.6026 on 200 elements, 0.6058 on 400):
-    // the film snaps through, which the quasi-static path does not follow.
-    // The error must say so, and the branch's last state must be kept.
+    // back in Ṽ just above 0.6 (at 0.6026 on 200 elements, 0.6058 on 400),
+    // Γ1 slack from the axis to the triple line: the film snaps through
+    // onto a branch where Γ1 folds onto itself and rests on the oil
+    // surface. The path must follow it — land beyond the fold on a minimum,
+    // come back up to the stop at 0.6 and go on to 0.4, every state an
+    // intersection-free minimum with the snap-through recorded — and with
+    // `snap_through = false` stop at the fold, say so and keep the branch's
+    // last state.
     let dir = tempdir!();
-    let path = dir.join("fold.toml");
     let text = "gamma1 = 1.3564\ngamma2 = 2.2668\nbond = 2.2765\ndensity_ratio = 1.2635\nwall_angle = 0.3316\n\
                 container_radius = 3.8581\noil_depth = 1.825\nyoung = 11.166\npoisson = 0.776\n\
-                volume_ratios = [0.8, 0.6]\nelements = 200\n[output]\nfigures = false\n";
-    std::fs::write(&path, text).unwrap();
-    let out = dir.join("out");
-    let (code, _, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+                volume_ratios = [0.8, 0.6, 0.4]\nelements = 200\n[output]\nfigures = false\n";
+    let run = |name: &str, text: &str| {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = dir.join(name);
+        let (code, stdout, err) = floatdrop(&["solve", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        (code, stdout, err, read_json(&out.join("summary.json")), out)
+    };
+    let (code, stdout, err, summary, _) = run("snaps", text);
+    assert_eq!(code, 0, "{err}");
+    let states = summary["states"].as_array().unwrap();
+    assert_eq!(states.len(), 4);
+    for s in &states[1..] {
+        let v = s["volume_ratio"].as_f64().unwrap();
+        assert_eq!(s["admissible"], true, "Ṽ = {v} crosses");
+        assert_eq!(s["unstable_modes"], 0, "Ṽ = {v} is not a minimum");
+        let snaps = s["snap_throughs"].as_array().unwrap();
+        assert_eq!(snaps.len(), usize::from(v < 0.7), "Ṽ = {v}: {snaps:?}");
+        if let Some(snap) = snaps.first() {
+            let (fold, landed) = (snap["fold"].as_f64().unwrap(), snap["landed"].as_f64().unwrap());
+            assert!((0.6..0.61).contains(&fold), "fold at Ṽ = {fold}");
+            assert!((fold - landed - floatdrop::solver::continuation::SNAP_JUMPS[0]).abs() < 1e-12, "{landed}");
+        }
+    }
+    assert!(stdout.contains("the film snaps through at Ṽ = 0.60"), "{stdout}");
+    // The branch before the fold and the one the film lands on differ:
+    // Γ1 has no taut band at the fold, and a taut one at Ṽ = 0.6.
+    let taut = |s: &serde_json::Value| s["regimes"]["gamma1"].as_array().unwrap().iter().any(|r| r["regime"] == "taut");
+    assert!(taut(&states[2]));
+
+    let (code, _, err, summary, out) = run("stops", &format!("{text}[solver]\nsnap_through = false\n"));
     assert_ne!(code, 0);
     assert_eq!(err.lines().count(), 1, "one error line expected, got:\n{err}");
     assert!(
-        err.contains("stopped after 1 of 2 states: the branch of equilibria folds back at the drop volume"),
+        err.contains("stopped after 1 of 3 states: the branch of equilibria folds back at the drop volume"),
         "{err}"
     );
     assert!(err.contains("snaps through") && err.contains("last_converged/"), "{err}");
     let fold: f64 = err.split("Ṽ = ").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
     assert!((0.6..0.61).contains(&fold), "fold at Ṽ = {fold}");
-    let summary = read_json(&out.join("summary.json"));
     assert_eq!(summary["status"], "failed");
     assert_eq!(summary["states"].as_array().unwrap().len(), 2, "the reference and Ṽ = 0.8");
     // The last state of the branch lies on its side of the fold, next to it.
-    let last = summary["last_converged"]["volume_ratio"].as_f64().unwrap();
-    assert!(last > fold && last - fold < 1e-4, "last state at Ṽ = {last}, fold at {fold}");
+    let last = &summary["last_converged"];
+    let v = last["volume_ratio"].as_f64().unwrap();
+    assert!(v > fold && v - fold < 1e-4, "last state at Ṽ = {v}, fold at {fold}");
+    assert!(!taut(last), "Γ1 at the fold: {}", last["regimes"]["gamma1"]);
     assert!(out.join("last_converged/nodes.csv").is_file());
 }
 
