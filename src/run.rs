@@ -9,7 +9,7 @@ use crate::evaporation::{self, EvaporationOptions};
 use crate::output::figures::{self, ProfileState};
 use crate::output::{OutputError, StateKind, StateOutput, Summary};
 use crate::reference::{self, ReferenceError, ReferenceOptions};
-use crate::solver::continuation::{ContinuationError, ContinuationSettings};
+use crate::solver::continuation::{BranchEnd, ContinuationError, ContinuationSettings};
 use std::path::Path;
 
 /// Why a run stopped.
@@ -327,10 +327,16 @@ pub fn table(summary: &Summary) -> String {
     // The snap-throughs of the path (each state lists those before it).
     if let Some(last) = summary.states.last() {
         for snap in &last.snap_throughs {
-            out += &format!(
-                "the film snaps through at Ṽ = {:.6} (the branch folds back) and lands on another branch at Ṽ = {:.6}\n",
-                snap.fold, snap.landed
-            );
+            out += &match snap.cause {
+                BranchEnd::Fold => format!(
+                    "the film snaps through at Ṽ = {:.6} (the branch folds back) and lands on another branch at Ṽ = {:.6}\n",
+                    snap.at, snap.landed
+                ),
+                BranchEnd::Stall => format!(
+                    "the path stalls at Ṽ = {:.6} (no state beyond by continuation: an unresolved fold or a stall) and goes on from a minimum at Ṽ = {:.6}\n",
+                    snap.at, snap.landed
+                ),
+            };
         }
     }
     out

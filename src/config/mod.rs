@@ -129,7 +129,8 @@ pub struct SolverSettings {
     /// the full mesh switches contact on.
     pub two_level: bool,
     /// Follow the evaporation path through a fold of its branch, where the
-    /// film snaps through to another (`false`: the path stops there).
+    /// film snaps through to another, and past a point where it stalls for
+    /// good, from a minimum beyond (`false`: the path stops there).
     pub snap_through: bool,
 }
 

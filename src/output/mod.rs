@@ -173,9 +173,10 @@ pub struct StateRecord {
     pub unstable_modes: Option<usize>,
     /// Contact report (null when the run has no non-penetration).
     pub contact: Option<crate::state::ContactReport>,
-    /// The folds of the branch the path passed by a snap-through on its
-    /// way from Ṽ = 1 to this state: each fold's Ṽ* and where the film
-    /// landed (empty for a path that follows one branch throughout).
+    /// Where the path's branch ended on its way from Ṽ = 1 to this state
+    /// and it went on from a landing beyond: a fold (the film snaps
+    /// through) or a stall, with the Ṽ of each and of its landing (empty
+    /// for a path that follows one branch throughout).
     pub snap_throughs: Vec<crate::solver::continuation::SnapThrough>,
     /// The scalars in the units of a `[dimensional]` input (absent
     /// without one).

@@ -119,8 +119,10 @@ pub struct ContinuationSettings {
     /// solve retries with more steps where it ends on a saddle).
     pub arclength_steps: usize,
     /// Follow a membrane path through a fold of its branch in the drop
-    /// volume, where the film snaps through ([`Continuation::snap_through`]);
-    /// `false` ends the path there with [`ContinuationError::Fold`].
+    /// volume, where the film snaps through, and past a point where it
+    /// stalls for good ([`Continuation::snap_through`]); `false` ends the
+    /// path there with [`ContinuationError::Fold`] or
+    /// [`ContinuationError::Failed`].
     pub snap_through: bool,
 }
 
@@ -208,14 +210,29 @@ impl Stats {
     }
 }
 
-/// A fold of a membrane path's branch in the drop volume passed by a
-/// snap-through ([`Continuation::snap_through`]).
+/// Where a membrane path could not go on along its branch in the drop
+/// volume and went on from a landing beyond ([`Continuation::snap_through`]).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SnapThrough {
-    /// Ṽ* of the fold: no state of the branch lies beyond.
-    pub fold: f64,
-    /// Ṽ where the film landed on another branch (a minimum).
+    /// Ṽ where the branch ended: a fold's Ṽ*, or where the path stalled.
+    pub at: f64,
+    /// Ṽ of the landing (a minimum).
     pub landed: f64,
+    /// Why the branch ended there.
+    pub cause: BranchEnd,
+}
+
+/// Why a path's branch ended ([`SnapThrough`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BranchEnd {
+    /// Pseudo-arclength found the branch turning back: no state of it lies
+    /// beyond, and the film snaps through to another.
+    Fold,
+    /// Every step beyond failed, pseudo-arclength and the retries too: a
+    /// fold the probe did not resolve (the systematic stalls examined were
+    /// turning points, docs/method.md §5) or a stall of the solver.
+    Stall,
 }
 
 /// Distances in Ṽ beyond a fold at which a snap-through lands, tried in
@@ -1165,8 +1182,12 @@ impl Continuation {
                                     // lands (back to this stop if it landed beyond it).
                                     let from = self.last_branch_point.take().unwrap_or_else(|| (x.clone(), t));
                                     snapped = true;
-                                    if let Some((xs, landed)) = self.snap_through(model, param, critical, from) {
-                                        self.stats.snaps.push(SnapThrough { fold: critical, landed });
+                                    if let Some((xs, landed)) = self.snap_through(model, param, critical, dir, from) {
+                                        self.stats.snaps.push(SnapThrough {
+                                            at: critical,
+                                            landed,
+                                            cause: BranchEnd::Fold,
+                                        });
                                         *x = xs;
                                         (previous, step, arc_tried) = (None, settings.initial_step, false);
                                         continue;
@@ -1183,6 +1204,23 @@ impl Continuation {
                                 log(|| format!("  path stalled at {t}: retried with path η × {factor}"));
                                 (step, arc_tried, previous) = (settings.initial_step, false, None);
                                 continue;
+                            }
+                            // Stalled for good: the path goes on from a landing
+                            // beyond, as from a fold (the stall may be one).
+                            if settings.snap_through
+                                && !snapped
+                                && param == Parameter::DropVolume
+                                && dir == evaporating
+                                && matches!(model.caps, Caps::Membrane { .. })
+                            {
+                                snapped = true;
+                                if let Some((xs, landed)) = self.snap_through(model, param, t, dir, (x.clone(), t)) {
+                                    self.stats.snaps.push(SnapThrough { at: t, landed, cause: BranchEnd::Stall });
+                                    *x = xs;
+                                    (previous, step, arc_tried) = (None, settings.initial_step, false);
+                                    continue;
+                                }
+                                model.physics.set(param, t);
                             }
                             return Err(ContinuationError::Failed {
                                 parameter: param,
@@ -1441,15 +1479,17 @@ impl Continuation {
     /// stalls next to a fold), as long as a rescue; the first landing that
     /// converges to a minimum (no unstable mode) is returned with its
     /// parameter value. `None` (the model at `from`'s parameter) where none
-    /// does.
+    /// does. Also from a point where the path stalled for good (`critical`
+    /// its parameter, `dir` the path's direction): such stalls examined
+    /// were turning points the pseudo-arclength probe did not resolve.
     pub fn snap_through(
         &mut self,
         model: &mut Model,
         param: Parameter,
         critical: f64,
+        dir: f64,
         (start, t): (Vec<f64>, f64),
     ) -> Option<(Vec<f64>, f64)> {
-        let dir = (critical - t).signum();
         let flow = NewtonSettings {
             exact_constraints: true,
             initial_time_step: self.settings.newton.fallback_time_step,

@@ -349,7 +349,8 @@ fn an_evaporation_path_through_a_fold_follows_the_film_as_it_snaps_through() {
         let snaps = s["snap_throughs"].as_array().unwrap();
         assert_eq!(snaps.len(), usize::from(v < 0.7), "Ṽ = {v}: {snaps:?}");
         if let Some(snap) = snaps.first() {
-            let (fold, landed) = (snap["fold"].as_f64().unwrap(), snap["landed"].as_f64().unwrap());
+            assert_eq!(snap["cause"], "fold");
+            let (fold, landed) = (snap["at"].as_f64().unwrap(), snap["landed"].as_f64().unwrap());
             assert!((0.6..0.61).contains(&fold), "fold at Ṽ = {fold}");
             assert!((fold - landed - floatdrop::solver::continuation::SNAP_JUMPS[0]).abs() < 1e-12, "{landed}");
         }

@@ -7,7 +7,7 @@ use floatdrop::assembly::Model;
 use floatdrop::evaporation::{ContactOptions, EvaporationOptions, evaporate, laws};
 use floatdrop::geometry::{Point, Shape};
 use floatdrop::reference::{ReferenceOptions, solve};
-use floatdrop::solver::continuation::Stats;
+use floatdrop::solver::continuation::{BranchEnd, ContinuationError, SNAP_JUMPS, Stats};
 use floatdrop::state;
 use std::f64::consts::PI;
 
@@ -363,6 +363,40 @@ fn a_deep_stop_that_stays_a_saddle_is_lowered_again_to_a_minimum() {
     for p in [first, second] {
         every_state_is_an_intersection_free_minimum_at(&p, &[0.6, 0.3, 0.15], 100);
     }
+}
+
+#[test]
+fn a_path_that_stalls_for_good_goes_on_from_a_minimum_beyond_the_stall() {
+    // The soft-film set whose branch turns back at Ṽ = 0.6026 on 200
+    // elements (the CLI's snap-through test) passes that turn on 100 and
+    // stalls at Ṽ = 0.4316: every step beyond fails, and pseudo-arclength
+    // and the retries do not pass either (with the stops 0.8, 0.6, 0.4: the
+    // stops set the steps, and whether a path stalls is chaotic in them —
+    // with 0.5, 0.4, 0.3 it passes). With `snap_through` the path goes on
+    // from a minimum 0.01 beyond the stall (a projected gradient flow, as
+    // from a fold, recorded as a stall) to 0.4; without it the path stops.
+    let mut p = params(2.2668, 2.2765, 0.3316, 1.2635);
+    (p.gamma1, p.container_radius, p.oil_depth) = (1.3564, 3.8581, 1.825);
+    (p.young, p.poisson) = (Some([11.166; 2]), Some(0.776));
+    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
+    let ratios = [0.8, 0.6, 0.4];
+    let mut states = Vec::new();
+    let stats = evaporate(&reference, laws(&p), &ratios, &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            let shape = s.model.layout.shape(s.x);
+            states.push((brute_force_crossings(&shape), state::unstable_modes(s.model, s.x), s.stats.snaps.len()));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("(crossings, unstable modes, jumps before): {states:?}; {:?}", stats.snaps);
+    assert_eq!(states, [(0, Some(0), 0), (0, Some(0), 0), (0, Some(0), 1)]);
+    let [jump] = stats.snaps[..] else { panic!("one jump expected: {:?}", stats.snaps) };
+    assert_eq!(jump.cause, BranchEnd::Stall);
+    assert!((0.42..0.44).contains(&jump.at) && (jump.at - jump.landed - SNAP_JUMPS[0]).abs() < 1e-12, "{jump:?}");
+    let mut stops = with_contact(0.1);
+    stops.continuation.snap_through = false;
+    let e = evaporate(&reference, laws(&p), &ratios, &stops, |_| {}).expect_err("without snap-through it stalls");
+    assert!(matches!(e, ContinuationError::Failed { reached, .. } if (reached - jump.at).abs() < 1e-9), "{e}");
 }
 
 #[test]
