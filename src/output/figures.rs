@@ -259,8 +259,13 @@ pub fn draw_profiles<DB: DrawingBackend>(
     let view = view.unwrap_or_else(|| View::symmetric(container_radius * 1.02, z_range(states)));
     let ((r0, r1), (z0, z1)) = (view.r, view.z);
     let r = container_radius;
+    // A long title (a sweep panel's axis values and notes) in a smaller
+    // font rather than cut at the panel's edges (≈ 0.55 em per character).
+    let width = area.dim_in_pixel().0.saturating_sub(24) as f64;
+    let fit = (width / (0.55 * title.chars().count().max(1) as f64)).floor() as u32;
+    let size = (if legend { 22 } else { 16 }).min(fit).max(10);
     let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", if legend { 22 } else { 16 }))
+        .caption(title, ("sans-serif", size))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(48)

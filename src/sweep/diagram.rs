@@ -244,6 +244,18 @@ fn draw_panel<DB: DrawingBackend>(
             if let Some(k) = rec.row.get("unstable_modes").and_then(|v| v.as_u64()).filter(|k| *k > 0) {
                 title += &format!(" — SADDLE ({k} unstable)");
             }
+            // Where the path left its branch (a fold's snap-through, a stall).
+            if let Some(jumps) = rec.row.get("snap_throughs").and_then(|v| v.as_str()).filter(|j| !j.is_empty()) {
+                for jump in jumps.split(';') {
+                    let (cause, at) = jump.split_once(':').unwrap_or(("", jump));
+                    let at: f64 = at.parse().unwrap_or(f64::NAN);
+                    title += &if cause == "fold" {
+                        format!(" — snapped at V/V₀ = {at:.3}")
+                    } else {
+                        format!(" — jumped a stall at V/V₀ = {at:.3}")
+                    };
+                }
+            }
             // A [dimensional] sweep's panels in mm: its points' ℓ differ.
             let unit = sweep.is_dimensional().then_some("mm");
             let panel = p.panel().scaled(length_scale(rec));

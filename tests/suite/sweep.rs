@@ -286,3 +286,33 @@ fn a_sweep_of_measured_inputs_tabulates_every_point_in_its_own_units() {
     // A non-dimensional sweep has none of these columns.
     assert!(!floatdrop::sweep::table_columns(false).iter().any(|c| c.ends_with("_pa") || c.ends_with("_mm")));
 }
+
+#[test]
+fn a_point_whose_path_snaps_through_a_fold_says_so_in_the_table() {
+    // The soft-film set of the CLI's snap-through test, straight to
+    // Ṽ = 0.4 (its branch then turns back near Ṽ = 0.57: where a contact
+    // path's branch turns depends on its steps), with and without
+    // `snap_through`: the first completes and its row names the fold, the
+    // second stops there and says why.
+    let dir = tempdir("snap");
+    let text = "target = 0.4\ncolumns = \"solver.snap_through\"\nrows = \"young\"\n[config]\n\
+                gamma1 = 1.3564\ngamma2 = 2.2668\nbond = 2.2765\ndensity_ratio = 1.2635\nwall_angle = 0.3316\n\
+                container_radius = 3.8581\noil_depth = 1.825\npoisson = 0.776\nelements = 200\n\
+                [axes]\n\"solver.snap_through\" = [true, false]\nyoung = [11.166]\n";
+    let file = write(&dir, "snap.toml", text);
+    let out = dir.join("out");
+    run_sweep(&file, &out, &[]);
+    let table = table(&out);
+    let mut lines = table.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name} column"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let (status, jumps) = (col("status"), col("snap_throughs"));
+    assert_eq!(rows[0][status], "complete", "{table}");
+    let fold: f64 =
+        rows[0][jumps].strip_prefix("fold:").unwrap_or_else(|| panic!("{}", rows[0][jumps])).parse().unwrap();
+    assert!((0.4..0.7).contains(&fold), "fold at Ṽ = {fold}");
+    assert_eq!(rows[1][status], "stopped", "{table}");
+    assert_eq!(rows[1][jumps], "");
+    assert!(table.lines().nth(2).unwrap().contains("folds back at the drop volume"), "{table}");
+}
