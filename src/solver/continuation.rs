@@ -241,6 +241,13 @@ pub enum BranchEnd {
 /// took more than 3000 iterations, 327 at 5e-3, 33 at 0.01, 78 at 0.03).
 pub const SNAP_JUMPS: [f64; 2] = [0.01, 0.03];
 
+/// First pseudo-time steps of a snap-through's flow, in units of the
+/// rescue's ([`NewtonSettings::fallback_time_step`]), tried in turn at each
+/// landing ([`SNAP_JUMPS`]): at a pressed fold (24 pairs within d̂) the flow
+/// from Δt = 1 jams at both landings (every step cut by the collision
+/// check and Δt with it), from 0.01 it reaches a minimum 0.03 beyond.
+pub const SNAP_TIME_STEPS: [f64; 2] = [1.0, 0.01];
+
 /// Why a continuation ended short of its target.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ContinuationError {
@@ -1476,7 +1483,8 @@ impl Continuation {
     /// beyond the fold and the state relaxed by a gradient flow with exact
     /// constraint rows ([`NewtonSettings::exact_constraints`]: the relaxed
     /// rows' pseudo-time steps need not descend the merit, and their flow
-    /// stalls next to a fold), as long as a rescue; the first landing that
+    /// stalls next to a fold), as long as a rescue, from each of the first
+    /// pseudo-time steps [`SNAP_TIME_STEPS`]; the first landing that
     /// converges to a minimum (no unstable mode) is returned with its
     /// parameter value. `None` (the model at `from`'s parameter) where none
     /// does. Also from a point where the path stalled for good (`critical`
@@ -1490,14 +1498,18 @@ impl Continuation {
         dir: f64,
         (start, t): (Vec<f64>, f64),
     ) -> Option<(Vec<f64>, f64)> {
-        let flow = NewtonSettings {
-            exact_constraints: true,
-            initial_time_step: self.settings.newton.fallback_time_step,
-            max_iterations: self.settings.rescue_iterations,
-            ..self.settings.newton.clone()
-        };
-        // Never beyond half the way to zero volume.
-        for jump in SNAP_JUMPS.map(|j| j.min(0.5 * critical.abs())) {
+        let fallback = self.settings.newton.fallback_time_step;
+        // Never beyond half the way to zero volume; each landing from the
+        // rescue's first pseudo-time step, then from a hundredth of it.
+        let trials =
+            SNAP_JUMPS.map(|j| j.min(0.5 * critical.abs())).into_iter().flat_map(|j| SNAP_TIME_STEPS.map(|f| (j, f)));
+        for (jump, first) in trials {
+            let flow = NewtonSettings {
+                exact_constraints: true,
+                initial_time_step: first * fallback,
+                max_iterations: self.settings.rescue_iterations,
+                ..self.settings.newton.clone()
+            };
             let landing = critical + dir * jump;
             let mut x = start.clone();
             model.physics.set(param, landing);
@@ -1506,7 +1518,8 @@ impl Continuation {
             let modes = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &x));
             log(|| {
                 format!(
-                    "  snap-through at {param} = {critical:.6} to {landing:.6}: {:?}, {modes:?} unstable modes",
+                    "  snap-through at {param} = {critical:.6} to {landing:.6} from Δt = {:.0e}: {:?}, {modes:?} unstable modes",
+                    flow.initial_time_step,
                     r.as_ref().map(|r| r.iterations)
                 )
             });

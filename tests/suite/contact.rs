@@ -400,6 +400,35 @@ fn a_path_that_stalls_for_good_goes_on_from_a_minimum_beyond_the_stall() {
 }
 
 #[test]
+fn a_snap_through_at_a_pressed_fold_lands_from_a_smaller_first_time_step() {
+    // A set of the scan around the soft-film fold (thirty-sixth session,
+    // N = 200): its branch turns back at Ṽ = 0.3123 with Γ1 folded onto
+    // itself and pressed on Γ3 and Γ2 (24 pairs within d̂). From Δt = 1 the
+    // flow jams at both landings (every step cut by the collision check,
+    // Δt with it: the residual stays at 3e-4 for 400 or 4000 iterations);
+    // from Δt = 0.01 it reaches a minimum 0.03 beyond the fold, and the
+    // path completes, every state an intersection-free minimum.
+    let mut p = params(2.191, 2.5758, 0.3692, 1.1272);
+    (p.gamma1, p.container_radius, p.oil_depth) = (1.241, 3.9303, 1.6397);
+    (p.young, p.poisson) = (Some([12.4878; 2]), Some(0.7028));
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let ratios = [0.8, 0.6, 0.4, 0.25];
+    let mut states = Vec::new();
+    let stats = evaporate(&reference, laws(&p), &ratios, &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            let shape = s.model.layout.shape(s.x);
+            states.push((brute_force_crossings(&shape), state::unstable_modes(s.model, s.x)));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("(crossings, unstable modes): {states:?}; {:?}", stats.snaps);
+    assert_eq!(states, [(0, Some(0)); 4]);
+    let [jump] = stats.snaps[..] else { panic!("one jump expected: {:?}", stats.snaps) };
+    assert_eq!(jump.cause, BranchEnd::Fold);
+    assert!((0.30..0.32).contains(&jump.at) && (jump.at - jump.landed - SNAP_JUMPS[1]).abs() < 1e-12, "{jump:?}");
+}
+
+#[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     // Deep in contact, with a tight budget of 4 Newton iterations per
     // solve and path steps of at least 0.005, the path stops (at Ṽ = 0.0925
