@@ -365,6 +365,27 @@ fn a_deep_stop_that_stays_a_saddle_is_lowered_again_to_a_minimum() {
     }
 }
 
+/// The path of `p` on `n` elements per curve through `ratios` with
+/// contact: per state (crossings by brute force, unstable modes, the
+/// path's jumps before it), and the path's effort with its jumps.
+fn path_with_jumps(
+    p: &floatdrop::config::Parameters,
+    n: usize,
+    ratios: &[f64],
+) -> (Vec<(usize, Option<usize>, usize)>, Stats) {
+    let reference = solve(p, &ReferenceOptions::new([n; 3])).unwrap();
+    let mut states = Vec::new();
+    let stats = evaporate(&reference, laws(p), ratios, &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            let shape = s.model.layout.shape(s.x);
+            states.push((brute_force_crossings(&shape), state::unstable_modes(s.model, s.x), s.stats.snaps.len()));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("(crossings, unstable modes, jumps before): {states:?}; {:?}", stats.snaps);
+    (states, stats)
+}
+
 #[test]
 fn a_path_that_stalls_for_good_goes_on_from_a_minimum_beyond_the_stall() {
     // The soft-film set whose branch turns back at Ṽ = 0.6026 on 200
@@ -378,23 +399,15 @@ fn a_path_that_stalls_for_good_goes_on_from_a_minimum_beyond_the_stall() {
     let mut p = params(2.2668, 2.2765, 0.3316, 1.2635);
     (p.gamma1, p.container_radius, p.oil_depth) = (1.3564, 3.8581, 1.825);
     (p.young, p.poisson) = (Some([11.166; 2]), Some(0.776));
-    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let ratios = [0.8, 0.6, 0.4];
-    let mut states = Vec::new();
-    let stats = evaporate(&reference, laws(&p), &ratios, &with_contact(0.1), |s| {
-        if s.index.is_some() {
-            let shape = s.model.layout.shape(s.x);
-            states.push((brute_force_crossings(&shape), state::unstable_modes(s.model, s.x), s.stats.snaps.len()));
-        }
-    })
-    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
-    println!("(crossings, unstable modes, jumps before): {states:?}; {:?}", stats.snaps);
+    let (states, stats) = path_with_jumps(&p, 100, &ratios);
     assert_eq!(states, [(0, Some(0), 0), (0, Some(0), 0), (0, Some(0), 1)]);
     let [jump] = stats.snaps[..] else { panic!("one jump expected: {:?}", stats.snaps) };
     assert_eq!(jump.cause, BranchEnd::Stall);
     assert!((0.42..0.44).contains(&jump.at) && (jump.at - jump.landed - SNAP_JUMPS[0]).abs() < 1e-12, "{jump:?}");
     let mut stops = with_contact(0.1);
     stops.continuation.snap_through = false;
+    let reference = solve(&p, &ReferenceOptions::new([100; 3])).unwrap();
     let e = evaporate(&reference, laws(&p), &ratios, &stops, |_| {}).expect_err("without snap-through it stalls");
     assert!(matches!(e, ContinuationError::Failed { reached, .. } if (reached - jump.at).abs() < 1e-9), "{e}");
 }
@@ -411,18 +424,8 @@ fn a_snap_through_at_a_pressed_fold_lands_from_a_smaller_first_time_step() {
     let mut p = params(2.191, 2.5758, 0.3692, 1.1272);
     (p.gamma1, p.container_radius, p.oil_depth) = (1.241, 3.9303, 1.6397);
     (p.young, p.poisson) = (Some([12.4878; 2]), Some(0.7028));
-    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
-    let ratios = [0.8, 0.6, 0.4, 0.25];
-    let mut states = Vec::new();
-    let stats = evaporate(&reference, laws(&p), &ratios, &with_contact(0.1), |s| {
-        if s.index.is_some() {
-            let shape = s.model.layout.shape(s.x);
-            states.push((brute_force_crossings(&shape), state::unstable_modes(s.model, s.x)));
-        }
-    })
-    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
-    println!("(crossings, unstable modes): {states:?}; {:?}", stats.snaps);
-    assert_eq!(states, [(0, Some(0)); 4]);
+    let (states, stats) = path_with_jumps(&p, 200, &[0.8, 0.6, 0.4, 0.25]);
+    assert_eq!(states, [(0, Some(0), 0), (0, Some(0), 0), (0, Some(0), 0), (0, Some(0), 1)]);
     let [jump] = stats.snaps[..] else { panic!("one jump expected: {:?}", stats.snaps) };
     assert_eq!(jump.cause, BranchEnd::Fold);
     assert!((0.30..0.32).contains(&jump.at) && (jump.at - jump.landed - SNAP_JUMPS[1]).abs() < 1e-12, "{jump:?}");
