@@ -235,6 +235,16 @@ pub enum BranchEnd {
     Stall,
 }
 
+impl BranchEnd {
+    /// Its name in outputs (`fold`, `stall`; also its serialised form).
+    pub fn name(self) -> &'static str {
+        match self {
+            BranchEnd::Fold => "fold",
+            BranchEnd::Stall => "stall",
+        }
+    }
+}
+
 /// Distances in Ṽ beyond a fold at which a snap-through lands, tried in
 /// turn ([`Continuation::snap_through`]): just beyond, the projected flow
 /// creeps through the fold's ghost (at 1e-3 and 2.6e-3 a soft-film fold
@@ -1084,6 +1094,10 @@ impl Continuation {
         // met going back to a stop a snap-through landed beyond is not
         // followed (the other branch's own turn: hysteresis).
         let evaporating = stops.first().map_or(0.0, |&s| (s - model.physics.get(param)).signum());
+        // Whether the path may go on from a landing beyond a fold or a stall
+        // of its branch (once per stop, in the path's direction).
+        let jumps =
+            settings.snap_through && param == Parameter::DropVolume && matches!(model.caps, Caps::Membrane { .. });
         for (k, &stop) in stops.iter().enumerate() {
             let (mut arc_tried, mut snapped) = (false, false);
             loop {
@@ -1179,22 +1193,15 @@ impl Continuation {
                                     continue;
                                 }
                                 Err(ContinuationError::Fold { critical, .. })
-                                    if settings.snap_through
-                                        && !snapped
-                                        && param == Parameter::DropVolume
-                                        && dir == evaporating
-                                        && matches!(model.caps, Caps::Membrane { .. }) =>
+                                    if jumps && !snapped && dir == evaporating =>
                                 {
                                     // The film snaps through: the path goes on from where it
                                     // lands (back to this stop if it landed beyond it).
                                     let from = self.last_branch_point.take().unwrap_or_else(|| (x.clone(), t));
                                     snapped = true;
-                                    if let Some((xs, landed)) = self.snap_through(model, param, critical, dir, from) {
-                                        self.stats.snaps.push(SnapThrough {
-                                            at: critical,
-                                            landed,
-                                            cause: BranchEnd::Fold,
-                                        });
+                                    if let Some(xs) =
+                                        self.snap_through(model, param, critical, dir, BranchEnd::Fold, from)
+                                    {
                                         *x = xs;
                                         (previous, step, arc_tried) = (None, settings.initial_step, false);
                                         continue;
@@ -1214,20 +1221,15 @@ impl Continuation {
                             }
                             // Stalled for good: the path goes on from a landing
                             // beyond, as from a fold (the stall may be one).
-                            if settings.snap_through
-                                && !snapped
-                                && param == Parameter::DropVolume
-                                && dir == evaporating
-                                && matches!(model.caps, Caps::Membrane { .. })
-                            {
+                            if jumps && !snapped && dir == evaporating {
                                 snapped = true;
-                                if let Some((xs, landed)) = self.snap_through(model, param, t, dir, (x.clone(), t)) {
-                                    self.stats.snaps.push(SnapThrough { at: t, landed, cause: BranchEnd::Stall });
+                                if let Some(xs) =
+                                    self.snap_through(model, param, t, dir, BranchEnd::Stall, (x.clone(), t))
+                                {
                                     *x = xs;
                                     (previous, step, arc_tried) = (None, settings.initial_step, false);
                                     continue;
                                 }
-                                model.physics.set(param, t);
                             }
                             return Err(ContinuationError::Failed {
                                 parameter: param,
@@ -1485,19 +1487,21 @@ impl Continuation {
     /// rows' pseudo-time steps need not descend the merit, and their flow
     /// stalls next to a fold), as long as a rescue, from each of the first
     /// pseudo-time steps [`SNAP_TIME_STEPS`]; the first landing that
-    /// converges to a minimum (no unstable mode) is returned with its
-    /// parameter value. `None` (the model at `from`'s parameter) where none
-    /// does. Also from a point where the path stalled for good (`critical`
-    /// its parameter, `dir` the path's direction): such stalls examined
-    /// were turning points the pseudo-arclength probe did not resolve.
+    /// converges to a minimum (no unstable mode) is returned and recorded
+    /// in the stats' [`Stats::snaps`] with `cause`. `None` (the model at
+    /// `from`'s parameter) where none does. Also from a point where the
+    /// path stalled for good (`critical` its parameter, `dir` the path's
+    /// direction): such stalls examined were turning points the
+    /// pseudo-arclength probe did not resolve.
     pub fn snap_through(
         &mut self,
         model: &mut Model,
         param: Parameter,
         critical: f64,
         dir: f64,
+        cause: BranchEnd,
         (start, t): (Vec<f64>, f64),
-    ) -> Option<(Vec<f64>, f64)> {
+    ) -> Option<Vec<f64>> {
         let fallback = self.settings.newton.fallback_time_step;
         // Never beyond half the way to zero volume; each landing from the
         // rescue's first pseudo-time step, then from a hundredth of it.
@@ -1524,7 +1528,8 @@ impl Continuation {
                 )
             });
             if modes == Some(0) {
-                return Some((x, landing));
+                self.stats.snaps.push(SnapThrough { at: critical, landed: landing, cause });
+                return Some(x);
             }
         }
         model.physics.set(param, t);

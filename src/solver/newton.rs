@@ -364,10 +364,7 @@ impl Newton {
             let exact = settings.exact_constraints && dt.is_finite();
             let solved = match solved {
                 Ok(()) if exact => {
-                    let mut dx = std::mem::take(&mut self.dx);
-                    let r = self.unrelax(sys, dt, &mut dx);
-                    self.dx = dx;
-                    r.ok_or(LinearError::Singular(self.dx.len()))
+                    unrelax(&mut self.lu, sys, dt, &mut self.dx).ok_or(LinearError::Singular(self.dx.len()))
                 }
                 r => r,
             };
@@ -547,10 +544,7 @@ impl Newton {
         let cons = sys.multipliers();
         constraint_rhs(&self.f_trial, cons, &mut self.soc);
         self.lu.solve(&mut self.soc).ok()?;
-        let mut soc = std::mem::take(&mut self.soc);
-        let unrelaxed = self.unrelax(sys, dt, &mut soc);
-        self.soc = soc;
-        unrelaxed?;
+        unrelax(&mut self.lu, sys, dt, &mut self.soc)?;
         self.soc.iter_mut().zip(&self.dx).for_each(|(s, d)| *s += alpha * d);
         if sys.step_limit(x, &self.soc) < 1.0 {
             return None;
@@ -559,32 +553,6 @@ impl Newton {
             *t = xi + si;
         }
         sys.evaluate(&self.x_trial, &mut self.f_trial, Some(&mut self.jac_trial)).ok()
-    }
-
-    /// `y` = A⁻¹r solved with the factors of a pseudo-time step at `dt`,
-    /// which relax the constraint rows by −(w/Δt) on the multipliers'
-    /// diagonal, turned into (A + (w/Δt)·UUᵀ)⁻¹ r, the solution with the
-    /// exact rows (U the multipliers' unit columns): y − Z (I Δt/w + UᵀZ)⁻¹
-    /// Uᵀy with Z = A⁻¹U (Woodbury; m solves). Nothing to do at Δt = ∞.
-    fn unrelax(&mut self, sys: &impl System, dt: f64, y: &mut [f64]) -> Option<()> {
-        let cons = sys.multipliers();
-        let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
-        if relax > 0.0 {
-            let m = cons.len();
-            let mut z = vec![vec![0.0; y.len()]; m];
-            for (zj, &k) in z.iter_mut().zip(cons) {
-                zj[k] = 1.0;
-                self.lu.solve(zj).ok()?;
-            }
-            let capacitance =
-                nalgebra::DMatrix::from_fn(m, m, |i, j| z[j][cons[i]] + if i == j { 1.0 / relax } else { 0.0 });
-            let uy = nalgebra::DVector::from_iterator(m, cons.iter().map(|&k| y[k]));
-            let w = capacitance.lu().solve(&uy)?;
-            for (zj, wj) in z.iter().zip(w.iter()) {
-                y.iter_mut().zip(zj).for_each(|(s, z)| *s -= wj * z);
-            }
-        }
-        Some(())
     }
 
     /// The Newton correction of the constraints alone at `x`: s with
@@ -650,6 +618,32 @@ fn constraint_rhs(f: &[f64], cons: &[usize], rhs: &mut [f64]) {
 /// Euclidean norm.
 fn l2(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// `y` = A⁻¹r solved with the factors `lu` of a pseudo-time step at `dt`,
+/// which relax the constraint rows by −(w/Δt) on the multipliers'
+/// diagonal, turned into (A + (w/Δt)·UUᵀ)⁻¹ r, the solution with the
+/// exact rows (U the multipliers' unit columns): y − Z (I Δt/w + UᵀZ)⁻¹
+/// Uᵀy with Z = A⁻¹U (Woodbury; m solves). Nothing to do at Δt = ∞.
+fn unrelax(lu: &mut KktSolver, sys: &impl System, dt: f64, y: &mut [f64]) -> Option<()> {
+    let cons = sys.multipliers();
+    let relax = if dt.is_finite() { sys.multiplier_metric() / dt } else { 0.0 };
+    if relax > 0.0 {
+        let m = cons.len();
+        let mut z = vec![vec![0.0; y.len()]; m];
+        for (zj, &k) in z.iter_mut().zip(cons) {
+            zj[k] = 1.0;
+            lu.solve(zj).ok()?;
+        }
+        let capacitance =
+            nalgebra::DMatrix::from_fn(m, m, |i, j| z[j][cons[i]] + if i == j { 1.0 / relax } else { 0.0 });
+        let uy = nalgebra::DVector::from_iterator(m, cons.iter().map(|&k| y[k]));
+        let w = capacitance.lu().solve(&uy)?;
+        for (zj, wj) in z.iter().zip(w.iter()) {
+            y.iter_mut().zip(zj).for_each(|(s, z)| *s -= wj * z);
+        }
+    }
+    Some(())
 }
 
 #[cfg(test)]
@@ -1012,7 +1006,7 @@ mod tests {
         let mut relaxed: Vec<f64> = f0.iter().map(|f| -f).collect();
         newton.lu.solve(&mut relaxed).unwrap();
         let mut unrelaxed = relaxed.clone();
-        newton.unrelax(&sys, dt, &mut unrelaxed).unwrap();
+        unrelax(&mut newton.lu, &sys, dt, &mut unrelaxed).unwrap();
         for (a, b) in unrelaxed.iter().zip(step.iter()) {
             assert!((a - b).abs() < 1e-12, "{unrelaxed:?} against {step:?}");
         }

@@ -249,7 +249,7 @@ fn draw_panel<DB: DrawingBackend>(
                 for jump in jumps.split(';') {
                     let (cause, at) = jump.split_once(':').unwrap_or(("", jump));
                     let at: f64 = at.parse().unwrap_or(f64::NAN);
-                    title += &if cause == "fold" {
+                    title += &if cause == crate::solver::continuation::BranchEnd::Fold.name() {
                         format!(" — snapped at V/V₀ = {at:.3}")
                     } else {
                         format!(" — jumped a stall at V/V₀ = {at:.3}")

@@ -30,7 +30,6 @@ use crate::output::figures::ProfileState;
 use crate::output::{OutputError, StateKind, StateOutput, write_file};
 use crate::reference;
 use crate::run::{evaporation_options, reference_options};
-use crate::solver::continuation::BranchEnd;
 use serde::{Deserialize, Serialize};
 use spec::{Point, Sweep};
 use std::path::{Path, PathBuf};
@@ -396,11 +395,7 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     row.insert("q".into(), r.scalars.q.into());
     row.insert("triple_r".into(), r.scalars.triple_line.r.into());
     row.insert("triple_z".into(), r.scalars.triple_line.z.into());
-    let folds: Vec<String> = r
-        .snap_throughs
-        .iter()
-        .map(|s| format!("{}:{:.6}", if s.cause == BranchEnd::Fold { "fold" } else { "stall" }, s.at))
-        .collect();
+    let folds: Vec<String> = r.snap_throughs.iter().map(|s| format!("{}:{:.6}", s.cause.name(), s.at)).collect();
     row.insert("snap_throughs".into(), folds.join(";").into());
     if let Some(u) = &r.in_units {
         row.insert("p_pa".into(), u.p_pa.into());
