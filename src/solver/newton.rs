@@ -374,6 +374,11 @@ impl Newton {
                     last_reason = e.to_string();
                     None
                 }
+                // With exact rows the line search sees Δt = ∞ (its merit
+                // slope without the relaxation); its second-order correction
+                // then solves on the relaxed factors without their Woodbury
+                // removal. Made consistent, which snap-through landings
+                // succeed changed (docs/method.md §5): measured, not kept.
                 Ok(()) => match self.line_search(
                     sys,
                     x,
