@@ -146,6 +146,21 @@ pub struct CurrentState<'a> {
     pub x: &'a [f64],
     /// Effort since the start of the path.
     pub stats: &'a Stats,
+    /// What the path between the stops ran on.
+    pub path: PathRecord,
+}
+
+/// The mesh and model an evaporation path followed between its stops (a
+/// two-level path: its coarse mesh's; each stop is then converged and
+/// sharpened on the full mesh). Its snap-throughs ([`Stats::snaps`]) are
+/// those of this path: a fold that only a finer mesh or non-penetration
+/// makes is not on it (docs/method.md §5, "Snap-through").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct PathRecord {
+    /// Elements per curve (Γ1, Γ2, Γ3).
+    pub elements: [usize; 3],
+    /// Whether it had non-penetration.
+    pub contact: bool,
 }
 
 /// Follow the evaporation path through `volume_ratios` (ordered away from 1,
@@ -285,7 +300,7 @@ fn evaporate_on(
     let mut stats = single_level(reference, laws, &rest, opts, |st| {
         let mut stats = st.stats.clone();
         stats.absorb(&spent);
-        on_state(CurrentState { index: st.index.and_then(index_of), model: st.model, x: st.x, stats: &stats })
+        on_state(CurrentState { index: st.index.and_then(index_of), stats: &stats, ..st })
     })?;
     stats.absorb(&spent);
     Ok(stats)
@@ -550,7 +565,7 @@ fn two_level(
             full.cont.natural_path(&mut full.model, Parameter::DropVolume, &[volume], &mut x, |_, m, x, s| {
                 let mut stats = s.clone();
                 stats.absorb(&coarse_effort);
-                on_state(CurrentState { index: Some(k), model: m, x, stats: &stats });
+                on_state(CurrentState { index: Some(k), model: m, x, stats: &stats, path: st.path });
                 done[k] = true;
             });
         failed = lowered.is_err();
@@ -612,6 +627,7 @@ fn single_level(
     if let Some(c) = &opts.contact {
         enable_contact(&mut model, reference, c, &x);
     }
+    let path = PathRecord { elements: model.layout.elements, contact: opts.contact.is_some() };
     let mut cont = Continuation::new(&model, opts.continuation.clone());
     // Ṽ = 1: the reference is the solution up to the pinning's tension;
     // converge it in the current model.
@@ -635,14 +651,14 @@ fn single_level(
         }
         let index_of = |v: f64| volume_ratios.iter().position(|w| *w == v);
         let result = cont.natural_path(&mut model, Parameter::DropVolume, &stops, &mut x, |k, m, x, stats| {
-            on_state(CurrentState { index: index_of(stops[k]), model: m, x, stats })
+            on_state(CurrentState { index: index_of(stops[k]), model: m, x, stats, path })
         });
         if let Err(e) = result {
             // The candidates may have been built around a later, failed
             // iterate: rebuild them at the state handed out.
             model.refresh_contact(&x);
             let stats = cont.stats.clone();
-            on_state(CurrentState { index: None, model: &model, x: &x, stats: &stats });
+            on_state(CurrentState { index: None, model: &model, x: &x, stats: &stats, path });
             return Err(e);
         }
     }
@@ -678,13 +694,17 @@ mod tests {
                 let cm = s.model.contact().expect("contact on the full mesh");
                 let shape = s.model.layout.shape(s.x);
                 let closest = cm.candidates.iter().map(|q| q.distance(&shape)).fold(f64::INFINITY, f64::min);
-                out = Some((s.x.to_vec(), closest / cm.barrier.d_hat));
+                out = Some((s.x.to_vec(), closest / cm.barrier.d_hat, s.path));
             })
             .unwrap();
             (out.expect("the state at Ṽ = 0.4"), stats)
         };
-        let ((two, closest), stats) = run(Some(plan));
-        let ((single, _), _) = run(None);
+        let ((two, closest, path), stats) = run(Some(plan));
+        let ((single, _, single_path), _) = run(None);
+        // Each state says what its path ran on: here the coarse mesh
+        // without contact, on which no contact event can be seen.
+        assert_eq!(path, PathRecord { elements: [25; 3], contact: false });
+        assert_eq!(single_path, PathRecord { elements: [200; 3], contact: true });
         let dx = two.iter().zip(&single).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         println!(
             "handed over with {} Newton iterations on the full mesh ({} coarse); closest pair at {closest:.3} d̂; \

@@ -176,7 +176,7 @@ pub fn solve(problem: &Problem, out: &Path, progress: bool) -> Result<Summary, R
                 s.stats.newton_iterations - last_iterations,
             )
             .with_units(problem.dimensional.as_ref())
-            .with_path(s.stats);
+            .with_path(s.stats, s.path);
             last_iterations = s.stats.newton_iterations;
             if s.index.is_none() {
                 // Where a stopped path got to: written aside, for diagnosis.

@@ -178,6 +178,9 @@ pub struct StateRecord {
     /// through) or a stall, with the Ṽ of each and of its landing (empty
     /// for a path that follows one branch throughout).
     pub snap_throughs: Vec<crate::solver::continuation::SnapThrough>,
+    /// The mesh and model the path ran on between its stops, where its
+    /// snap-throughs were seen (null for the reference state).
+    pub path: Option<crate::evaporation::PathRecord>,
     /// The scalars in the units of a `[dimensional]` input (absent
     /// without one).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -256,6 +259,7 @@ impl StateOutput {
             unstable_modes: state::unstable_modes(model, x),
             contact: contact.map(|c| c.0),
             snap_throughs: Vec::new(),
+            path: None,
             in_units: None,
             regimes,
             area_fraction,
@@ -274,9 +278,14 @@ impl StateOutput {
     }
 
     /// The record with the path's snap-throughs up to it (from the
-    /// continuation's `stats`).
-    pub fn with_path(mut self, stats: &crate::solver::continuation::Stats) -> Self {
+    /// continuation's `stats`) and what the path ran on.
+    pub fn with_path(
+        mut self,
+        stats: &crate::solver::continuation::Stats,
+        path: crate::evaporation::PathRecord,
+    ) -> Self {
         self.record.snap_throughs = stats.snaps.clone();
+        self.record.path = Some(path);
         self
     }
 

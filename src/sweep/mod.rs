@@ -353,7 +353,7 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> PointRecord {
             last = Some(
                 StateOutput::new(StateKind::Current, s.model, s.x, &ref_shape, s.stats.newton_iterations)
                     .with_units(problem.dimensional.as_ref())
-                    .with_path(s.stats),
+                    .with_path(s.stats, s.path),
             );
         },
     );

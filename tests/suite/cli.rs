@@ -348,6 +348,12 @@ fn an_evaporation_path_through_a_fold_follows_the_film_as_it_snaps_through() {
         assert_eq!(s["unstable_modes"], 0, "Ṽ = {v} is not a minimum");
         let snaps = s["snap_throughs"].as_array().unwrap();
         assert_eq!(snaps.len(), usize::from(v < 0.7), "Ṽ = {v}: {snaps:?}");
+        // Each state says what its path ran on: Ṽ = 0.8 the two-level
+        // path's coarse mesh (25 elements without contact, which has no
+        // fold here); after its handover at 0.6 failed, the full mesh's
+        // path with contact, which follows the film.
+        let path = if v > 0.7 { ([25; 3], false) } else { ([200; 3], true) };
+        assert_eq!(s["path"], serde_json::json!({"elements": path.0, "contact": path.1}), "Ṽ = {v}");
         if let Some(snap) = snaps.first() {
             assert_eq!(snap["cause"], "fold");
             let (fold, landed) = (snap["at"].as_f64().unwrap(), snap["landed"].as_f64().unwrap());
