@@ -397,6 +397,12 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     row.insert("triple_z".into(), r.scalars.triple_line.z.into());
     let folds: Vec<String> = r.snap_throughs.iter().map(|s| format!("{}:{:.6}", s.cause.name(), s.at)).collect();
     row.insert("snap_throughs".into(), folds.join(";").into());
+    // What the path that passed them ran on (a two-level path's coarse mesh).
+    if let Some(path) = &r.path {
+        let [a, b, c] = path.elements;
+        let contact = if path.contact { "contact" } else { "no contact" };
+        row.insert("path".into(), format!("{a}/{b}/{c} {contact}").into());
+    }
     if let Some(u) = &r.in_units {
         row.insert("p_pa".into(), u.p_pa.into());
         row.insert("q_pa".into(), u.q_pa.into());
@@ -431,7 +437,7 @@ pub fn table_columns(dimensional: bool) -> Vec<String> {
     if dimensional {
         cols.extend(["p_pa", "q_pa", "triple_r_mm", "triple_z_mm"]);
     }
-    cols.push("snap_throughs");
+    cols.extend(["snap_throughs", "path"]);
     let mut cols: Vec<String> = cols.iter().map(|s| s.to_string()).collect();
     for cap in ["gamma1", "gamma2"] {
         for regime in crate::energy::membrane::Regime::ALL {

@@ -312,6 +312,9 @@ fn a_point_whose_path_snaps_through_a_fold_says_so_in_the_table() {
     let fold: f64 =
         rows[0][jumps].strip_prefix("fold:").unwrap_or_else(|| panic!("{}", rows[0][jumps])).parse().unwrap();
     assert!((0.4..0.7).contains(&fold), "fold at Ṽ = {fold}");
+    // The full mesh's path with contact passed it (the two-level path
+    // failed at the stop and the full mesh's took over).
+    assert_eq!(rows[0][col("path")], "200/200/200 contact", "{table}");
     assert_eq!(rows[1][status], "stopped", "{table}");
     assert_eq!(rows[1][jumps], "");
     assert!(table.lines().nth(2).unwrap().contains("folds back at the drop volume"), "{table}");
