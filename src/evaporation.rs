@@ -154,7 +154,7 @@ pub struct CurrentState<'a> {
 /// two-level path: its coarse mesh's; each stop is then converged and
 /// sharpened on the full mesh). Its snap-throughs ([`Stats::snaps`]) are
 /// those of this path: a fold that only a finer mesh or non-penetration
-/// makes is not on it (docs/method.md §5, "Snap-through").
+/// makes is not on it (docs/method.md §5, "Where a snap-through is seen").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct PathRecord {
     /// Elements per curve (Γ1, Γ2, Γ3).

@@ -176,7 +176,9 @@ pub struct StateRecord {
     /// Where the path's branch ended on its way from Ṽ = 1 to this state
     /// and it went on from a landing beyond: a fold (the film snaps
     /// through) or a stall, with the Ṽ of each and of its landing (empty
-    /// for a path that follows one branch throughout).
+    /// for a path that follows one branch throughout): those of the path
+    /// described by `path`, whose steps and stops decide where it passes a
+    /// fold.
     pub snap_throughs: Vec<crate::solver::continuation::SnapThrough>,
     /// The mesh and model the path ran on between its stops, where its
     /// snap-throughs were seen (null for the reference state).
