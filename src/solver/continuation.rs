@@ -176,6 +176,10 @@ pub struct Stats {
     /// Rescues that converged only with the line-search filter's memory
     /// ([`NewtonSettings::remember`]).
     pub memory_rescues: usize,
+    /// Lowerings whose branch turned back in ε and went on from a minimum
+    /// beyond (`Continuation::lower`; the regularisation's fold, not the
+    /// film's: no snap-through of the path).
+    pub smoothing_jumps: usize,
 }
 
 impl Stats {
@@ -199,6 +203,7 @@ impl Stats {
         self.stage_retries += other.stage_retries;
         self.memory_rescues += other.memory_rescues;
         self.saddle_retries += other.saddle_retries;
+        self.smoothing_jumps += other.smoothing_jumps;
         self.snaps.extend_from_slice(&other.snaps);
     }
 
@@ -257,6 +262,11 @@ pub const SNAP_JUMPS: [f64; 2] = [0.01, 0.03];
 /// from Δt = 1 jams at both landings (every step cut by the collision
 /// check and Δt with it), from 0.01 it reaches a minimum 0.03 beyond.
 pub const SNAP_TIME_STEPS: [f64; 2] = [1.0, 0.01];
+
+/// Decades of ε beyond a fold of a lowering's branch in log ε at which its
+/// state is relaxed to a minimum, tried in turn (`Continuation::lower`):
+/// the regularisation's homotopy, not the film's path, turns back there.
+pub const SMOOTHING_JUMPS: [f64; 3] = [0.1, 0.3, 1.0];
 
 /// Why a continuation ended short of its target.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -509,6 +519,11 @@ struct Retries {
 }
 
 impl Retries {
+    /// Whether no retry is left (or none applies: the path pinning is the model's).
+    fn exhausted(&self) -> bool {
+        self.path_pinning <= self.final_pinning || self.used >= PERTURBATIONS
+    }
+
     /// Leave out the round-off retries still left ([`PERTURBATION_FACTORS`]
     /// 1 + 1e-9): the next retry takes another path.
     fn skip_round_off(&mut self) {
@@ -520,7 +535,7 @@ impl Retries {
     /// `stats`: the factor applied, `None` when none is left (or the path
     /// has no pinning above the model's).
     fn perturb(&mut self, model: &mut Model, stats: &mut Stats) -> Option<f64> {
-        if self.path_pinning <= self.final_pinning || self.used >= PERTURBATIONS {
+        if self.exhausted() {
             return None;
         }
         let factor = PERTURBATION_FACTORS[self.used];
@@ -1252,7 +1267,7 @@ impl Continuation {
                     } else {
                         (from, pinning_companion(final_pinning))
                     };
-                    let mut lowered = self.lower(model, &mut xr, reg, from, to, companion);
+                    let mut lowered = self.lower(model, &mut xr, reg, (from, to), companion, retries.exhausted());
                     // Which regularisation a retry's failure is in, and its target.
                     let mut failed = (reg, to);
                     while let Err(stop) = &lowered {
@@ -1279,11 +1294,13 @@ impl Continuation {
                             break;
                         }
                         let companion = pinning_companion(final_pinning);
-                        lowered = self.lower(model, &mut xr, &SMOOTHING, path_smoothing, final_smoothing, companion);
+                        let last = retries.exhausted();
+                        lowered =
+                            self.lower(model, &mut xr, &SMOOTHING, (path_smoothing, final_smoothing), companion, last);
                         if lowered.is_ok() && reg.name == PINNING.name {
                             failed = (&PINNING, final_pinning);
                             let from = pinning_left(model, retries.path_pinning);
-                            lowered = self.lower(model, &mut xr, &PINNING, from, final_pinning, None);
+                            lowered = self.lower(model, &mut xr, &PINNING, (from, final_pinning), None, last);
                         }
                     }
                     if let Err(Stop { source, reached, .. }) = lowered {
@@ -1462,8 +1479,8 @@ impl Continuation {
             let mut xt = path_state.to_vec();
             self.restart(model, &xt);
             let lowered = self.solve(model, &mut xt).is_ok()
-                && self.lower(model, &mut xt, &SMOOTHING, path.0, to.0, pinning_companion(to.1)).is_ok()
-                && self.lower(model, &mut xt, &PINNING, pinning_left(model, pinning), to.1, None).is_ok();
+                && self.lower(model, &mut xt, &SMOOTHING, (path.0, to.0), pinning_companion(to.1), false).is_ok()
+                && self.lower(model, &mut xt, &PINNING, (pinning_left(model, pinning), to.1), None, false).is_ok();
             let modes = if lowered { self.leave_saddle(model, &mut xt) } else { None };
             log(|| format!("  saddle at the stop: lowered again with path η × {factor}: {modes:?} unstable modes"));
             if modes == Some(0) {
@@ -1502,38 +1519,63 @@ impl Continuation {
         cause: BranchEnd,
         (start, t): (Vec<f64>, f64),
     ) -> Option<Vec<f64>> {
+        // Never beyond half the way to zero volume.
+        let landings = SNAP_JUMPS.map(|j| critical + dir * j.min(0.5 * critical.abs()));
+        let what = format!("snap-through at {param} = {critical:.6}");
+        match self.land_beyond(model, &start, &landings, |m, v| m.physics.set(param, v), &what) {
+            Some((x, landed)) => {
+                self.stats.snaps.push(SnapThrough { at: critical, landed, cause });
+                Some(x)
+            }
+            None => {
+                model.physics.set(param, t);
+                self.restart(model, &start);
+                None
+            }
+        }
+    }
+
+    /// The state `start` at each parameter value of `landings` in turn (set
+    /// by `set`), relaxed by the rescue's gradient flow with exact constraint
+    /// rows from each first pseudo-time step of [`SNAP_TIME_STEPS`]: the
+    /// first landing that is a minimum, with its value; `None` (the model
+    /// left at the last trial's) where none is. `what` names the jump in the
+    /// log.
+    fn land_beyond(
+        &mut self,
+        model: &mut Model,
+        start: &[f64],
+        landings: &[f64],
+        set: impl Fn(&mut Model, f64),
+        what: &str,
+    ) -> Option<(Vec<f64>, f64)> {
         let fallback = self.settings.newton.fallback_time_step;
-        // Never beyond half the way to zero volume; each landing from the
-        // rescue's first pseudo-time step, then from a hundredth of it.
-        let trials =
-            SNAP_JUMPS.map(|j| j.min(0.5 * critical.abs())).into_iter().flat_map(|j| SNAP_TIME_STEPS.map(|f| (j, f)));
-        for (jump, first) in trials {
+        // Each landing from the rescue's first pseudo-time step, then from a
+        // hundredth of it.
+        let trials = landings.iter().flat_map(|&l| SNAP_TIME_STEPS.map(|f| (l, f)));
+        for (landing, first) in trials {
             let flow = NewtonSettings {
                 exact_constraints: true,
                 initial_time_step: first * fallback,
                 max_iterations: self.settings.rescue_iterations,
                 ..self.settings.newton.clone()
             };
-            let landing = critical + dir * jump;
-            let mut x = start.clone();
-            model.physics.set(param, landing);
+            let mut x = start.to_vec();
+            set(model, landing);
             self.restart(model, &x);
             let r = self.solve_with(model, &mut x, &flow);
             let modes = r.as_ref().ok().and_then(|_| super::stability::unstable_modes(model, &x));
             log(|| {
                 format!(
-                    "  snap-through at {param} = {critical:.6} to {landing:.6} from Δt = {:.0e}: {:?}, {modes:?} unstable modes",
+                    "  {what} to {landing:.6} from Δt = {:.0e}: {:?}, {modes:?} unstable modes",
                     flow.initial_time_step,
                     r.as_ref().map(|r| r.iterations)
                 )
             });
             if modes == Some(0) {
-                self.stats.snaps.push(SnapThrough { at: critical, landed: landing, cause });
-                return Some(x);
+                return Some((x, landing));
             }
         }
-        model.physics.set(param, t);
-        self.restart(model, &start);
         None
     }
 
@@ -1564,7 +1606,10 @@ impl Continuation {
     /// success. When the factor falls below 1.1 the branch is followed by
     /// pseudo-arclength in the log of the parameter (folds of the branch,
     /// basins too small for natural steps), and natural stages resume from
-    /// its last point if it stops short (at most four such switches).
+    /// its last point if it stops short (at most four such switches). With
+    /// `may_jump` (the path has no retry left) a fold of ε's branch found
+    /// so is passed once: the state relaxed from the branch's last point to
+    /// a minimum [`SMOOTHING_JUMPS`] decades beyond ([`Stats::smoothing_jumps`]).
     /// With a `companion` (η for ε's lowering) the last stage at a folded
     /// contact state, but for the first, lowers it to its target as well
     /// ([`ContinuationSettings::joint_final_stage`]; set back where that
@@ -1576,9 +1621,9 @@ impl Continuation {
         model: &mut Model,
         x: &mut [f64],
         reg: &Regularisation,
-        from: f64,
-        to: f64,
+        (from, to): (f64, f64),
         companion: Option<Companion>,
+        may_jump: bool,
     ) -> Result<Report, Stop> {
         let (name, set) = (reg.name, reg.set);
         let mut total = Report::default();
@@ -1599,6 +1644,8 @@ impl Continuation {
         // Whether a failed big stage has been retried, and the factor of the
         // next stage's target (1 but for a retry).
         let (mut retried, mut nudge) = (false, 1.0);
+        // Whether the lowering went on from beyond a fold in ε already.
+        let mut jumped = false;
         // The companion's value while it is not lowered with a stage.
         let companion_from = companion.map(|c| (c.get)(model));
         while value > to {
@@ -1741,7 +1788,37 @@ impl Continuation {
                                 }
                                 Err(e) => {
                                     folds |= matches!(e, ContinuationError::Fold { .. });
-                                    if let Some((xl, t)) = self.last_branch_point.take() {
+                                    let branch_end = self.last_branch_point.take();
+                                    // The branch of the smoothing's homotopy turns
+                                    // back in ε and the path has no retry left: go
+                                    // on from a minimum just beyond (once per
+                                    // lowering), as a snap-through does.
+                                    if let (ContinuationError::Fold { critical, .. }, Some((xl, _))) = (&e, &branch_end)
+                                        && reg.arclength == Parameter::LogSmoothing
+                                        && may_jump
+                                        && !jumped
+                                    {
+                                        jumped = true;
+                                        let set_log = |m: &mut Model, v: f64| set(m, 10f64.powf(v));
+                                        let what = format!("{name}: beyond its fold at log10 ε = {critical:.6}");
+                                        let landings = SMOOTHING_JUMPS.map(|j| critical - j);
+                                        // A landing that fails hands back the model it started with.
+                                        let saved = model.clone();
+                                        if let Some((xs, landed)) =
+                                            self.land_beyond(model, xl, &landings, set_log, &what)
+                                        {
+                                            self.stats.smoothing_jumps += 1;
+                                            value = 10f64.powf(landed);
+                                            good = xs;
+                                            before = None;
+                                            x.copy_from_slice(&good);
+                                            factor = max_factor;
+                                            continue;
+                                        }
+                                        *model = saved;
+                                        self.sync(model);
+                                    }
+                                    if let Some((xl, t)) = branch_end {
                                         let v = 10f64.powf(t);
                                         if v < value {
                                             value = v;

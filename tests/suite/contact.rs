@@ -250,6 +250,47 @@ fn a_lowering_whose_branch_folds_back_is_retried_on_another_path_at_once() {
 }
 
 #[test]
+fn a_lowering_whose_branch_folds_back_in_epsilon_for_good_goes_on_from_a_minimum_beyond() {
+    // Found by a random scan (thirty-seventh session; a soft film, E about
+    // 1.5 γ2 (1 + ν), N = 200): at Ṽ = 0.4 the lowering of ε stalls at
+    // 1.85e-5 with Γ1's last element all but collapsed at the triple line;
+    // pseudo-arclength in log ε finds the branch folding back there (log10 ε
+    // = −4.7329) on every retry of the path η, and the path stopped after
+    // 28 s. The fold is the smoothing's homotopy's, not the film's: with no
+    // retry left the state is relaxed from the branch's last point to a
+    // minimum 0.3 decades beyond (0.1 jams) and the lowering goes on to the
+    // model's ε.
+    use floatdrop::config::Parameters;
+    let p = Parameters {
+        gamma1: 1.5578,
+        gamma2: 2.3685,
+        bond: 2.4159,
+        density_ratio: 0.8610,
+        wall_angle: 0.3686,
+        container_radius: 3.6391,
+        oil_depth: 2.8273,
+        young: Some([5.4097, 5.4097]),
+        poisson: Some(0.5234),
+    };
+    let reference = solve(&p, &ReferenceOptions::new([200; 3])).unwrap();
+    let mut states = Vec::new();
+    let stats = evaporate(&reference, laws(&p), &[0.8, 0.6, 0.4], &with_contact(0.1), |s| {
+        if s.index.is_some() {
+            states.push((s.model.physics.drop_volume, s.model.layout.shape(s.x), state::unstable_modes(s.model, s.x)));
+        }
+    })
+    .unwrap_or_else(|e| panic!("the path stopped: {e}"));
+    println!("{} Newton iterations, {} retries", stats.newton_iterations, stats.retries);
+    assert_eq!(stats.smoothing_jumps, 1, "one lowering passes its fold in ε");
+    assert!(stats.snaps.is_empty(), "no snap-through of the film: {:?}", stats.snaps);
+    assert_eq!(states.len(), 3);
+    for (v, shape, modes) in &states {
+        assert_eq!(brute_force_crossings(shape), 0, "Ṽ = {v} crosses");
+        assert_eq!(*modes, Some(0), "Ṽ = {v} is not a minimum");
+    }
+}
+
+#[test]
 fn a_rescue_that_cycles_at_a_kink_converges_with_the_filters_memory() {
     // At this point of the 40 × 40 sweep (γ2 = 1.9295, Bo = 0.8462,
     // N = 100) the last stage of the η lowering at Ṽ = 0.4 (to 1e-6) runs
