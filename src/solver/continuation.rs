@@ -1644,8 +1644,10 @@ impl Continuation {
         // Whether a failed big stage has been retried, and the factor of the
         // next stage's target (1 but for a retry).
         let (mut retried, mut nudge) = (false, 1.0);
-        // Whether the lowering went on from beyond a fold in ε already.
-        let mut jumped = false;
+        // The last fold pseudo-arclength found (log10 of the value, the
+        // branch's last point), and whether the lowering went on from
+        // beyond one already.
+        let (mut fold_seen, mut jumped): (Option<(f64, Vec<f64>)>, bool) = (None, false);
         // The companion's value while it is not lowered with a stage.
         let companion_from = companion.map(|c| (c.get)(model));
         while value > to {
@@ -1789,34 +1791,9 @@ impl Continuation {
                                 Err(e) => {
                                     folds |= matches!(e, ContinuationError::Fold { .. });
                                     let branch_end = self.last_branch_point.take();
-                                    // The branch of the smoothing's homotopy turns
-                                    // back in ε and the path has no retry left: go
-                                    // on from a minimum just beyond (once per
-                                    // lowering), as a snap-through does.
                                     if let (ContinuationError::Fold { critical, .. }, Some((xl, _))) = (&e, &branch_end)
-                                        && reg.arclength == Parameter::LogSmoothing
-                                        && may_jump
-                                        && !jumped
                                     {
-                                        jumped = true;
-                                        let set_log = |m: &mut Model, v: f64| set(m, 10f64.powf(v));
-                                        let what = format!("{name}: beyond its fold at log10 ε = {critical:.6}");
-                                        let landings = SMOOTHING_JUMPS.map(|j| critical - j);
-                                        // A landing that fails hands back the model it started with.
-                                        let saved = model.clone();
-                                        if let Some((xs, landed)) =
-                                            self.land_beyond(model, xl, &landings, set_log, &what)
-                                        {
-                                            self.stats.smoothing_jumps += 1;
-                                            value = 10f64.powf(landed);
-                                            good = xs;
-                                            before = None;
-                                            x.copy_from_slice(&good);
-                                            factor = max_factor;
-                                            continue;
-                                        }
-                                        *model = saved;
-                                        self.sync(model);
+                                        fold_seen = Some((*critical, xl.clone()));
                                     }
                                     if let Some((xl, t)) = branch_end {
                                         let v = 10f64.powf(t);
@@ -1834,6 +1811,32 @@ impl Continuation {
                                     set(model, value);
                                 }
                             }
+                        }
+                        // The branch of the smoothing's homotopy turns back in
+                        // ε, nothing above passes, and the path has no retry
+                        // left: go on from a minimum just beyond its fold (once
+                        // per lowering), as a snap-through does.
+                        if let Some((critical, xl)) = fold_seen.take().filter(|_| {
+                            reg.arclength == Parameter::LogSmoothing
+                                && may_jump
+                                && !std::mem::replace(&mut jumped, true)
+                        }) {
+                            let set_log = |m: &mut Model, v: f64| set(m, 10f64.powf(v));
+                            let what = format!("{name}: beyond its fold at log10 ε = {critical:.6}");
+                            let landings = SMOOTHING_JUMPS.map(|j| critical - j);
+                            // A landing that fails hands back the model it started with.
+                            let saved = model.clone();
+                            if let Some((xs, landed)) = self.land_beyond(model, &xl, &landings, set_log, &what) {
+                                self.stats.smoothing_jumps += 1;
+                                value = 10f64.powf(landed);
+                                good = xs;
+                                before = None;
+                                x.copy_from_slice(&good);
+                                (factor, switches) = (max_factor, 0);
+                                continue;
+                            }
+                            *model = saved;
+                            self.sync(model);
                         }
                         return Err(Stop { source: e, reached: value, folds });
                     }
