@@ -1816,14 +1816,13 @@ impl Continuation {
                         // ε, nothing above passes, and the path has no retry
                         // left: go on from a minimum just beyond its fold (once
                         // per lowering), as a snap-through does.
-                        if let Some((critical, xl)) = fold_seen.take().filter(|_| {
-                            reg.arclength == Parameter::LogSmoothing
-                                && may_jump
-                                && !std::mem::replace(&mut jumped, true)
-                        }) {
+                        let jump = fold_seen.take().filter(|_| reg.arclength == Parameter::LogSmoothing && may_jump);
+                        if let Some((critical, xl)) = jump.filter(|_| !jumped) {
+                            jumped = true;
                             let set_log = |m: &mut Model, v: f64| set(m, 10f64.powf(v));
                             let what = format!("{name}: beyond its fold at log10 ε = {critical:.6}");
-                            let landings = SMOOTHING_JUMPS.map(|j| critical - j);
+                            // Never below the target.
+                            let landings = SMOOTHING_JUMPS.map(|j| (critical - j).max(to.log10()));
                             // A landing that fails hands back the model it started with.
                             let saved = model.clone();
                             if let Some((xs, landed)) = self.land_beyond(model, &xl, &landings, set_log, &what) {
