@@ -1644,9 +1644,9 @@ impl Continuation {
         // Whether a failed big stage has been retried, and the factor of the
         // next stage's target (1 but for a retry).
         let (mut retried, mut nudge) = (false, 1.0);
-        // The last fold pseudo-arclength found (log10 of the value, the
-        // branch's last point), and whether the lowering went on from
-        // beyond one already.
+        // The last fold of ε's branch pseudo-arclength found (log10 of the
+        // value, the branch's last point) while a jump beyond it may follow,
+        // and whether the lowering went on from beyond one already.
         let (mut fold_seen, mut jumped): (Option<(f64, Vec<f64>)>, bool) = (None, false);
         // The companion's value while it is not lowered with a stage.
         let companion_from = companion.map(|c| (c.get)(model));
@@ -1791,7 +1791,11 @@ impl Continuation {
                                 Err(e) => {
                                     folds |= matches!(e, ContinuationError::Fold { .. });
                                     let branch_end = self.last_branch_point.take();
+                                    // Kept only where a jump beyond it could follow.
                                     if let (ContinuationError::Fold { critical, .. }, Some((xl, _))) = (&e, &branch_end)
+                                        && may_jump
+                                        && !jumped
+                                        && reg.arclength == Parameter::LogSmoothing
                                     {
                                         fold_seen = Some((*critical, xl.clone()));
                                     }
@@ -1816,8 +1820,7 @@ impl Continuation {
                         // ε, nothing above passes, and the path has no retry
                         // left: go on from a minimum just beyond its fold (once
                         // per lowering), as a snap-through does.
-                        let jump = fold_seen.take().filter(|_| reg.arclength == Parameter::LogSmoothing && may_jump);
-                        if let Some((critical, xl)) = jump.filter(|_| !jumped) {
+                        if let Some((critical, xl)) = fold_seen.take() {
                             jumped = true;
                             let set_log = |m: &mut Model, v: f64| set(m, 10f64.powf(v));
                             let what = format!("{name}: beyond its fold at log10 ε = {critical:.6}");
