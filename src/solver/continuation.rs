@@ -180,6 +180,10 @@ pub struct Stats {
     /// beyond (`Continuation::lower`; the regularisation's fold, not the
     /// film's: no snap-through of the path).
     pub smoothing_jumps: usize,
+    /// Landings beyond a fold (the film's in Ṽ or a lowering's in ε) that
+    /// converged on a saddle and went on from the minimum its exit reached
+    /// (`Continuation::land_beyond`).
+    pub saddle_landings: usize,
 }
 
 impl Stats {
@@ -204,6 +208,7 @@ impl Stats {
         self.memory_rescues += other.memory_rescues;
         self.saddle_retries += other.saddle_retries;
         self.smoothing_jumps += other.smoothing_jumps;
+        self.saddle_landings += other.saddle_landings;
         self.snaps.extend_from_slice(&other.snaps);
     }
 
@@ -1504,7 +1509,8 @@ impl Continuation {
     /// rows' pseudo-time steps need not descend the merit, and their flow
     /// stalls next to a fold), as long as a rescue, from each of the first
     /// pseudo-time steps [`SNAP_TIME_STEPS`]; the first landing that
-    /// converges to a minimum (no unstable mode) is returned and recorded
+    /// converges to a minimum (no unstable mode; where none does, the
+    /// minimum a saddle landing's exit reaches) is returned and recorded
     /// in the stats' [`Stats::snaps`] with `cause`. `None` (the model at
     /// `from`'s parameter) where none does. Also from a point where the
     /// path stalled for good (`critical` its parameter, `dir` the path's
@@ -1538,9 +1544,12 @@ impl Continuation {
     /// The state `start` at each parameter value of `landings` in turn (set
     /// by `set`), relaxed by the rescue's gradient flow with exact constraint
     /// rows from each first pseudo-time step of [`SNAP_TIME_STEPS`]: the
-    /// first landing that is a minimum, with its value; `None` (the model
-    /// left at the last trial's) where none is. `what` names the jump in the
-    /// log.
+    /// first landing that is a minimum, with its value. Where none is but
+    /// one converged on a saddle, the first such is left along its most
+    /// unstable mode ([`Self::leave_saddle`]) and taken if that ends on a
+    /// minimum — last, so that every landing a minimum reached before
+    /// stays as it was. `None` (the model left at the last trial's) where
+    /// neither is. `what` names the jump in the log.
     fn land_beyond(
         &mut self,
         model: &mut Model,
@@ -1553,6 +1562,8 @@ impl Continuation {
         // Each landing from the rescue's first pseudo-time step, then from a
         // hundredth of it.
         let trials = landings.iter().flat_map(|&l| SNAP_TIME_STEPS.map(|f| (l, f)));
+        // The first landing that converged on a saddle, and its value.
+        let mut saddle: Option<(Vec<f64>, f64)> = None;
         for (landing, first) in trials {
             let flow = NewtonSettings {
                 exact_constraints: true,
@@ -1575,8 +1586,19 @@ impl Continuation {
             if modes == Some(0) {
                 return Some((x, landing));
             }
+            if saddle.is_none() && modes.is_some_and(|m| m > 0) {
+                saddle = Some((x, landing));
+            }
         }
-        None
+        let (mut x, landing) = saddle?;
+        set(model, landing);
+        self.restart(model, &x);
+        let left = self.leave_saddle(model, &mut x);
+        log(|| {
+            format!("  {what}: the landing at {landing:.6} on a saddle, left along its mode: {left:?} unstable modes")
+        });
+        self.stats.saddle_landings += usize::from(left == Some(0));
+        (left == Some(0)).then_some((x, landing))
     }
 
     /// One Newton correction of the volume constraints alone at `x`

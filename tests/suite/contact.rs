@@ -473,6 +473,27 @@ fn a_snap_through_at_a_pressed_fold_lands_from_a_smaller_first_time_step() {
 }
 
 #[test]
+fn a_snap_through_whose_landing_is_a_saddle_goes_on_from_the_minimum_its_exit_reaches() {
+    // Found by a random scan (thirty-eighth session, 100 sets, N = 200,
+    // contact): this film's branch turns back at Ṽ = 0.4666, Γ1 crumpled
+    // from the axis and folded near the triple line. Of the four landings
+    // (0.01 and 0.03 beyond, each from Δt = 1 and 0.01) three stall and one
+    // converges on a saddle (one unstable mode, λ = −1.0e-2), and the path
+    // stopped at the fold. The saddle is now left along its mode (one step
+    // of a mean cap segment, then Newton) to a minimum, from which the path
+    // goes on: every state an intersection-free minimum.
+    let mut p = params(2.7979, 3.1343, -0.5710, 0.3607);
+    (p.gamma1, p.container_radius, p.oil_depth) = (1.8793, 5.6844, 3.0913);
+    (p.young, p.poisson) = (Some([10.1175; 2]), Some(0.3156));
+    let (states, stats) = path_with_jumps(&p, 200, &[0.6, 0.4]);
+    assert_eq!(states, [(0, Some(0), 0), (0, Some(0), 1)]);
+    assert_eq!(stats.saddle_landings, 1, "the landing was not a saddle: the test no longer exercises its exit");
+    let [jump] = stats.snaps[..] else { panic!("one jump expected: {:?}", stats.snaps) };
+    assert_eq!(jump.cause, BranchEnd::Fold);
+    assert!((0.46..0.47).contains(&jump.at) && (jump.at - jump.landed - SNAP_JUMPS[1]).abs() < 1e-12, "{jump:?}");
+}
+
+#[test]
 fn a_path_stopped_at_a_deep_contact_state_hands_out_a_state_that_evaluates() {
     // Deep in contact, with a tight budget of 4 Newton iterations per
     // solve and path steps of at least 0.005, the path stops (at Ṽ = 0.0925
