@@ -1075,6 +1075,117 @@ fn drop_window(half: &[f32], iw: u32, ih: u32, t: f64) -> Result<(u32, u32, u32,
     Ok((gx0, gy0, gx1 - gx0, gy1 - gy0))
 }
 
+/// Lip thickness (px) summed over the rows within this many of the cut
+/// line ([`lip_tip`]).
+const LIP_BAND: i64 = 10;
+
+/// Columns beyond the cut point of the background column of [`lip_tip`]
+/// (inside the drop window's 40 px margin with the slope's second column
+/// at 1.75 times as far).
+const LIP_BACKGROUND: f64 = 18.0;
+
+/// Columns of a lip's thickness profile fitted by [`lip_tip`].
+const LIP_SPAN: i64 = 14;
+
+/// Largest taper (px of thickness per column) of a lip: the thin wedges
+/// where the caps of a flat drop meet taper by 0.25–0.4 px a column,
+/// the corners of the silhouette elsewhere by ≈ 1 px and more.
+const LIP_TAPER: f64 = 0.6;
+
+/// Least distance (px) beyond a cut point at which [`lip_tip`]'s tip
+/// replaces it: at frames without a thin lip (reference states and
+/// shallow deflations) the fit's tip lies 0.8–1.7 px beyond, at the
+/// deflated frames' lips 3–10 px.
+const LIP_BEYOND: f64 = 2.5;
+
+/// Where a lip's wedge closes beyond the cut point `cut` on side `dir`
+/// (±1), or `None` where no lip thinner than the blur continues it. The
+/// caps of a deflated, flat drop meet in a thin wedge whose last pixels
+/// fall below the threshold; its thickness per column — the darkness
+/// summed over the rows within [`LIP_BAND`] of the cut line against a
+/// background column [`LIP_BACKGROUND`] beyond (shifted along the oil
+/// surface's slope there), in units of the drop's darkness — falls
+/// linearly to zero at the tip, blurred. From the first column within
+/// 3 px of the cut at most 3 px thick (and at least 1 px: a corner's next
+/// column is all but empty), [`LIP_SPAN`] columns are fitted by least
+/// squares with T = a max(0, u_tip − u) + c (u outward, c the background's
+/// offset) over u_tip on a 0.1 px grid; a taper a above [`LIP_TAPER`] is
+/// a corner, a hinge shorter than 3 columns or lower than 0.8 px the
+/// background's drift next to the meniscus (docs/method.md §5, "A lip
+/// thinner than the blur").
+fn lip_tip(n: &[f32], w: u32, h: u32, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
+    let (wi, hi) = (w as i64, h as i64);
+    let yc = cut.y.floor() as i64;
+    let (y0, y1) = (yc - LIP_BAND, yc + LIP_BAND);
+    if y0 < 1 || y1 + 2 >= hi {
+        return None;
+    }
+    let at = |x: i64, y: i64| n[(y * wi + x) as usize] as f64;
+    // The surface's row in a column: the centroid of its downward fall.
+    let surface_row = |x: i64| -> Option<f64> {
+        let (mut s, mut sw) = (0.0, 0.0);
+        for y in y0..y1 {
+            let g = at(x, y) - at(x, y + 1);
+            if g > 0.0 {
+                s += g * (y as f64 + 1.0);
+                sw += g;
+            }
+        }
+        (sw > 0.05).then(|| s / sw)
+    };
+    let xt = (cut.x + dir * LIP_BACKGROUND).round() as i64;
+    let xt2 = (cut.x + dir * 1.75 * LIP_BACKGROUND).round() as i64;
+    if [xt, xt2].iter().any(|&x| x < 1 || x >= wi - 1) {
+        return None;
+    }
+    let slope = (surface_row(xt2)? - surface_row(xt)?) / (xt2 - xt) as f64;
+    let background = |y: f64| -> f64 {
+        let yf = y.floor() as i64;
+        let t = y - yf as f64;
+        let a = |yy: i64| at(xt, yy.clamp(0, hi - 1));
+        (1.0 - t) * a(yf) + t * a(yf + 1)
+    };
+    let thickness = |x: i64| -> f64 {
+        let shift = slope * (x - xt) as f64;
+        (y0..=y1)
+            .map(|y| {
+                let b = background(y as f64 - shift);
+                (b - at(x, y)) / (b - drop_level as f64).max(1e-3)
+            })
+            .sum()
+    };
+    let step = dir as i64;
+    let x0 = cut.x.floor() as i64;
+    let x1 = (-3..=3).map(|k| x0 + k * step).find(|&x| thickness(x) <= 3.0)?;
+    let profile: Vec<(f64, f64)> = (0..LIP_SPAN).map(|k| (k as f64, thickness(x1 + k * step))).collect();
+    // A lip continues the silhouette at least a pixel thick; where the
+    // silhouette ends at a corner, its next column is all but empty.
+    if profile[0].1 < 1.0 {
+        return None;
+    }
+    let mut best: Option<(f64, f64, f64)> = None;
+    for i in 0..=10 * LIP_SPAN {
+        let tip = 0.1 * i as f64;
+        let (mut s1, mut sq, mut sqq, mut st, mut sqt) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(u, t) in &profile {
+            let q = (tip - u).max(0.0);
+            (s1, sq, sqq, st, sqt) = (s1 + 1.0, sq + q, sqq + q * q, st + t, sqt + q * t);
+        }
+        let det = s1 * sqq - sq * sq;
+        if det.abs() < 1e-12 {
+            continue;
+        }
+        let a = (s1 * sqt - sq * st) / det;
+        let c = (st - a * sq) / s1;
+        let res: f64 = profile.iter().map(|&(u, t)| (t - c - a * (tip - u).max(0.0)).powi(2)).sum();
+        if best.is_none_or(|b| res < b.0) {
+            best = Some((res, tip, a));
+        }
+    }
+    let (_, tip, a) = best?;
+    (tip >= 3.0 && a * tip >= 0.8 && a <= LIP_TAPER).then_some(x1 as f64 + 0.5 + dir * tip)
+}
+
 /// [`extract`] on a normalised window `n` (w × h).
 fn extract_window(
     n: &[f32],
@@ -1279,6 +1390,20 @@ fn extract_window(
     let mut outline: Vec<Edge> = pts.iter().map(|&(x, y)| Edge { x, y }).collect();
     outline.sort_by(|a, b| (a.y - yc).atan2(a.x - xc).total_cmp(&(b.y - yc).atan2(b.x - xc)));
     let s = opts.scale;
+    // A lip thinner than the blur beyond the cut points of a floating drop
+    // (not at a flat top's rim): the triple line at its tip.
+    let (mut widest, mut triple) = (widest, [cut_points[0].x, cut_points[1].x]);
+    if opts.geometry == Geometry::Floating && opts.cut_line.is_none() && warnings.is_empty() {
+        let mut inside: Vec<f32> = (0..(w * h) as usize).filter(|&k| inner[k]).map(|k| n[k]).collect();
+        let d = median(&mut inside).unwrap_or(0.2);
+        for (k, dir) in [(0, -1.0), (1, 1.0)] {
+            let beyond = |t: f64| (LIP_BEYOND..30.0).contains(&(dir * (t - cut_points[k].x)));
+            if let Some(t) = lip_tip(n, w, h, cut_points[k], dir, d).filter(|&t| beyond(t)) {
+                triple[k] = t;
+            }
+        }
+        widest = widest.max(triple[1] - triple[0]);
+    }
     let measures = Measures {
         volume: 0.5 * (vl + vr) * s.powi(3),
         volume_left: vl * s.powi(3),
@@ -1286,7 +1411,7 @@ fn extract_window(
         asymmetry: (vr - vl) / (0.5 * (vl + vr)),
         height: height * s,
         width: widest * s,
-        triple_radius: 0.5 * (cut_points[1].x - cut_points[0].x) * s,
+        triple_radius: 0.5 * (triple[1] - triple[0]) * s,
         flat_bottom: flat[0] * s,
         flat_top: flat[1] * s,
     };

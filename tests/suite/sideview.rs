@@ -418,6 +418,26 @@ fn a_triple_line_next_to_the_top_or_the_bottom_is_placed_by_the_oil_surface() {
 }
 
 #[test]
+fn the_triple_line_is_placed_at_the_tip_of_a_lip_thinner_than_the_blur() {
+    // A random scan's film at Ṽ = 0.3 (thirty-eighth session): a flat,
+    // deflated drop whose caps meet in a thin wedge at the triple line.
+    // Its last 9 px are thinner than the threshold sees through the blur,
+    // and the triple radius came out 9.4 px short, the width 16.9 px. The
+    // lip's thickness per column beyond the silhouette falls linearly to
+    // its tip, which places the triple line.
+    let text = "gamma1 = 2.013\ngamma2 = 2.3454\nbond = 2.45\ndensity_ratio = 0.5084\nwall_angle = -0.7982\n\
+                container_radius = 5.9749\noil_depth = 2.1904\nyoung = 19.9924\npoisson = 0.2324\n\
+                volume_ratios = [0.3]\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { scale: 150.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, Some(0.3), &opts).unwrap();
+    let m = extract(&img, &options(t.scale)).unwrap().measures;
+    let (dr, dw) = ((m.triple_radius - t.triple_radius) * t.scale, (m.width - t.width) * t.scale);
+    println!("triple radius {dr:+.2} px, width {dw:+.2} px");
+    assert!(dr.abs() < 1.5 && dw.abs() < 3.0, "triple radius {dr:.2} px, width {dw:.2} px off");
+}
+
+#[test]
 fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
     // A random scan's reference at Ṽ = 0.5: Γ2 pressed against Γ1 at the
     // triple line makes a lip about a pixel thin that the meniscus pulls
