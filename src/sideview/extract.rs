@@ -391,9 +391,10 @@ fn needle_tip(mask: &GrayImage) -> Option<f64> {
 }
 
 /// Coverage field c of the drop (1 inside, clamped to [−0.5, 1.5] in the
-/// edge band so that noise averages out rather than biasing), and the
-/// interior flags (c = 1 by construction, 3 px from the edge).
-fn coverage(n: &[f32], mask: &GrayImage) -> (Vec<f32>, Vec<bool>) {
+/// edge band so that noise averages out rather than biasing), the
+/// interior flags (c = 1 by construction, 3 px from the edge) and the
+/// drop's grey level (the interior's median).
+fn coverage(n: &[f32], mask: &GrayImage) -> (Vec<f32>, Vec<bool>, f32) {
     let (w, h) = mask.dimensions();
     let inner = imageproc::morphology::erode(mask, Norm::LInf, 3);
     let outer = imageproc::morphology::dilate(mask, Norm::LInf, 3);
@@ -427,7 +428,7 @@ fn coverage(n: &[f32], mask: &GrayImage) -> (Vec<f32>, Vec<bool>) {
         }
     }
     let interior = inner.pixels().map(|p| p.0[0] > 0).collect();
-    (c, interior)
+    (c, interior, d)
 }
 
 /// Sub-pixel edges of a scan line of coverages: the drop occupies
@@ -794,31 +795,49 @@ fn flat_half_width(points: &[(f64, f64)]) -> f64 {
     let rho_max = points.iter().map(|p| p.0).fold(0.0, f64::max);
     let mut best = (f64::INFINITY, 0.0);
     for p in [1, 2] {
-        let mut a = 0.0;
-        while a < rho_max {
-            // Linear least squares in (h0, k) with q = max(0, ρ − a)^p.
-            let (mut s1, mut sq, mut sqq, mut sh, mut sqh) = (0.0, 0.0, 0.0, 0.0, 0.0);
-            for &(rho, hh) in points {
-                let q = (rho - a).max(0.0).powi(p);
-                s1 += 1.0;
-                sq += q;
-                sqq += q * q;
-                sh += hh;
-                sqh += q * hh;
-            }
-            let det = s1 * sqq - sq * sq;
-            if det.abs() > 1e-12 {
-                let k = (s1 * sqh - sq * sh) / det;
-                let h0 = (sh - k * sq) / s1;
-                let res: f64 = points.iter().map(|&(rho, hh)| (hh - h0 - k * (rho - a).max(0.0).powi(p)).powi(2)).sum();
-                if res < best.0 && k > 0.0 {
-                    best = (res, a);
-                }
-            }
-            a += 0.1;
+        let knots = std::iter::successors(Some(0.0), |a| Some(a + 0.1)).take_while(|&a| a < rho_max);
+        let q = |a: f64, rho: f64| (rho - a).max(0.0).powi(p);
+        if let Some((res, a, _)) = hinge_fit(points, knots, q, |k| k > 0.0)
+            && res < best.0
+        {
+            best = (res, a);
         }
     }
     best.1
+}
+
+/// Least squares of y = y0 + k q(knot, x) over points (x, y) for each
+/// knot in turn, q a hinge in x about the knot ([`flat_half_width`]'s
+/// flat spot, [`lip_tip`]'s wedge): the first knot of least residual among
+/// the determined fits whose slope k `accept` takes, as (residual, knot, k).
+fn hinge_fit(
+    points: &[(f64, f64)],
+    knots: impl Iterator<Item = f64>,
+    q: impl Fn(f64, f64) -> f64,
+    accept: impl Fn(f64) -> bool,
+) -> Option<(f64, f64, f64)> {
+    let mut best: Option<(f64, f64, f64)> = None;
+    for knot in knots {
+        let (mut s1, mut sq, mut sqq, mut sy, mut sqy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(x, y) in points {
+            let qx = q(knot, x);
+            s1 += 1.0;
+            sq += qx;
+            sqq += qx * qx;
+            sy += y;
+            sqy += qx * y;
+        }
+        let det = s1 * sqq - sq * sq;
+        if det.abs() > 1e-12 {
+            let k = (s1 * sqy - sq * sy) / det;
+            let y0 = (sy - k * sq) / s1;
+            let res: f64 = points.iter().map(|&(x, y)| (y - y0 - k * q(knot, x)).powi(2)).sum();
+            if res < best.map_or(f64::INFINITY, |b| b.0) && accept(k) {
+                best = Some((res, knot, k));
+            }
+        }
+    }
+    best
 }
 
 /// Least camera tilt corrected, rad (0.05°: 0.9 px across 1000 px).
@@ -1163,26 +1182,8 @@ fn lip_tip(n: &[f32], w: u32, h: u32, cut: Edge, dir: f64, drop_level: f32) -> O
     if profile[0].1 < 1.0 {
         return None;
     }
-    let mut best: Option<(f64, f64, f64)> = None;
-    for i in 0..=10 * LIP_SPAN {
-        let tip = 0.1 * i as f64;
-        let (mut s1, mut sq, mut sqq, mut st, mut sqt) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for &(u, t) in &profile {
-            let q = (tip - u).max(0.0);
-            (s1, sq, sqq, st, sqt) = (s1 + 1.0, sq + q, sqq + q * q, st + t, sqt + q * t);
-        }
-        let det = s1 * sqq - sq * sq;
-        if det.abs() < 1e-12 {
-            continue;
-        }
-        let a = (s1 * sqt - sq * st) / det;
-        let c = (st - a * sq) / s1;
-        let res: f64 = profile.iter().map(|&(u, t)| (t - c - a * (tip - u).max(0.0)).powi(2)).sum();
-        if best.is_none_or(|b| res < b.0) {
-            best = Some((res, tip, a));
-        }
-    }
-    let (_, tip, a) = best?;
+    let knots = (0..=10 * LIP_SPAN).map(|i| 0.1 * i as f64);
+    let (_, tip, a) = hinge_fit(&profile, knots, |tip, u| (tip - u).max(0.0), |_| true)?;
     (tip >= 3.0 && a * tip >= 0.8 && a <= LIP_TAPER).then_some(x1 as f64 + 0.5 + dir * tip)
 }
 
@@ -1196,7 +1197,7 @@ fn extract_window(
     surface: &SurfaceColumn,
 ) -> Result<Extraction, ExtractError> {
     let (mask, cut) = drop_mask(n, w, h, t, opts)?;
-    let (c, inner) = coverage(n, &mask);
+    let (c, inner, drop_level) = coverage(n, &mask);
     let rows = row_edges(&c, &inner, w, h);
     let cols = column_edges(&c, &inner, w, h);
     // Axis: median of the midpoints of rows away from the apices.
@@ -1394,11 +1395,9 @@ fn extract_window(
     // (not at a flat top's rim): the triple line at its tip.
     let (mut widest, mut triple) = (widest, [cut_points[0].x, cut_points[1].x]);
     if opts.geometry == Geometry::Floating && opts.cut_line.is_none() && warnings.is_empty() {
-        let mut inside: Vec<f32> = (0..(w * h) as usize).filter(|&k| inner[k]).map(|k| n[k]).collect();
-        let d = median(&mut inside).unwrap_or(0.2);
         for (k, dir) in [(0, -1.0), (1, 1.0)] {
             let beyond = |t: f64| (LIP_BEYOND..30.0).contains(&(dir * (t - cut_points[k].x)));
-            if let Some(t) = lip_tip(n, w, h, cut_points[k], dir, d).filter(|&t| beyond(t)) {
+            if let Some(t) = lip_tip(n, w, h, cut_points[k], dir, drop_level).filter(|&t| beyond(t)) {
                 triple[k] = t;
             }
         }
