@@ -840,6 +840,29 @@ fn hinge_fit(
     best
 }
 
+/// Least squares of y = y0 + d x + k max(0, knot − x) over points (x, y)
+/// for each knot in turn: [`hinge_fit`]'s wedge on a background that
+/// drifts linearly (a lip's long span, across which the oil surface's
+/// shading changes), as (knot, k) of the first knot of least residual.
+fn drifting_hinge_fit(points: &[(f64, f64)], knots: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let mut best: Option<(f64, f64, f64)> = None;
+    for knot in knots {
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        for &(x, y) in points {
+            let phi = nalgebra::Vector3::new(1.0, x, (knot - x).max(0.0));
+            ata += phi * phi.transpose();
+            atb += phi * y;
+        }
+        let Some(c) = ata.lu().solve(&atb) else { continue };
+        let res: f64 = points.iter().map(|&(x, y)| (y - c[0] - c[1] * x - c[2] * (knot - x).max(0.0)).powi(2)).sum();
+        if res < best.map_or(f64::INFINITY, |b| b.0) {
+            best = Some((res, knot, c[2]));
+        }
+    }
+    best.map(|(_, knot, k)| (knot, k))
+}
+
 /// Least camera tilt corrected, rad (0.05°: 0.9 px across 1000 px).
 const MIN_TILT: f64 = 8.7e-4;
 
@@ -953,7 +976,14 @@ fn extract_in(
     let (iw, ih) = img.dimensions();
     let n = bg.normalised(img, window, 1);
     let column = surface_column(img, bg, window);
-    let mut ex = extract_window(&n, window.2, window.3, t, opts, &column)?;
+    // Window rows across the whole frame, for a lip longer than the margin.
+    let band = |rows: std::ops::Range<i64>| {
+        let (gy0, gy1) = ((window.1 as i64 + rows.start).max(0), (window.1 as i64 + rows.end).min(ih as i64));
+        let h = (gy1 - gy0).max(0);
+        let data = if h > 0 { bg.normalised(img, (0, gy0 as u32, iw, h as u32), 1) } else { Vec::new() };
+        Band { data, x0: -(window.0 as i64), y0: gy0 - window.1 as i64, w: iw as i64, h }
+    };
+    let mut ex = extract_window(&n, window.2, window.3, t, opts, &column, &band)?;
     let (dx, dy) = (window.0 as f64, window.1 as f64);
     ex.size = (iw, ih);
     ex.axis_x += dx;
@@ -1098,18 +1128,29 @@ fn drop_window(half: &[f32], iw: u32, ih: u32, t: f64) -> Result<(u32, u32, u32,
 /// line ([`lip_tip`]).
 const LIP_BAND: i64 = 10;
 
-/// Columns beyond the cut point of the background column of [`lip_tip`]
-/// (inside the drop window's 40 px margin with the slope's second column
-/// at 1.75 times as far).
-const LIP_BACKGROUND: f64 = 18.0;
+/// Columns beyond the cut point of the background column of [`lip_tip`],
+/// per column of its span (the slope's second column at 1.75 times as
+/// far): 18 for the first span of [`LIP_SPAN`].
+const LIP_BACKGROUND: f64 = 18.0 / 14.0;
 
-/// Columns of a lip's thickness profile fitted by [`lip_tip`].
+/// Columns of a lip's thickness profile fitted by [`lip_tip`] where the
+/// long fit finds no lip or one within 10 px; doubled up to
+/// [`LIP_SPANS`] spans.
 const LIP_SPAN: i64 = 14;
+
+/// Spans of [`lip_tip`]: 14, 28, 56, 112 columns (lips of a deflated drop
+/// at 300 px/ℓ reach 20–40 px beyond the silhouette).
+const LIP_SPANS: u32 = 4;
 
 /// Largest taper (px of thickness per column) of a lip: the thin wedges
 /// where the caps of a flat drop meet taper by 0.25–0.4 px a column,
 /// the corners of the silhouette elsewhere by ≈ 1 px and more.
 const LIP_TAPER: f64 = 0.6;
+
+/// Least taper (px a column) of the long first fit of [`lip_tip`]: lips
+/// taper by 0.08–0.27 px a column there, the meniscus's shading that
+/// the background's drift leaves by 0.01–0.02 (a tip 65 px out).
+const LIP_MIN_TAPER: f64 = 0.04;
 
 /// Least distance (px) beyond a cut point at which [`lip_tip`]'s tip
 /// replaces it: at frames without a thin lip (reference states and
@@ -1117,34 +1158,62 @@ const LIP_TAPER: f64 = 0.6;
 /// deflated frames' lips 3–10 px.
 const LIP_BEYOND: f64 = 2.5;
 
+/// Normalised rows of the whole frame's width next to the cut line, in
+/// window coordinates: what [`lip_tip`] reads, as far beside the drop as
+/// a lip reaches (the drop window's margin is 40 px).
+pub(crate) struct Band {
+    data: Vec<f32>,
+    /// Window coordinates of the band's first column and row.
+    x0: i64,
+    y0: i64,
+    w: i64,
+    h: i64,
+}
+
+impl Band {
+    /// The normalised value at window pixel (x, y), `None` outside.
+    fn at(&self, x: i64, y: i64) -> Option<f64> {
+        let (u, v) = (x - self.x0, y - self.y0);
+        ((0..self.w).contains(&u) && (0..self.h).contains(&v)).then(|| self.data[(v * self.w + u) as usize] as f64)
+    }
+}
+
+/// The [`Band`] of window rows `rows` (clipped to the frame) of a frame
+/// normalised by `bg`, for the drop `window`.
+type BandOf<'a> = dyn Fn(std::ops::Range<i64>) -> Band + 'a;
+
 /// Where a lip's wedge closes beyond the cut point `cut` on side `dir`
 /// (±1), or `None` where no lip thinner than the blur continues it. The
 /// caps of a deflated, flat drop meet in a thin wedge whose last pixels
 /// fall below the threshold; its thickness per column — the darkness
 /// summed over the rows within [`LIP_BAND`] of the cut line against a
-/// background column [`LIP_BACKGROUND`] beyond (shifted along the oil
-/// surface's slope there), in units of the drop's darkness — falls
-/// linearly to zero at the tip, blurred. From the first column within
-/// 3 px of the cut at most 3 px thick (and at least 1 px: a corner's next
-/// column is all but empty), [`LIP_SPAN`] columns are fitted by least
-/// squares with T = a max(0, u_tip − u) + c (u outward, c the background's
-/// offset) over u_tip on a 0.1 px grid; a taper a above [`LIP_TAPER`] is
-/// a corner, a hinge shorter than 3 columns or lower than 0.8 px the
-/// background's drift next to the meniscus (docs/method.md §5, "A lip
-/// thinner than the blur").
-fn lip_tip(n: &[f32], w: u32, h: u32, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
-    let (wi, hi) = (w as i64, h as i64);
+/// background column beyond the span (shifted along the oil surface's
+/// slope there; [`LIP_BACKGROUND`]), in units of the drop's darkness —
+/// falls linearly to zero at the tip, blurred. From the first column
+/// within 3 px of the cut at most 3 px thick (and at least 1 px: a
+/// corner's next column is all but empty), a span of columns is fitted
+/// by least squares with T = a max(0, u_tip − u) + c (u outward, c the
+/// background's offset) over u_tip on a 0.1 px grid; a taper a above
+/// [`LIP_TAPER`] is a corner, a hinge shorter than 3 columns or lower than
+/// 0.8 px the background's drift next to the meniscus. The span: a first
+/// fit over the longest (background 144 px out, beyond any lip, with a
+/// linear drift of the background, [`drifting_hinge_fit`]) places a rough
+/// tip, and the shortest span whose background lies beyond it is fitted
+/// ([`LIP_SPAN`] where the first finds no lip; docs/method.md §5, "A lip
+/// thinner than the blur", "A lip longer than the fit's span").
+fn lip_tip(band: &BandOf, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
     let yc = cut.y.floor() as i64;
     let (y0, y1) = (yc - LIP_BAND, yc + LIP_BAND);
-    if y0 < 1 || y1 + 2 >= hi {
+    let band = band(y0..y1 + 2);
+    if band.y0 > y0 || band.y0 + band.h < y1 + 2 {
         return None;
     }
-    let at = |x: i64, y: i64| n[(y * wi + x) as usize] as f64;
+    let at = |x: i64, y: i64| band.at(x, y);
     // The surface's row in a column: the centroid of its downward fall.
     let surface_row = |x: i64| -> Option<f64> {
         let (mut s, mut sw) = (0.0, 0.0);
         for y in y0..y1 {
-            let g = at(x, y) - at(x, y + 1);
+            let g = at(x, y)? - at(x, y + 1)?;
             if g > 0.0 {
                 s += g * (y as f64 + 1.0);
                 sw += g;
@@ -1152,39 +1221,57 @@ fn lip_tip(n: &[f32], w: u32, h: u32, cut: Edge, dir: f64, drop_level: f32) -> O
         }
         (sw > 0.05).then(|| s / sw)
     };
-    let xt = (cut.x + dir * LIP_BACKGROUND).round() as i64;
-    let xt2 = (cut.x + dir * 1.75 * LIP_BACKGROUND).round() as i64;
-    if [xt, xt2].iter().any(|&x| x < 1 || x >= wi - 1) {
-        return None;
-    }
-    let slope = (surface_row(xt2)? - surface_row(xt)?) / (xt2 - xt) as f64;
-    let background = |y: f64| -> f64 {
-        let yf = y.floor() as i64;
-        let t = y - yf as f64;
-        let a = |yy: i64| at(xt, yy.clamp(0, hi - 1));
-        (1.0 - t) * a(yf) + t * a(yf + 1)
-    };
-    let thickness = |x: i64| -> f64 {
-        let shift = slope * (x - xt) as f64;
-        (y0..=y1)
-            .map(|y| {
-                let b = background(y as f64 - shift);
-                (b - at(x, y)) / (b - drop_level as f64).max(1e-3)
-            })
-            .sum()
-    };
     let step = dir as i64;
     let x0 = cut.x.floor() as i64;
-    let x1 = (-3..=3).map(|k| x0 + k * step).find(|&x| thickness(x) <= 3.0)?;
-    let profile: Vec<(f64, f64)> = (0..LIP_SPAN).map(|k| (k as f64, thickness(x1 + k * step))).collect();
-    // A lip continues the silhouette at least a pixel thick; where the
-    // silhouette ends at a corner, its next column is all but empty.
-    if profile[0].1 < 1.0 {
-        return None;
-    }
-    let knots = (0..=10 * LIP_SPAN).map(|i| 0.1 * i as f64);
-    let (_, tip, a) = hinge_fit(&profile, knots, |tip, u| (tip - u).max(0.0), |_| true)?;
-    (tip >= 3.0 && a * tip >= 0.8 && a <= LIP_TAPER).then_some(x1 as f64 + 0.5 + dir * tip)
+    // The hinge fitted over `span` columns: (the tip from the first column,
+    // that column), where its rules hold.
+    let fit = |span: i64, drifting: bool| -> Option<(f64, i64)> {
+        let reach = LIP_BACKGROUND * span as f64;
+        let xt = (cut.x + dir * reach).round() as i64;
+        let xt2 = (cut.x + dir * 1.75 * reach).round() as i64;
+        let slope = (surface_row(xt2)? - surface_row(xt)?) / (xt2 - xt) as f64;
+        let background = |y: f64| -> Option<f64> {
+            let yf = y.floor() as i64;
+            let t = y - yf as f64;
+            let a = |yy: i64| at(xt, yy.clamp(band.y0, band.y0 + band.h - 1));
+            Some((1.0 - t) * a(yf)? + t * a(yf + 1)?)
+        };
+        let thickness = |x: i64| -> Option<f64> {
+            let shift = slope * (x - xt) as f64;
+            (y0..=y1)
+                .map(|y| {
+                    let b = background(y as f64 - shift)?;
+                    Some((b - at(x, y)?) / (b - drop_level as f64).max(1e-3))
+                })
+                .sum()
+        };
+        let x1 = (-3..=3).map(|k| x0 + k * step).find(|&x| thickness(x).is_some_and(|t| t <= 3.0))?;
+        let profile = (0..span).map(|k| Some((k as f64, thickness(x1 + k * step)?))).collect::<Option<Vec<_>>>()?;
+        // A lip continues the silhouette at least a pixel thick; where the
+        // silhouette ends at a corner, its next column is all but empty.
+        if profile[0].1 < 1.0 {
+            return None;
+        }
+        let knots = (0..=10 * span).map(|i| 0.1 * i as f64);
+        let (tip, a) = if drifting {
+            drifting_hinge_fit(&profile, knots)?
+        } else {
+            let (_, tip, a) = hinge_fit(&profile, knots, |tip, u| (tip - u).max(0.0), |_| true)?;
+            (tip, a)
+        };
+        let taper = if drifting { LIP_MIN_TAPER..=LIP_TAPER } else { 0.0..=LIP_TAPER };
+        (tip >= 3.0 && a * tip >= 0.8 && taper.contains(&a)).then_some((tip, x1))
+    };
+    // The longest span's background lies beyond any lip; the tip it places
+    // (biased by the surface's curvature over so many columns) picks the
+    // shortest span whose background column is still beyond the tip.
+    let longest = LIP_SPAN << (LIP_SPANS - 1);
+    let span = match fit(longest, true) {
+        Some((tip, _)) => (0..LIP_SPANS).map(|k| LIP_SPAN << k).find(|&s| tip + 4.0 <= s as f64).unwrap_or(longest),
+        None => LIP_SPAN,
+    };
+    let (tip, x1) = fit(span, false)?;
+    Some(x1 as f64 + 0.5 + dir * tip)
 }
 
 /// [`extract`] on a normalised window `n` (w × h).
@@ -1195,6 +1282,7 @@ fn extract_window(
     t: f64,
     opts: &ExtractOptions,
     surface: &SurfaceColumn,
+    lip_rows: &BandOf,
 ) -> Result<Extraction, ExtractError> {
     let (mask, cut) = drop_mask(n, w, h, t, opts)?;
     let (c, inner, drop_level) = coverage(n, &mask);
@@ -1396,8 +1484,8 @@ fn extract_window(
     let (mut widest, mut triple) = (widest, [cut_points[0].x, cut_points[1].x]);
     if opts.geometry == Geometry::Floating && opts.cut_line.is_none() && warnings.is_empty() {
         for (k, dir) in [(0, -1.0), (1, 1.0)] {
-            let beyond = |t: f64| (LIP_BEYOND..30.0).contains(&(dir * (t - cut_points[k].x)));
-            if let Some(t) = lip_tip(n, w, h, cut_points[k], dir, drop_level).filter(|&t| beyond(t)) {
+            let beyond = |t: f64| dir * (t - cut_points[k].x) >= LIP_BEYOND;
+            if let Some(t) = lip_tip(lip_rows, cut_points[k], dir, drop_level).filter(|&t| beyond(t)) {
                 triple[k] = t;
             }
         }

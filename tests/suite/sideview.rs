@@ -438,6 +438,26 @@ fn the_triple_line_is_placed_at_the_tip_of_a_lip_thinner_than_the_blur() {
 }
 
 #[test]
+fn a_lip_longer_than_the_first_span_is_followed_to_its_tip() {
+    // A random scan's film at Ṽ = 0.4 rendered at 300 px/ℓ (render's
+    // default; thirty-ninth session): the caps' wedge reaches ≈ 20 px
+    // beyond the silhouette, past the first 14 columns of the lip's fit,
+    // whose background column lay inside the lip; the triple radius came
+    // out 10.4 px short, the width 18.7 px. A span chosen by a long fit
+    // (background 144 px out, its drift fitted) places it.
+    let text = "gamma1 = 2.4923\ngamma2 = 2.4105\nbond = 1.9149\ndensity_ratio = 0.7498\nwall_angle = -0.5664\n\
+                container_radius = 3.6888\noil_depth = 2.2658\nyoung = 37.1453\npoisson = 0.4722\n\
+                volume_ratios = [0.4]\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { scale: 300.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, Some(0.4), &opts).unwrap();
+    let m = extract(&img, &options(t.scale)).unwrap().measures;
+    let (dr, dw) = ((m.triple_radius - t.triple_radius) * t.scale, (m.width - t.width) * t.scale);
+    println!("triple radius {dr:+.2} px, width {dw:+.2} px");
+    assert!(dr.abs() < 2.5 && dw.abs() < 3.0, "triple radius {dr:.2} px, width {dw:.2} px off");
+}
+
+#[test]
 fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
     // A random scan's reference at Ṽ = 0.5: Γ2 pressed against Γ1 at the
     // triple line makes a lip about a pixel thin that the meniscus pulls
