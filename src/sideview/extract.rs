@@ -560,10 +560,19 @@ const SURFACE_EDGE: f32 = 0.04;
 /// even above the whole drop.
 fn surface_beside(column: &SurfaceColumn, rows: &[Option<(f64, f64)>], axis: f64, tol: f64) -> Option<f64> {
     let half = rows.iter().flatten().map(|&(l, r)| (axis - l).max(r - axis)).fold(0.0, f64::max);
-    let [l, r] = [-1.0, 1.0].map(|dir: f64| column(axis + dir * (half + MENISCUS_CLEARANCE)));
-    let (l, r) = (l?, r?);
-    ((l - r).abs() <= tol).then_some(0.5 * (l + r))
+    SURFACE_CLEARANCES.iter().find_map(|&k| {
+        let [l, r] = [-1.0, 1.0].map(|dir: f64| column(axis + dir * (half + k * MENISCUS_CLEARANCE)));
+        let (l, r) = (l?, r?);
+        ((l - r).abs() <= tol).then_some(0.5 * (l + r))
+    })
 }
+
+/// Distances of [`surface_beside`]'s columns beyond the widest row edge,
+/// in [`MENISCUS_CLEARANCE`]s, tried in turn until the two sides agree: a
+/// thin lip at the triple line (20–40 px long at 300 px/ℓ) that the
+/// nearest columns cross is a stronger edge than the surface, where one
+/// side's column meets it and the other's does not.
+const SURFACE_CLEARANCES: [f64; 3] = [1.0, 4.0, 8.0];
 
 /// The strongest air-over-oil edge of a frame column at a window abscissa
 /// ([`surface_beside`]).

@@ -458,6 +458,30 @@ fn a_lip_longer_than_the_first_span_is_followed_to_its_tip() {
 }
 
 #[test]
+fn the_surface_beside_a_hanging_drop_is_read_past_its_lips() {
+    // A random scan's heavy drop (D = 1.2) at Ṽ = 0.4, 300 px/ℓ
+    // (thirty-ninth session): it hangs below the surface the camera sees
+    // at the wall's height, its flat top ending in lips ≈ 30 px long. The
+    // columns 12 px beside the silhouette crossed one lip and not the
+    // other, the sides' surface rows disagreed, and the triple line was
+    // taken at the lower outline's sharpest bulge, 143 px from the truth.
+    // Columns further out agree: the flat top's rim, warned.
+    let text = "gamma1 = 2.6823\ngamma2 = 2.8174\nbond = 1.3819\ndensity_ratio = 1.196\nwall_angle = 0.2044\n\
+                container_radius = 3.9101\noil_depth = 2.8814\nyoung = 53.5363\npoisson = 0.4692\n\
+                volume_ratios = [0.4]\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { scale: 300.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, Some(0.4), &opts).unwrap();
+    let ex = extract(&img, &options(t.scale)).unwrap();
+    let dr = (ex.measures.triple_radius - t.triple_radius) * t.scale;
+    let dy = ex.cut_y - t.triple_y;
+    println!("triple radius {dr:+.2} px, cut line {dy:+.2} px, warnings {:?}", ex.warnings);
+    assert!(dy.abs() < 2.0, "cut line {dy:.2} px off");
+    assert!(dr.abs() < 15.0, "triple radius {dr:.2} px off");
+    assert_eq!(ex.warnings, [floatdrop::sideview::extract::HIDDEN_TOP]);
+}
+
+#[test]
 fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
     // A random scan's reference at Ṽ = 0.5: Γ2 pressed against Γ1 at the
     // triple line makes a lip about a pixel thin that the meniscus pulls
