@@ -632,7 +632,7 @@ fn cut_from_surface(
     // the top's `hidden` rows (a shallow dome's rim lies there).
     let from = y_s.max(y_top);
     let span = ((from - tol + from + hidden) / 2.0, (hidden + tol) / 2.0);
-    let corner = |dir: f64| rim_corner(rows, y_top, y_bot, dir, Some(span), true);
+    let corner = |dir: f64| rim_corner(rows, y_top, y_bot, dir, Some(span), true, 0.0);
     if let (Some(l), Some(r)) = (corner(-1.0), corner(1.0))
         && (l.y - r.y).abs() <= tol
     {
@@ -712,6 +712,17 @@ fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     (svv > 0.0).then(|| (mw - svv.recip() * svw * mv, svw / svv))
 }
 
+/// How much wider than a corner pair far below the oil surface seen
+/// beside the drop a sharp pair next to that surface must be to be taken
+/// for the triple line instead ([`extract`]). Far below it lie a crumpled
+/// bottom patch's rim, narrower than the triple line above it (scan
+/// frames: the pair next to the surface 1.3–1.5 times as wide), and the
+/// triple line of a drop below a meniscus that rises to the wall, next to
+/// whose visible surface the silhouette has only the bulges where its
+/// background changes, narrower than the triple line (ratios below 1:
+/// taking every such pair put 23 of 243 frames 60–176 px off).
+const NEAR_SURFACE_WIDER: f64 = 1.1;
+
 /// Least sharpness (px) of a rim corner's bulge peak ([`rim_corner`]).
 const CORNER_SHARPNESS: f64 = 0.3;
 
@@ -738,6 +749,7 @@ fn rim_corner(
     dir: f64,
     near: Option<(f64, f64)>,
     one_sided: bool,
+    least: f64,
 ) -> Option<Edge> {
     let edge = |y: usize| rows.get(y).copied().flatten().map(|(l, r)| if dir < 0.0 { -l } else { r });
     let bulge = |y: usize| -> Option<f64> {
@@ -762,7 +774,7 @@ fn rim_corner(
         }
     }
     let (sharp, mut yc) = best?;
-    if near.is_some() && sharp <= 0.0 {
+    if near.is_some() && sharp <= least {
         return None;
     }
     if sharp < CORNER_SHARPNESS && near.is_none() {
@@ -1359,7 +1371,7 @@ fn extract_window(
             // pairing on the surface's row beside the drop kept (within
             // the same tolerance).
             let tol = 3.0 + 0.02 * (y_bot - y_top);
-            let corner = |dir: f64, near| rim_corner(&rows, y_top, y_bot, dir, near, false);
+            let corner = |dir: f64, near| rim_corner(&rows, y_top, y_bot, dir, near, false, 0.0);
             let (l, r) = (corner(-1.0, None), corner(1.0, None));
             // The surface a level camera sees beside the drop is the
             // highest point of the meniscus outwards, so at or above the
@@ -1370,6 +1382,17 @@ fn extract_window(
             let beside = surface_beside(surface, &rows, axis, tol);
             let hidden = (0.1 * height).max(tol);
             let in_air = |c: &Edge| beside.is_some_and(|y| y - c.y > hidden);
+            // Corners far below it (a crumpled bottom patch's rim, sharper
+            // than the triple line's corners) give way to a sharp pair next
+            // to it that is wider by `NEAR_SURFACE_WIDER`.
+            let deep = |c: &Edge| beside.is_some_and(|y| c.y - y > hidden);
+            let near_surface = || {
+                let from = beside?.max(y_top);
+                let span = ((from - tol + from + hidden) / 2.0, (hidden + tol) / 2.0);
+                let sharp = |dir: f64| rim_corner(&rows, y_top, y_bot, dir, Some(span), true, CORNER_SHARPNESS);
+                let (l, r) = (sharp(-1.0)?, sharp(1.0)?);
+                ((l.y - r.y).abs() <= tol).then_some([l, r])
+            };
             let from_surface = || cut_from_surface(&rows, beside, (y_top, y_bot), tol, hidden);
             // A drop that hangs below the surface a level camera sees
             // (the oil rising to the wall hides its dip), or whose flat top
@@ -1392,6 +1415,9 @@ fn extract_window(
             }
             match (hanging_rim, agreeing) {
                 (Some(rim), _) => rim,
+                (None, Some([l, r])) if deep(&l) && deep(&r) => {
+                    near_surface().filter(|p| p[1].x - p[0].x > NEAR_SURFACE_WIDER * (r.x - l.x)).unwrap_or([l, r])
+                }
                 (None, Some([l, r])) if !(in_air(&l) && in_air(&r)) => [l, r],
                 (None, Some(_)) => {
                     from_surface().ok_or(ExtractError::NoCutLine { what: "triple line below the corners in air" })?

@@ -482,6 +482,27 @@ fn the_surface_beside_a_hanging_drop_is_read_past_its_lips() {
 }
 
 #[test]
+fn a_crumpled_bottom_rim_is_not_taken_for_the_triple_line() {
+    // The benchmark drop of issues #3 and #4 at Ṽ = 0.8, 150 px/ℓ
+    // (thirty-ninth session): the rim of its crumpled bottom patch is a
+    // sharper corner of the silhouette than the triple line's, and the
+    // cut line was taken there, 117 px below the triple line (r_T 36 px
+    // short). That pair lies far below the oil surface seen beside the
+    // drop, next to which a sharp pair 1.4 times as wide is the triple line.
+    let text = "gamma1 = 2.5\ngamma2 = 1.8\nbond = 1.0\ndensity_ratio = 0.6\nwall_angle = -0.12566370614359174\n\
+                container_radius = 3.0\noil_depth = 2.0\nyoung = 18.0\npoisson = 0.5\n\
+                volume_ratios = [0.8]\nelements = 100\n";
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { scale: 150.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, Some(0.8), &opts).unwrap();
+    let ex = extract(&img, &options(t.scale)).unwrap();
+    let dr = (ex.measures.triple_radius - t.triple_radius) * t.scale;
+    let dy = ex.cut_y - t.triple_y;
+    println!("triple radius {dr:+.2} px, cut line {dy:+.2} px");
+    assert!(dy.abs() < 1.5 && dr.abs() < 2.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
+}
+
+#[test]
 fn the_oil_surface_is_traced_from_beyond_a_lip_the_meniscus_pulls_out() {
     // A random scan's reference at Ṽ = 0.5: Γ2 pressed against Γ1 at the
     // triple line makes a lip about a pixel thin that the meniscus pulls
