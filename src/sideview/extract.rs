@@ -1179,6 +1179,11 @@ const LIP_MIN_TAPER: f64 = 0.04;
 /// deflated frames' lips 3–10 px.
 const LIP_BEYOND: f64 = 2.5;
 
+/// Rows read beyond [`LIP_BAND`]'s on each side by [`lip_tip`]'s
+/// background column, shifted along the surface's slope (0.4 over the
+/// longest span's 144 columns).
+const LIP_SHIFT: i64 = 64;
+
 /// Normalised rows of the whole frame's width next to the cut line, in
 /// window coordinates: what [`lip_tip`] reads, as far beside the drop as
 /// a lip reaches (the drop window's margin is 40 px).
@@ -1225,7 +1230,9 @@ type BandOf<'a> = dyn Fn(std::ops::Range<i64>) -> Band + 'a;
 fn lip_tip(band: &BandOf, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
     let yc = cut.y.floor() as i64;
     let (y0, y1) = (yc - LIP_BAND, yc + LIP_BAND);
-    let band = band(y0..y1 + 2);
+    // The background column is read shifted along the surface's slope:
+    // rows beyond the band's, as far as the slope reaches.
+    let band = band(y0 - LIP_SHIFT..y1 + 2 + LIP_SHIFT);
     if band.y0 > y0 || band.y0 + band.h < y1 + 2 {
         return None;
     }
