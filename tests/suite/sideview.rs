@@ -428,12 +428,7 @@ fn the_triple_line_is_placed_at_the_tip_of_a_lip_thinner_than_the_blur() {
     let text = "gamma1 = 2.013\ngamma2 = 2.3454\nbond = 2.45\ndensity_ratio = 0.5084\nwall_angle = -0.7982\n\
                 container_radius = 5.9749\noil_depth = 2.1904\nyoung = 19.9924\npoisson = 0.2324\n\
                 volume_ratios = [0.3]\nelements = 100\n";
-    let problem = Problem::from_toml(text, "test").unwrap();
-    let opts = RenderOptions { scale: 150.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
-    let (img, t) = floatdrop::run::render(&problem, Some(0.3), &opts).unwrap();
-    let m = extract(&img, &options(t.scale)).unwrap().measures;
-    let (dr, dw) = ((m.triple_radius - t.triple_radius) * t.scale, (m.width - t.width) * t.scale);
-    println!("triple radius {dr:+.2} px, width {dw:+.2} px");
+    let (_, [dr, dw, _]) = film(text, 0.3, 150.0);
     assert!(dr.abs() < 1.5 && dw.abs() < 3.0, "triple radius {dr:.2} px, width {dw:.2} px off");
 }
 
@@ -448,12 +443,7 @@ fn a_lip_longer_than_the_first_span_is_followed_to_its_tip() {
     let text = "gamma1 = 2.4923\ngamma2 = 2.4105\nbond = 1.9149\ndensity_ratio = 0.7498\nwall_angle = -0.5664\n\
                 container_radius = 3.6888\noil_depth = 2.2658\nyoung = 37.1453\npoisson = 0.4722\n\
                 volume_ratios = [0.4]\nelements = 100\n";
-    let problem = Problem::from_toml(text, "test").unwrap();
-    let opts = RenderOptions { scale: 300.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
-    let (img, t) = floatdrop::run::render(&problem, Some(0.4), &opts).unwrap();
-    let m = extract(&img, &options(t.scale)).unwrap().measures;
-    let (dr, dw) = ((m.triple_radius - t.triple_radius) * t.scale, (m.width - t.width) * t.scale);
-    println!("triple radius {dr:+.2} px, width {dw:+.2} px");
+    let (_, [dr, dw, _]) = film(text, 0.4, 300.0);
     assert!(dr.abs() < 2.5 && dw.abs() < 3.0, "triple radius {dr:.2} px, width {dw:.2} px off");
 }
 
@@ -469,13 +459,7 @@ fn the_surface_beside_a_hanging_drop_is_read_past_its_lips() {
     let text = "gamma1 = 2.6823\ngamma2 = 2.8174\nbond = 1.3819\ndensity_ratio = 1.196\nwall_angle = 0.2044\n\
                 container_radius = 3.9101\noil_depth = 2.8814\nyoung = 53.5363\npoisson = 0.4692\n\
                 volume_ratios = [0.4]\nelements = 100\n";
-    let problem = Problem::from_toml(text, "test").unwrap();
-    let opts = RenderOptions { scale: 300.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
-    let (img, t) = floatdrop::run::render(&problem, Some(0.4), &opts).unwrap();
-    let ex = extract(&img, &options(t.scale)).unwrap();
-    let dr = (ex.measures.triple_radius - t.triple_radius) * t.scale;
-    let dy = ex.cut_y - t.triple_y;
-    println!("triple radius {dr:+.2} px, cut line {dy:+.2} px, warnings {:?}", ex.warnings);
+    let (ex, [dr, _, dy]) = film(text, 0.4, 300.0);
     assert!(dy.abs() < 2.0, "cut line {dy:.2} px off");
     assert!(dr.abs() < 15.0, "triple radius {dr:.2} px off");
     assert_eq!(ex.warnings, [floatdrop::sideview::extract::HIDDEN_TOP]);
@@ -492,14 +476,22 @@ fn a_crumpled_bottom_rim_is_not_taken_for_the_triple_line() {
     let text = "gamma1 = 2.5\ngamma2 = 1.8\nbond = 1.0\ndensity_ratio = 0.6\nwall_angle = -0.12566370614359174\n\
                 container_radius = 3.0\noil_depth = 2.0\nyoung = 18.0\npoisson = 0.5\n\
                 volume_ratios = [0.8]\nelements = 100\n";
-    let problem = Problem::from_toml(text, "test").unwrap();
-    let opts = RenderOptions { scale: 150.0, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
-    let (img, t) = floatdrop::run::render(&problem, Some(0.8), &opts).unwrap();
-    let ex = extract(&img, &options(t.scale)).unwrap();
-    let dr = (ex.measures.triple_radius - t.triple_radius) * t.scale;
-    let dy = ex.cut_y - t.triple_y;
-    println!("triple radius {dr:+.2} px, cut line {dy:+.2} px");
+    let (_, [dr, _, dy]) = film(text, 0.8, 150.0);
     assert!(dy.abs() < 1.5 && dr.abs() < 2.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
+}
+
+/// The configuration `text` solved to its state at Ṽ = `v`, rendered at
+/// `scale` px/ℓ (blur 1 px, noise 3) and extracted: the extraction and
+/// its triple radius, width and cut line less the truth's, px.
+fn film(text: &str, v: f64, scale: f64) -> (floatdrop::sideview::extract::Extraction, [f64; 3]) {
+    let problem = Problem::from_toml(text, "test").unwrap();
+    let opts = RenderOptions { scale, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
+    let (img, t) = floatdrop::run::render(&problem, Some(v), &opts).unwrap();
+    let ex = extract(&img, &options(t.scale)).unwrap();
+    let m = &ex.measures;
+    let errors = [(m.triple_radius - t.triple_radius) * t.scale, (m.width - t.width) * t.scale, ex.cut_y - t.triple_y];
+    println!("triple radius {:+.2} px, width {:+.2} px, cut line {:+.2} px", errors[0], errors[1], errors[2]);
+    (ex, errors)
 }
 
 #[test]
