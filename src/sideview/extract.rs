@@ -716,12 +716,14 @@ fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
 /// beside the drop a sharp pair next to that surface must be to be taken
 /// for the triple line instead ([`extract`]). Far below it lie a crumpled
 /// bottom patch's rim, narrower than the triple line above it (scan
-/// frames: the pair next to the surface 1.3–1.5 times as wide), and the
+/// frames: the pair next to the surface 1.3–1.5 times as wide, the
+/// benchmark drop's wide patch at Ṽ = 0.6 and 300 px/ℓ 1.09), and the
 /// triple line of a drop below a meniscus that rises to the wall, next to
 /// whose visible surface the silhouette has only the bulges where its
 /// background changes, narrower than the triple line (ratios below 1:
-/// taking every such pair put 23 of 243 frames 60–176 px off).
-const NEAR_SURFACE_WIDER: f64 = 1.1;
+/// taking every such pair put 23 of 243 frames 60–176 px off; four of
+/// 455 frames have ratios 1–1.05).
+const NEAR_SURFACE_WIDER: f64 = 1.05;
 
 /// Least sharpness (px) of a rim corner's bulge peak ([`rim_corner`]).
 const CORNER_SHARPNESS: f64 = 0.3;

@@ -472,12 +472,17 @@ fn a_crumpled_bottom_rim_is_not_taken_for_the_triple_line() {
     // sharper corner of the silhouette than the triple line's, and the
     // cut line was taken there, 117 px below the triple line (r_T 36 px
     // short). That pair lies far below the oil surface seen beside the
-    // drop, next to which a sharp pair 1.4 times as wide is the triple line.
+    // drop, next to which a sharp pair 1.4 times as wide is the triple
+    // line (taken where it is at least 5 % wider).
     let text = "gamma1 = 2.5\ngamma2 = 1.8\nbond = 1.0\ndensity_ratio = 0.6\nwall_angle = -0.12566370614359174\n\
                 container_radius = 3.0\noil_depth = 2.0\nyoung = 18.0\npoisson = 0.5\n\
                 volume_ratios = [0.8]\nelements = 100\n";
     let (_, [dr, _, dy]) = film(text, 0.8, 150.0);
     assert!(dy.abs() < 1.5 && dr.abs() < 2.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
+    // At Ṽ = 0.6 (N = 200, 300 px/ℓ) the patch is wide: the pair next to
+    // the surface only 1.09 times as wide as its rim (cut 139 px low).
+    let (_, [dr, _, dy]) = film(&text.replace("[0.8]\nelements = 100", "[0.6]\nelements = 200"), 0.6, 300.0);
+    assert!(dy.abs() < 1.5 && dr.abs() < 3.0, "Ṽ = 0.6: cut line {dy:.2} px, triple radius {dr:.2} px off");
 }
 
 /// The configuration `text` solved to its state at Ṽ = `v`, rendered at
