@@ -628,17 +628,29 @@ fn cut_from_surface(
     hidden: f64,
 ) -> Option<[Edge; 2]> {
     let y_s = beside.filter(|&y| y <= y_bot + tol)?;
-    // With the surface seen above the whole drop the rows searched are
-    // the top's `hidden` rows (a shallow dome's rim lies there).
-    let from = y_s.max(y_top);
-    let span = ((from - tol + from + hidden) / 2.0, (hidden + tol) / 2.0);
-    let corner = |dir: f64| rim_corner(rows, y_top, y_bot, dir, Some(span), true, 0.0);
-    if let (Some(l), Some(r)) = (corner(-1.0), corner(1.0))
-        && (l.y - r.y).abs() <= tol
-    {
-        return Some([l, r]);
+    if let Some(pair) = surface_corners(rows, y_s, (y_top, y_bot), (tol, hidden), 0.0) {
+        return Some(pair);
     }
     if y_s >= y_top { row_edges_at(rows, y_s.min(y_bot)) } else { top_rim(rows, y_top) }
+}
+
+/// The corner pair at the oil surface's row `y_s` seen beside the drop:
+/// corners of sharpness above `least` ([`rim_corner`], one-sided next to
+/// an apex) in the rows from `tol` above it to `hidden` below (from the
+/// drop's top where the surface is seen above it: a shallow dome's rim
+/// lies in the top's `hidden` rows), the two sides within `tol`.
+fn surface_corners(
+    rows: &[Option<(f64, f64)>],
+    y_s: f64,
+    (y_top, y_bot): (f64, f64),
+    (tol, hidden): (f64, f64),
+    least: f64,
+) -> Option<[Edge; 2]> {
+    let from = y_s.max(y_top);
+    let span = ((from - tol + from + hidden) / 2.0, (hidden + tol) / 2.0);
+    let corner = |dir: f64| rim_corner(rows, y_top, y_bot, dir, Some(span), true, least);
+    let (l, r) = (corner(-1.0)?, corner(1.0)?);
+    ((l.y - r.y).abs() <= tol).then_some([l, r])
 }
 
 /// The row edges at y: lines through the six rows with edges nearest it
@@ -689,10 +701,16 @@ fn quadratic_fit(pts: &[(f64, f64)]) -> Option<[f64; 3]> {
     if pts.len() < 4 {
         return None;
     }
+    least_squares3(pts, |v| [1.0, v, v * v])
+}
+
+/// Least-squares coefficients c of w = c · φ(v) over points (v, w), φ
+/// three basis functions (normal equations, LU).
+fn least_squares3(pts: &[(f64, f64)], phi: impl Fn(f64) -> [f64; 3]) -> Option<[f64; 3]> {
     let mut ata = nalgebra::Matrix3::<f64>::zeros();
     let mut atb = nalgebra::Vector3::<f64>::zeros();
     for &(v, w) in pts {
-        let phi = nalgebra::Vector3::new(1.0, v, v * v);
+        let phi = nalgebra::Vector3::from(phi(v));
         ata += phi * phi.transpose();
         atb += phi * w;
     }
@@ -870,14 +888,7 @@ fn hinge_fit(
 fn drifting_hinge_fit(points: &[(f64, f64)], knots: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     let mut best: Option<(f64, f64, f64)> = None;
     for knot in knots {
-        let mut ata = nalgebra::Matrix3::<f64>::zeros();
-        let mut atb = nalgebra::Vector3::<f64>::zeros();
-        for &(x, y) in points {
-            let phi = nalgebra::Vector3::new(1.0, x, (knot - x).max(0.0));
-            ata += phi * phi.transpose();
-            atb += phi * y;
-        }
-        let Some(c) = ata.lu().solve(&atb) else { continue };
+        let Some(c) = least_squares3(points, |x| [1.0, x, (knot - x).max(0.0)]) else { continue };
         let res: f64 = points.iter().map(|&(x, y)| (y - c[0] - c[1] * x - c[2] * (knot - x).max(0.0)).powi(2)).sum();
         if res < best.map_or(f64::INFINITY, |b| b.0) {
             best = Some((res, knot, c[2]));
@@ -1210,6 +1221,14 @@ impl Band {
 /// normalised by `bg`, for the drop `window`.
 type BandOf<'a> = dyn Fn(std::ops::Range<i64>) -> Band + 'a;
 
+/// The window rows [`lip_tip`] reads next to a cut point at row `y`: the
+/// band within [`LIP_BAND`] (one more for the downward fall) and the
+/// background's shifted rows [`LIP_SHIFT`] beyond, as (first, last + 1).
+fn lip_rows(y: f64) -> (i64, i64) {
+    let yc = y.floor() as i64;
+    (yc - LIP_BAND - LIP_SHIFT, yc + LIP_BAND + 2 + LIP_SHIFT)
+}
+
 /// Where a lip's wedge closes beyond the cut point `cut` on side `dir`
 /// (±1), or `None` where no lip thinner than the blur continues it. The
 /// caps of a deflated, flat drop meet in a thin wedge whose last pixels
@@ -1229,15 +1248,17 @@ type BandOf<'a> = dyn Fn(std::ops::Range<i64>) -> Band + 'a;
 /// tip, and the shortest span whose background lies beyond it is fitted
 /// ([`LIP_SPAN`] where the first finds no lip; docs/method.md §5, "A lip
 /// thinner than the blur", "A lip longer than the fit's span").
-fn lip_tip(band: &BandOf, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
+fn lip_tip(band: &Band, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
     let yc = cut.y.floor() as i64;
     let (y0, y1) = (yc - LIP_BAND, yc + LIP_BAND);
     // The background column is read shifted along the surface's slope:
-    // rows beyond the band's, as far as the slope reaches.
-    let band = band(y0 - LIP_SHIFT..y1 + 2 + LIP_SHIFT);
+    // rows beyond the band's, as far as the slope reaches (`band` holds
+    // them within the frame, and may hold more for the other side).
     if band.y0 > y0 || band.y0 + band.h < y1 + 2 {
         return None;
     }
+    let (first, end) = lip_rows(cut.y);
+    let (first, last) = (first.max(band.y0), (end - 1).min(band.y0 + band.h - 1));
     let at = |x: i64, y: i64| band.at(x, y);
     // The surface's row in a column: the centroid of its downward fall.
     let surface_row = |x: i64| -> Option<f64> {
@@ -1263,7 +1284,7 @@ fn lip_tip(band: &BandOf, cut: Edge, dir: f64, drop_level: f32) -> Option<f64> {
         let background = |y: f64| -> Option<f64> {
             let yf = y.floor() as i64;
             let t = y - yf as f64;
-            let a = |yy: i64| at(xt, yy.clamp(band.y0, band.y0 + band.h - 1));
+            let a = |yy: i64| at(xt, yy.clamp(first, last));
             Some((1.0 - t) * a(yf)? + t * a(yf + 1)?)
         };
         let thickness = |x: i64| -> Option<f64> {
@@ -1312,7 +1333,7 @@ fn extract_window(
     t: f64,
     opts: &ExtractOptions,
     surface: &SurfaceColumn,
-    lip_rows: &BandOf,
+    band_of: &BandOf,
 ) -> Result<Extraction, ExtractError> {
     let (mask, cut) = drop_mask(n, w, h, t, opts)?;
     let (c, inner, drop_level) = coverage(n, &mask);
@@ -1395,13 +1416,7 @@ fn extract_window(
             // than the triple line's corners) give way to a sharp pair next
             // to it that is wider by `NEAR_SURFACE_WIDER`.
             let deep = |c: &Edge| beside.is_some_and(|y| c.y - y > hidden);
-            let near_surface = || {
-                let from = beside?.max(y_top);
-                let span = ((from - tol + from + hidden) / 2.0, (hidden + tol) / 2.0);
-                let sharp = |dir: f64| rim_corner(&rows, y_top, y_bot, dir, Some(span), true, CORNER_SHARPNESS);
-                let (l, r) = (sharp(-1.0)?, sharp(1.0)?);
-                ((l.y - r.y).abs() <= tol).then_some([l, r])
-            };
+            let near_surface = || surface_corners(&rows, beside?, (y_top, y_bot), (tol, hidden), CORNER_SHARPNESS);
             let from_surface = || cut_from_surface(&rows, beside, (y_top, y_bot), tol, hidden);
             // A drop that hangs below the surface a level camera sees
             // (the oil rising to the wall hides its dip), or whose flat top
@@ -1527,9 +1542,12 @@ fn extract_window(
     // (not at a flat top's rim): the triple line at its tip.
     let (mut widest, mut triple) = (widest, [cut_points[0].x, cut_points[1].x]);
     if opts.geometry == Geometry::Floating && opts.cut_line.is_none() && warnings.is_empty() {
+        // One band of rows for both sides.
+        let ([a, b], [c, d]) = (cut_points.map(|p| lip_rows(p.y).0), cut_points.map(|p| lip_rows(p.y).1));
+        let band = band_of(a.min(b)..c.max(d));
         for (k, dir) in [(0, -1.0), (1, 1.0)] {
             let beyond = |t: f64| dir * (t - cut_points[k].x) >= LIP_BEYOND;
-            if let Some(t) = lip_tip(lip_rows, cut_points[k], dir, drop_level).filter(|&t| beyond(t)) {
+            if let Some(t) = lip_tip(&band, cut_points[k], dir, drop_level).filter(|&t| beyond(t)) {
                 triple[k] = t;
             }
         }
