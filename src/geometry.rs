@@ -230,6 +230,28 @@ impl Shape {
         *self.curves[EXPOSED].last().expect("empty curve")
     }
 
+    /// The triple line as it appears from outside: the outermost node of the
+    /// drop (Γ1 ∪ Γ2) within `touch` of the meniscus Γ3. A fold of Γ2
+    /// pressed out under Γ3, or a flap of Γ1 lying on it, meets the oil
+    /// surface beyond the triple line and hides it: a side view shows the
+    /// drop meeting the surface there, and `extract` measures that. Without
+    /// such a fold it is the triple line itself (at distance 0).
+    pub fn apparent_triple_line(&self, touch: f64) -> Point {
+        let triple = self.triple();
+        let meniscus = &self.curves[MENISCUS];
+        let touches = |p: Point| {
+            meniscus.windows(2).any(|w| {
+                let box_gap = (w[0].r.min(w[1].r) - p.r).max(p.r - w[0].r.max(w[1].r));
+                box_gap <= touch && crate::energy::contact::point_segment(p, w[0], w[1]).0 <= touch
+            })
+        };
+        self.curves[..2]
+            .iter()
+            .flatten()
+            .filter(|p| p.r > triple.r && touches(**p))
+            .fold(triple, |best, &p| if p.r > best.r { p } else { best })
+    }
+
     /// Contact height of the meniscus on the wall, z_w = z3(0).
     pub fn wall_height(&self) -> f64 {
         self.curves[MENISCUS][0].z
@@ -354,6 +376,36 @@ fn radius_at(a: Point, b: Point, z: f64) -> f64 {
 pub(crate) mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn a_fold_lying_on_the_meniscus_is_where_the_drop_appears_to_meet_it() {
+        // Triple line (1, 0); Γ3 falls to the wall, z = −0.1 (r − 1).
+        let p = Point::new;
+        let exposed = vec![p(0.0, 0.5), p(0.8, 0.4), p(1.0, 0.0)];
+        let meniscus = vec![p(3.0, -0.2), p(1.0, 0.0)];
+        let plain = vec![p(0.0, -0.6), p(0.9, -0.3), p(1.0, 0.0)];
+        let shape = |exposed: &Vec<Point>, submerged: &Vec<Point>, meniscus: &Vec<Point>| Shape {
+            curves: [exposed.clone(), submerged.clone(), meniscus.clone()],
+        };
+        assert_eq!(shape(&exposed, &plain, &meniscus).apparent_triple_line(1e-3), p(1.0, 0.0));
+        // Γ2 folded out under Γ3, 5e-4 below it out to r = 1.3, then down:
+        // it appears to meet the surface at the fold's tip, and only within
+        // a distance it reaches.
+        let gap = 5e-4;
+        let under = |r: f64| p(r, -0.1 * (r - 1.0) - gap);
+        let fold = vec![p(0.0, -0.6), p(1.2, -0.3), under(1.3), under(1.2), under(1.1), p(1.0, 0.0)];
+        let s = shape(&exposed, &fold, &meniscus);
+        assert_eq!(s.apparent_triple_line(1e-3), under(1.3));
+        assert_eq!(s.apparent_triple_line(1e-4), p(1.0, 0.0));
+        // A flap of Γ1 lying on Γ3 likewise.
+        let over = |r: f64| p(r, -0.1 * (r - 1.0) + gap);
+        let flap = vec![p(0.0, 0.5), p(0.8, 0.4), over(1.25), over(1.1), p(1.0, 0.0)];
+        assert_eq!(shape(&flap, &plain, &meniscus).apparent_triple_line(1e-3), over(1.25));
+        // A surface that rises towards the wall away from the drop: the
+        // triple line, though a level camera sees the surface above it.
+        let rising = vec![p(3.0, 0.2), p(1.0, 0.0)];
+        assert_eq!(shape(&exposed, &plain, &rising).apparent_triple_line(1e-3), p(1.0, 0.0));
+    }
 
     /// Central finite differences of `f`'s value and gradient against its jet.
     pub(crate) fn check_jet(f: impl Fn(Point, Point) -> SegmentJet, a: Point, b: Point, tol: f64) {

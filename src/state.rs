@@ -31,6 +31,12 @@ pub struct Summary {
     pub q: f64,
     /// Triple-line point.
     pub triple_line: Point,
+    /// Where the drop appears to meet the oil surface
+    /// ([`Shape::apparent_triple_line`] within the barrier's d̂, or without
+    /// contact 0.1 of the mean cap segment, the default d̂): `triple_line`
+    /// unless a fold of Γ2 pressed under Γ3 or a flap of Γ1 on it reaches
+    /// further out, hiding it from a side view.
+    pub apparent_triple_line: Point,
     /// Top apex height.
     pub apex_top: f64,
     /// Bottom apex height.
@@ -58,6 +64,7 @@ pub fn summary(model: &Model, x: &[f64]) -> Summary {
         p: x[model.layout.p_index()],
         q: x[model.layout.q_index()],
         triple_line: shape.triple(),
+        apparent_triple_line: shape.apparent_triple_line(touch_distance(model, &shape)),
         apex_top: shape.apex_top(),
         apex_bottom: shape.apex_bottom(),
         wall_height: shape.wall_height(),
@@ -65,6 +72,15 @@ pub fn summary(model: &Model, x: &[f64]) -> Summary {
         oil_volume,
         silhouette_volume: shape.silhouette_volume(),
     }
+}
+
+/// Distance within which a cap touches the meniscus: the barrier's d̂,
+/// or without contact the default d̂ on this shape's mean cap segment.
+fn touch_distance(model: &Model, shape: &Shape) -> f64 {
+    model.contact().map_or_else(
+        || crate::evaporation::ContactOptions::default().distance * crate::evaporation::mean_cap_segment(shape),
+        |cm| cm.barrier.d_hat,
+    )
 }
 
 /// Number of unstable modes of a converged state (0: a local minimum).

@@ -102,6 +102,9 @@ pub struct InUnits {
     pub triple_line_r_mm: f64,
     /// Triple-line height above the floor, mm.
     pub triple_line_z_mm: f64,
+    /// Radius where the drop appears to meet the oil surface
+    /// (`Summary::apparent_triple_line`), mm.
+    pub apparent_triple_line_r_mm: f64,
     /// Top apex height, mm.
     pub apex_top_mm: f64,
     /// Bottom apex height, mm.
@@ -134,6 +137,7 @@ impl Dimensional {
             q_pa: s.q * scales.pressure_pa(),
             triple_line_r_mm: s.triple_line.r * l_mm,
             triple_line_z_mm: s.triple_line.z * l_mm,
+            apparent_triple_line_r_mm: s.apparent_triple_line.r * l_mm,
             apex_top_mm: s.apex_top * l_mm,
             apex_bottom_mm: s.apex_bottom * l_mm,
             wall_height_mm: s.wall_height * l_mm,

@@ -79,6 +79,13 @@ pub struct Truth {
     pub width: f64,
     /// Triple-line radius.
     pub triple_radius: f64,
+    /// Radius where the drop appears to meet the oil surface
+    /// ([`Shape::apparent_triple_line`] within a pixel): what `extract`
+    /// can measure, `triple_radius` unless a fold of Γ2 or a flap of Γ1 on
+    /// the meniscus hides the triple line.
+    pub apparent_triple_radius: f64,
+    /// Row of that point, px.
+    pub apparent_triple_y: f64,
     /// Diameter of the flat (crumpled) spot at the bottom, 0 if none.
     pub flat_bottom: f64,
     /// Diameter of the flat spot at the top, 0 if none.
@@ -191,6 +198,7 @@ pub fn render(shape: &Shape, flat: (f64, f64), opts: &RenderOptions) -> (GrayIma
     if opts.noise > 0.0 {
         imageproc::noise::gaussian_noise_mut(&mut gray, 0.0, opts.noise, opts.seed);
     }
+    let apparent = shape.apparent_triple_line(1.0 / s);
     let truth = Truth {
         scale: s,
         axis_x,
@@ -200,6 +208,8 @@ pub fn render(shape: &Shape, flat: (f64, f64), opts: &RenderOptions) -> (GrayIma
         height: ztop - zbot,
         width: 2.0 * max_half,
         triple_radius: triple.r,
+        apparent_triple_radius: apparent.r,
+        apparent_triple_y: y_of(apparent.z),
         flat_bottom: flat.0,
         flat_top: flat.1,
     };

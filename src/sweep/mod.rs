@@ -395,6 +395,7 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
     row.insert("q".into(), r.scalars.q.into());
     row.insert("triple_r".into(), r.scalars.triple_line.r.into());
     row.insert("triple_z".into(), r.scalars.triple_line.z.into());
+    row.insert("apparent_triple_r".into(), r.scalars.apparent_triple_line.r.into());
     let folds: Vec<String> = r.snap_throughs.iter().map(|s| format!("{}:{:.6}", s.cause.name(), s.at)).collect();
     row.insert("snap_throughs".into(), folds.join(";").into());
     // What the path that passed them ran on (a two-level path's coarse mesh).
@@ -408,6 +409,7 @@ fn fill_row(row: &mut serde_json::Map<String, serde_json::Value>, s: &StateOutpu
         row.insert("q_pa".into(), u.q_pa.into());
         row.insert("triple_r_mm".into(), u.triple_line_r_mm.into());
         row.insert("triple_z_mm".into(), u.triple_line_z_mm.into());
+        row.insert("apparent_triple_r_mm".into(), u.apparent_triple_line_r_mm.into());
     }
     for cap in ["gamma1", "gamma2"] {
         for regime in crate::energy::membrane::Regime::ALL {
@@ -433,9 +435,9 @@ pub fn table_columns(dimensional: bool) -> Vec<String> {
     if dimensional {
         cols.extend(["length_scale_mm", "bond_number"]);
     }
-    cols.extend(["p", "q", "triple_r", "triple_z"]);
+    cols.extend(["p", "q", "triple_r", "triple_z", "apparent_triple_r"]);
     if dimensional {
-        cols.extend(["p_pa", "q_pa", "triple_r_mm", "triple_z_mm"]);
+        cols.extend(["p_pa", "q_pa", "triple_r_mm", "triple_z_mm", "apparent_triple_r_mm"]);
     }
     cols.extend(["snap_throughs", "path"]);
     let mut cols: Vec<String> = cols.iter().map(|s| s.to_string()).collect();

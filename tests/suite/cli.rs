@@ -420,6 +420,33 @@ fn a_rerun_into_the_same_directory_leaves_only_its_own_states() {
 }
 
 #[test]
+fn a_fold_on_the_meniscus_is_reported_where_the_drop_appears_to_meet_the_surface() {
+    // A random scan's film at Ṽ = 0.4: Γ2's fold pressed under the nearly
+    // flat meniscus from the triple line (r = 0.503) to r ≈ 0.61. The
+    // summary's apparent triple line (within d̂ of Γ3) is there, the
+    // reference's is its triple line, the table says so in a line, and the
+    // rendered side view's truth (within a pixel of Γ3) agrees to 2 px.
+    let dir = tempdir!();
+    let text = "gamma1 = 2.3952\ngamma2 = 1.6048\nbond = 0.2819\ndensity_ratio = 0.5108\nwall_angle = -0.2017\n\
+                container_radius = 5.8118\noil_depth = 2.3710\nyoung = 51.7549\npoisson = 0.4707\n\
+                volume_ratios = [0.4]\nelements = 100\n";
+    let (summary, stdout) = solved(&dir, "fold", text);
+    let states = summary["states"].as_array().unwrap();
+    let r = |s: &serde_json::Value, key: &str| s[key]["r"].as_f64().unwrap();
+    assert_eq!(states[0]["apparent_triple_line"], states[0]["triple_line"]);
+    let (triple, apparent) = (r(&states[1], "triple_line"), r(&states[1], "apparent_triple_line"));
+    assert!(apparent - triple > 0.08, "the fold reaches {:.4} beyond r_T = {triple:.4}", apparent - triple);
+    assert!(stdout.contains(&format!("the film touches the oil surface out to r = {apparent:.4}")), "{stdout}");
+    let [config, image] = ["fold.toml", "fold.png"].map(|f| dir.join(f).to_str().unwrap().to_string());
+    let (code, _, err) = floatdrop(&["render", &config, "--out", &image, "--volume-ratio", "0.4"]);
+    assert_eq!(code, 0, "{err}");
+    let truth = &read_json(&dir.join("fold.json"))["truth"];
+    let seen = truth["apparent_triple_radius"].as_f64().unwrap();
+    let scale = truth["scale"].as_f64().unwrap();
+    assert!(((seen - apparent) * scale).abs() < 2.0, "render {seen:.4}, summary {apparent:.4}");
+}
+
+#[test]
 fn solve_writes_summary_nodes_elements_and_figures() {
     let dir = tempdir!();
     let path = config(

@@ -428,7 +428,7 @@ fn the_triple_line_is_placed_at_the_tip_of_a_lip_thinner_than_the_blur() {
     let text = "gamma1 = 2.013\ngamma2 = 2.3454\nbond = 2.45\ndensity_ratio = 0.5084\nwall_angle = -0.7982\n\
                 container_radius = 5.9749\noil_depth = 2.1904\nyoung = 19.9924\npoisson = 0.2324\n\
                 volume_ratios = [0.3]\nelements = 100\n";
-    let (_, [dr, dw, _]) = film(text, 0.3, 150.0);
+    let (_, [dr, dw, _], _) = film(text, 0.3, 150.0);
     assert!(dr.abs() < 1.5 && dw.abs() < 3.0, "triple radius {dr:.2} px, width {dw:.2} px off");
 }
 
@@ -443,7 +443,7 @@ fn a_lip_longer_than_the_first_span_is_followed_to_its_tip() {
     let text = "gamma1 = 2.4923\ngamma2 = 2.4105\nbond = 1.9149\ndensity_ratio = 0.7498\nwall_angle = -0.5664\n\
                 container_radius = 3.6888\noil_depth = 2.2658\nyoung = 37.1453\npoisson = 0.4722\n\
                 volume_ratios = [0.4]\nelements = 100\n";
-    let (_, [dr, dw, _]) = film(text, 0.4, 300.0);
+    let (_, [dr, dw, _], _) = film(text, 0.4, 300.0);
     assert!(dr.abs() < 2.5 && dw.abs() < 3.0, "triple radius {dr:.2} px, width {dw:.2} px off");
 }
 
@@ -459,7 +459,7 @@ fn the_surface_beside_a_hanging_drop_is_read_past_its_lips() {
     let text = "gamma1 = 2.6823\ngamma2 = 2.8174\nbond = 1.3819\ndensity_ratio = 1.196\nwall_angle = 0.2044\n\
                 container_radius = 3.9101\noil_depth = 2.8814\nyoung = 53.5363\npoisson = 0.4692\n\
                 volume_ratios = [0.4]\nelements = 100\n";
-    let (ex, [dr, _, dy]) = film(text, 0.4, 300.0);
+    let (ex, [dr, _, dy], _) = film(text, 0.4, 300.0);
     assert!(dy.abs() < 2.0, "cut line {dy:.2} px off");
     assert!(dr.abs() < 15.0, "triple radius {dr:.2} px off");
     assert_eq!(ex.warnings, [floatdrop::sideview::extract::HIDDEN_TOP]);
@@ -477,18 +477,18 @@ fn a_crumpled_bottom_rim_is_not_taken_for_the_triple_line() {
     let text = "gamma1 = 2.5\ngamma2 = 1.8\nbond = 1.0\ndensity_ratio = 0.6\nwall_angle = -0.12566370614359174\n\
                 container_radius = 3.0\noil_depth = 2.0\nyoung = 18.0\npoisson = 0.5\n\
                 volume_ratios = [0.8]\nelements = 100\n";
-    let (_, [dr, _, dy]) = film(text, 0.8, 150.0);
+    let (_, [dr, _, dy], _) = film(text, 0.8, 150.0);
     assert!(dy.abs() < 1.5 && dr.abs() < 2.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
     // At Ṽ = 0.6 (N = 200, 300 px/ℓ) the patch is wide: the pair next to
     // the surface only 1.09 times as wide as its rim (cut 139 px low).
-    let (_, [dr, _, dy]) = film(&text.replace("[0.8]\nelements = 100", "[0.6]\nelements = 200"), 0.6, 300.0);
+    let (_, [dr, _, dy], _) = film(&text.replace("[0.8]\nelements = 100", "[0.6]\nelements = 200"), 0.6, 300.0);
     assert!(dy.abs() < 1.5 && dr.abs() < 3.0, "Ṽ = 0.6: cut line {dy:.2} px, triple radius {dr:.2} px off");
 }
 
 /// The configuration `text` solved to its state at Ṽ = `v`, rendered at
-/// `scale` px/ℓ (blur 1 px, noise 3) and extracted: the extraction and
-/// its triple radius, width and cut line less the truth's, px.
-fn film(text: &str, v: f64, scale: f64) -> (floatdrop::sideview::extract::Extraction, [f64; 3]) {
+/// `scale` px/ℓ (blur 1 px, noise 3) and extracted: the extraction, its
+/// triple radius, width and cut line less the truth's, px, and the truth.
+fn film(text: &str, v: f64, scale: f64) -> (floatdrop::sideview::extract::Extraction, [f64; 3], Truth) {
     let problem = Problem::from_toml(text, "test").unwrap();
     let opts = RenderOptions { scale, blur: 1.0, noise: 3.0, seed: 1, ..RenderOptions::default() };
     let (img, t) = floatdrop::run::render(&problem, Some(v), &opts).unwrap();
@@ -496,7 +496,29 @@ fn film(text: &str, v: f64, scale: f64) -> (floatdrop::sideview::extract::Extrac
     let m = &ex.measures;
     let errors = [(m.triple_radius - t.triple_radius) * t.scale, (m.width - t.width) * t.scale, ex.cut_y - t.triple_y];
     println!("triple radius {:+.2} px, width {:+.2} px, cut line {:+.2} px", errors[0], errors[1], errors[2]);
-    (ex, errors)
+    (ex, errors, t)
+}
+
+#[test]
+fn a_fold_pressed_under_the_meniscus_is_where_the_film_appears_to_meet_it() {
+    // A random scan's film at Ṽ = 0.4 (fortieth session): Γ2's fold is
+    // pressed under the nearly flat meniscus from the triple line
+    // (r = 0.503) out to r ≈ 0.61, so the side view shows the drop
+    // meeting the surface there, 32 px beyond the triple line at 300 px/ℓ.
+    // The truth's apparent triple line (Γ1 or Γ2 within a pixel of Γ3)
+    // must be that corner: extract measures it to the pixel, not r_T.
+    let text = "gamma1 = 2.3952\ngamma2 = 1.6048\nbond = 0.2819\ndensity_ratio = 0.5108\nwall_angle = -0.2017\n\
+                container_radius = 5.8118\noil_depth = 2.3710\nyoung = 51.7549\npoisson = 0.4707\n\
+                volume_ratios = [0.4]\nelements = 100\n";
+    for scale in [300.0, 150.0] {
+        let (ex, [dr, _, _], t) = film(text, 0.4, scale);
+        let hidden = (t.apparent_triple_radius - t.triple_radius) * scale;
+        let off = (ex.measures.triple_radius - t.apparent_triple_radius) * scale;
+        println!("{scale} px/ℓ: the fold reaches {hidden:.1} px beyond r_T; measured {off:+.2} px from it");
+        assert!(hidden > 0.08 * scale && dr > 0.08 * scale, "the fold no longer hides the triple line: {hidden:.1} px");
+        // Measured: +1.16 px at 300 px/ℓ, +0.49 px at 150.
+        assert!(off.abs() < 2.0, "{scale} px/ℓ: extract's triple radius {off:+.2} px from the apparent one");
+    }
 }
 
 #[test]
