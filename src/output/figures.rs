@@ -59,6 +59,8 @@ pub const REFERENCE: RGBColor = RGBColor(30, 60, 220);
 const MENISCUS_COLOUR: RGBColor = RGBColor(110, 110, 110);
 const CONTAINER: RGBColor = RGBColor(160, 160, 160);
 const CONTACT: RGBColor = RGBColor(140, 20, 190);
+/// Marker of the apparent triple line.
+const APPARENT: RGBColor = RGBColor(0, 140, 70);
 
 /// What one profile panel shows.
 #[derive(Clone, Debug)]
@@ -73,6 +75,9 @@ pub struct ProfileState {
     pub crossings: Vec<Point>,
     /// Cap nodes pressed by the contact barrier.
     pub contacts: Vec<Point>,
+    /// Where the drop appears to meet the oil surface, when that is not
+    /// the triple line (`Summary::apparent_triple_line`: a fold on Γ3).
+    pub apparent: Option<Point>,
 }
 
 impl ProfileState {
@@ -97,6 +102,7 @@ impl ProfileState {
                         .collect()
                 })
                 .unwrap_or_default(),
+            apparent: Some(s.record.scalars.apparent_triple_line).filter(|a| *a != s.shape.triple()),
         }
     }
 }
@@ -113,6 +119,7 @@ impl ProfileState {
             regimes: self.regimes.clone(),
             crossings: pts(&self.crossings),
             contacts: pts(&self.contacts),
+            apparent: self.apparent.map(|p| Point::new(p.r * l, p.z * l)),
         }
     }
 }
@@ -343,6 +350,18 @@ pub fn draw_profiles<DB: DrawingBackend>(
                 .label("in contact")
                 .legend(|(x, y)| Circle::new((x + 9, y), 3, CONTACT.filled()));
         }
+        if let Some(p) = s.apparent {
+            for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| view.contains(q)) {
+                chart.draw_series([TriangleMarker::new(at, 7, APPARENT.stroke_width(2))]).map_err(|x| e(&x))?;
+            }
+            if legend && labelled.insert("apparent") {
+                chart
+                    .draw_series(std::iter::empty::<TriangleMarker<(f64, f64), i32>>())
+                    .map_err(|x| e(&x))?
+                    .label("drop seen to meet the surface")
+                    .legend(|(x, y)| TriangleMarker::new((x + 9, y), 6, APPARENT.stroke_width(2)));
+            }
+        }
         for p in &s.crossings {
             for at in [(p.r, p.z), (-p.r, p.z)].into_iter().filter(|&q| view.contains(q)) {
                 chart.draw_series([Cross::new(at, 7, RED.stroke_width(2))]).map_err(|x| e(&x))?;
@@ -405,6 +424,7 @@ pub fn triple_line(base: &Path, state: &ProfileState, title: &str, scales: Optio
         .contacts
         .iter()
         .chain(&state.crossings)
+        .chain(&state.apparent)
         .map(|p| (p.r.abs() - t.r).abs().max((p.z - t.z).abs()))
         .fold(0.0, f64::max);
     let h = (1.25 * extent).max(0.12 * t.r).min(t.r);

@@ -127,6 +127,7 @@ impl Profile {
             regimes: self.regimes.clone(),
             crossings: self.crossings.clone(),
             contacts: self.contacts.clone(),
+            apparent: None,
         }
     }
 }
