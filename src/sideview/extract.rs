@@ -38,7 +38,8 @@
 //!    outwards): corners far above the surface seen beside the drop are a
 //!    flat top's rim, not the triple line; a drop hanging below that surface
 //!    (or flush with it) with a flat top has its triple line at the top's
-//!    rim (warned: a
+//!    rim unless a wider pair of corners lies lower, within three quarters
+//!    of the height (the triple line under a crumpled top; warned: a
 //!    dimpled exposed cap would not show); and where no
 //!    corner pair is found (one within 12 rows of the top or bottom, where
 //!    the bulges are not defined) the corners are searched from the
@@ -152,6 +153,14 @@ pub struct Extraction {
     /// for the triple line may hide a dimpled exposed cap.
     pub warnings: Vec<String>,
 }
+
+/// Depth below the top, as a fraction of the drop's height, beyond which a
+/// pair of corners wider than a hanging drop's flat top is not its triple
+/// line (under a crumpled top the triple line lay at most 0.6 of the height
+/// down in the scans; deeper, the meniscus would dip most of the drop's
+/// height below the surface seen at the wall): a bulge of Γ2's flank or a
+/// bottom patch's rim, and the top's rim is the triple line.
+const LOWEST_TRIPLE_LINE: f64 = 0.75;
 
 /// Warning of a drop cut at its flat top's rim ([`Extraction::warnings`]).
 pub const HIDDEN_TOP: &str = "the triple line is the flat top's rim: a dimpled exposed cap would be hidden \
@@ -1430,10 +1439,9 @@ fn extract_window(
                 (Some(l), Some(r)) if (l.y - r.y).abs() <= tol => Some([l, r]),
                 _ => None,
             };
-            let hanging_rim = beside
-                .filter(|&y| y < y_top + tol)
-                .and_then(|_| top_rim(&rows, y_top))
-                .filter(|rim| agreeing.is_none_or(|c| width(rim) > width(&c)));
+            let hanging_rim = beside.filter(|&y| y < y_top + tol).and_then(|_| top_rim(&rows, y_top)).filter(|rim| {
+                agreeing.is_none_or(|c| width(rim) > width(&c) || c[0].y - y_top > LOWEST_TRIPLE_LINE * height)
+            });
             if hanging_rim.is_some() {
                 warnings.push(HIDDEN_TOP.to_string());
             }

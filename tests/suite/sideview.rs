@@ -500,6 +500,23 @@ fn film(text: &str, v: f64, scale: f64) -> (floatdrop::sideview::extract::Extrac
 }
 
 #[test]
+fn a_flat_top_hanging_below_the_surface_is_not_cut_at_its_flanks_bulge() {
+    // A random scan's heavy drop (D = 1.01, Bo = 2.17) at Ṽ = 0.6, its
+    // taut exposed cap flat, 12 px below the surface seen at the wall's
+    // height (fortieth session): a pair of corners wider than the top, on
+    // Γ2's flank 89 % of the height down, was taken for a triple line under
+    // a crumpled flat top (cut 329 px low, r_T +11.5 px). Under a crumpled
+    // top the scans' triple lines lay at most 0.6 of the height down; the
+    // top's rim is the triple line here (warned as such).
+    let text = "gamma1 = 2.6907\ngamma2 = 1.8083\nbond = 2.1729\ndensity_ratio = 1.0138\nwall_angle = 0.0536\n\
+                container_radius = 3.6618\noil_depth = 3.4634\nyoung = 48.8796\npoisson = 0.4033\n\
+                volume_ratios = [0.6]\nelements = 100\n";
+    let (ex, [dr, _, dy], _) = film(text, 0.6, 300.0);
+    assert!(dy.abs() < 1.5 && dr.abs() < 2.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
+    assert_eq!(ex.warnings, [floatdrop::sideview::extract::HIDDEN_TOP]);
+}
+
+#[test]
 fn a_fold_pressed_under_the_meniscus_is_where_the_film_appears_to_meet_it() {
     // A random scan's film at Ṽ = 0.4 (fortieth session): Γ2's fold is
     // pressed under the nearly flat meniscus from the triple line
