@@ -459,10 +459,17 @@ fn the_surface_beside_a_hanging_drop_is_read_past_its_lips() {
     let text = "gamma1 = 2.6823\ngamma2 = 2.8174\nbond = 1.3819\ndensity_ratio = 1.196\nwall_angle = 0.2044\n\
                 container_radius = 3.9101\noil_depth = 2.8814\nyoung = 53.5363\npoisson = 0.4692\n\
                 volume_ratios = [0.4]\nelements = 100\n";
-    let (ex, [dr, _, dy], _) = film(text, 0.4, 300.0);
+    let [dr, dy] = cut_at_flat_top_rim(text, 0.4);
     assert!(dy.abs() < 2.0, "cut line {dy:.2} px off");
     assert!(dr.abs() < 15.0, "triple radius {dr:.2} px off");
+}
+
+/// [`film`] at 300 px/ℓ of a drop cut at its flat top's rim (the warning
+/// must say so): its triple radius and cut line less the truth's, px.
+fn cut_at_flat_top_rim(text: &str, v: f64) -> [f64; 2] {
+    let (ex, [dr, _, dy], _) = film(text, v, 300.0);
     assert_eq!(ex.warnings, [floatdrop::sideview::extract::HIDDEN_TOP]);
+    [dr, dy]
 }
 
 #[test]
@@ -511,9 +518,8 @@ fn a_flat_top_hanging_below_the_surface_is_not_cut_at_its_flanks_bulge() {
     let text = "gamma1 = 2.6907\ngamma2 = 1.8083\nbond = 2.1729\ndensity_ratio = 1.0138\nwall_angle = 0.0536\n\
                 container_radius = 3.6618\noil_depth = 3.4634\nyoung = 48.8796\npoisson = 0.4033\n\
                 volume_ratios = [0.6]\nelements = 100\n";
-    let (ex, [dr, _, dy], _) = film(text, 0.6, 300.0);
+    let [dr, dy] = cut_at_flat_top_rim(text, 0.6);
     assert!(dy.abs() < 1.5 && dr.abs() < 2.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
-    assert_eq!(ex.warnings, [floatdrop::sideview::extract::HIDDEN_TOP]);
 }
 
 #[test]
