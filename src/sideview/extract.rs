@@ -1448,7 +1448,19 @@ fn extract_window(
             match (hanging_rim, agreeing) {
                 (Some(rim), _) => rim,
                 (None, Some([l, r])) if deep(&l) && deep(&r) => {
-                    near_surface().filter(|p| p[1].x - p[0].x > NEAR_SURFACE_WIDER * (r.x - l.x)).unwrap_or([l, r])
+                    // A deep pair that is no corner (the shallow-corner
+                    // fallback's largest bulge, searched in the middle 80 %
+                    // of the height) gives way to any peak next to the
+                    // surface: a sunk drop's shallow triple-line kink lies
+                    // in its top tenth.
+                    let shallow = |c: &Edge, dir: f64| {
+                        rim_corner(&rows, y_top, y_bot, dir, Some((c.y, 4.0)), false, CORNER_SHARPNESS).is_none()
+                    };
+                    let any_near = || surface_corners(&rows, beside?, (y_top, y_bot), (tol, hidden), 0.0);
+                    near_surface()
+                        .filter(|p| p[1].x - p[0].x > NEAR_SURFACE_WIDER * (r.x - l.x))
+                        .or_else(|| (shallow(&l, -1.0) && shallow(&r, 1.0)).then(any_near).flatten())
+                        .unwrap_or([l, r])
                 }
                 (None, Some([l, r])) if !(in_air(&l) && in_air(&r)) => [l, r],
                 (None, Some(_)) => {

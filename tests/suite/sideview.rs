@@ -523,6 +523,22 @@ fn a_flat_top_hanging_below_the_surface_is_not_cut_at_its_flanks_bulge() {
 }
 
 #[test]
+fn a_sunk_drops_shallow_triple_line_is_found_next_to_the_surface() {
+    // A random scan's drop sunk deep (D = 0.97, Bo = 1.83) at Ṽ = 0.8,
+    // 300 px/ℓ (fortieth session): its triple line, a kink shallower than
+    // the corner threshold in the top tenth of its height, on the oil
+    // surface, lost to the shallow-corner fallback's largest bulge in the
+    // middle 80 %, 40 px down its flank (r_T +60 px). That pair is no
+    // corner and lies deep below the surface seen beside the drop: the
+    // peak next to the surface is taken.
+    let text = "gamma1 = 2.7977\ngamma2 = 1.8349\nbond = 1.8285\ndensity_ratio = 0.9667\nwall_angle = -0.1531\n\
+                container_radius = 4.6432\noil_depth = 2.0942\nyoung = 8.2781\npoisson = 0.3412\n\
+                volume_ratios = [0.8]\nelements = 100\n";
+    let (_, [dr, _, dy], _) = film(text, 0.8, 300.0);
+    assert!(dy.abs() < 1.5 && dr.abs() < 3.0, "cut line {dy:.2} px, triple radius {dr:.2} px off");
+}
+
+#[test]
 fn a_fold_pressed_under_the_meniscus_is_where_the_film_appears_to_meet_it() {
     // A random scan's film at Ṽ = 0.4 (fortieth session): Γ2's fold is
     // pressed under the nearly flat meniscus from the triple line
