@@ -325,13 +325,13 @@ pub fn table(summary: &Summary) -> String {
         );
     }
     // States whose film meets the oil surface beyond the triple line.
+    let (scale, unit) = match &summary.parameters.dimensional {
+        Some(d) if units => (d.length_scale_mm, " mm"),
+        _ => (1.0, ""),
+    };
     for s in &summary.states {
         let (t, a) = (s.scalars.triple_line, s.scalars.apparent_triple_line);
         if a.r > t.r {
-            let (scale, unit) = match &summary.parameters.dimensional {
-                Some(d) if units => (d.length_scale_mm, " mm"),
-                _ => (1.0, ""),
-            };
             out += &format!(
                 "Ṽ = {:.digits$}: the film touches the oil surface out to r = {:.4}{unit}, beyond the triple line \
                  (r_T = {:.4}{unit}): a side view sees the drop meet the surface there (apparent_triple_line)\n",

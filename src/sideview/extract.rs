@@ -1425,7 +1425,7 @@ fn extract_window(
             // than the triple line's corners) give way to a sharp pair next
             // to it that is wider by `NEAR_SURFACE_WIDER`.
             let deep = |c: &Edge| beside.is_some_and(|y| c.y - y > hidden);
-            let near_surface = || surface_corners(&rows, beside?, (y_top, y_bot), (tol, hidden), CORNER_SHARPNESS);
+            let near_surface = |least| surface_corners(&rows, beside?, (y_top, y_bot), (tol, hidden), least);
             let from_surface = || cut_from_surface(&rows, beside, (y_top, y_bot), tol, hidden);
             // A drop that hangs below the surface a level camera sees
             // (the oil rising to the wall hides its dip), or whose flat top
@@ -1456,10 +1456,9 @@ fn extract_window(
                     let shallow = |c: &Edge, dir: f64| {
                         rim_corner(&rows, y_top, y_bot, dir, Some((c.y, 4.0)), false, CORNER_SHARPNESS).is_none()
                     };
-                    let any_near = || surface_corners(&rows, beside?, (y_top, y_bot), (tol, hidden), 0.0);
-                    near_surface()
+                    near_surface(CORNER_SHARPNESS)
                         .filter(|p| p[1].x - p[0].x > NEAR_SURFACE_WIDER * (r.x - l.x))
-                        .or_else(|| (shallow(&l, -1.0) && shallow(&r, 1.0)).then(any_near).flatten())
+                        .or_else(|| (shallow(&l, -1.0) && shallow(&r, 1.0)).then(|| near_surface(0.0)).flatten())
                         .unwrap_or([l, r])
                 }
                 (None, Some([l, r])) if !(in_air(&l) && in_air(&r)) => [l, r],
